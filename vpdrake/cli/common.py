@@ -1,0 +1,65 @@
+"""Arguments several subcommands share (workpiece, units, pose, sensor, camera model) and how to load them."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+from vpdrake.cell_config import CellConfig, load_cell_config
+from vpdrake.errors import VpdrakeError
+from vpdrake.mesh.workpieces import Workpiece, load_workpiece
+from vpdrake.sensor import SensorSpec, load_sensor_spec
+
+
+def add_workpiece_args(p: argparse.ArgumentParser, positional: bool = False) -> None:
+    """--workpiece NAME|FILE (or a positional), --units, --pose."""
+    if positional:
+        p.add_argument("workpiece", nargs="?", default=None, metavar="NAME|FILE",
+                       help="bundled workpiece name or mesh file (STL/OBJ/PLY); default: the default part")
+    else:
+        p.add_argument("--workpiece", default=None, metavar="NAME|FILE",
+                       help="bundled workpiece name or mesh file (STL/OBJ/PLY); default: the default part")
+    p.add_argument("--units", choices=("m", "mm"), default="m", help="units of a mesh file (default m)")
+    p.add_argument("--pose", nargs=6, type=float, default=None, metavar=("X", "Y", "Z", "ROLL", "PITCH", "YAW"),
+                   help="part frame in the world (m, rad); default: the part's stored pose / on the table")
+
+
+def add_cell_args(p: argparse.ArgumentParser) -> None:
+    """--cell, --sensor, --camera, --no-noise, --seed."""
+    p.add_argument("--cell", default=None, metavar="FILE", help="cell description YAML (default: the seed's cell)")
+    p.add_argument("--sensor", default=None, metavar="FILE", help="sensor description YAML (default: Ensenso N35)")
+    p.add_argument("--camera", choices=("stereo", "single"), default=None,
+                   help="stereo: both N35 cameras must see a point (default); single: the seed's one viewpoint")
+    p.add_argument("--no-noise", action="store_true", help="render depth without sensor noise")
+    p.add_argument("--seed", type=int, default=0, help="seed of the depth noise (default 0)")
+
+
+def parse_floats(values: list[float], name: str) -> list[float]:
+    """Reject NaN/inf in numeric options."""
+    if any(not math.isfinite(v) for v in values):
+        raise VpdrakeError(f"{name} must be finite numbers, got {values}")
+    return values
+
+
+def load_setup(args: argparse.Namespace) -> tuple[CellConfig, Workpiece, SensorSpec]:
+    """The cell description, workpiece and sensor named by the common arguments."""
+    from dataclasses import replace
+
+    config = load_cell_config(args.cell) if getattr(args, "cell", None) else CellConfig()
+    changes = {}
+    if getattr(args, "camera", None):
+        changes["camera_model"] = args.camera
+    if getattr(args, "no_noise", False):
+        changes["noise"] = False
+    if getattr(args, "seed", None) is not None:
+        changes["noise_seed"] = args.seed
+    if getattr(args, "sensor", None):
+        changes["sensor_file"] = args.sensor
+    name = args.workpiece if args.workpiece is not None else config.workpiece
+    pose = parse_floats(args.pose, "--pose") if args.pose is not None else config.workpiece_pose
+    units = args.units if args.units != "m" else config.workpiece_units
+    workpiece = load_workpiece(name, units=units, pose=pose, table_z=config.table.top_z)
+    changes.update(workpiece=str(workpiece.source), workpiece_units=units, workpiece_pose=tuple(workpiece.pose_xyzrpy))
+    config = replace(config, **changes)
+    spec = load_sensor_spec(config.sensor_file)
+    return config, workpiece, spec

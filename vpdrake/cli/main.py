@@ -1,0 +1,56 @@
+"""`vpdrake` command line: parses, loads, calls the library, writes; errors become one line and exit 2."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from collections.abc import Sequence
+
+from vpdrake import __version__
+from vpdrake.errors import VpdrakeError
+
+
+class _OneLineFormatter(logging.Formatter):
+    def format(self, record: logging.LogRecord) -> str:
+        return f"vpdrake: {record.levelname.lower()}: {record.getMessage()}"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full argument parser, one subcommand per module in vpdrake.cli."""
+    from vpdrake.cli import cell_cmd, workpieces_cmd
+
+    parser = argparse.ArgumentParser(
+        prog="vpdrake",
+        description="View planning for robot-held 3D inspection: UR10e + Ensenso N35 cell in Drake.",
+    )
+    parser.add_argument("--version", action="version", version=f"vpdrake {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for module in (workpieces_cmd, cell_cmd):
+        module.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the `vpdrake` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(_OneLineFormatter())
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING, handlers=[handler], force=True)
+    if args.command is None:
+        parser.print_help()
+        return 0
+    try:
+        return int(args.func(args) or 0)
+    except VpdrakeError as e:
+        print(f"vpdrake: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("vpdrake: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""The coverage engine: surface samples, what a sensor pose measures, and coverage metrics."""

@@ -1,0 +1,146 @@
+"""Can the UR10e put the sensor at a pose? Closed-form IK branches, joint limits, then Drake collision checks."""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from vpdrake.cell_config import CellConfig
+from vpdrake.mesh.workpieces import Workpiece
+from vpdrake.robot.ur_kinematics import Q_HOME, UR10E, ik, ik_status
+from vpdrake.sensor import SensorSpec
+
+REASONS = ("ok", "out_of_reach", "joint_limits", "collision")
+
+
+@dataclass(frozen=True)
+class Reach:
+    """Outcome for one sensor pose: the chosen configuration (or None) and why it failed."""
+
+    reason: str                 # one of REASONS
+    q: np.ndarray | None        # (6,) collision-free branch closest to q_ref, or None
+    branches: np.ndarray        # (k, 6) all collision-free branches within the joint limits
+
+    @property
+    def reachable(self) -> bool:
+        return self.reason == "ok"
+
+
+def flange_target(X_WS: np.ndarray, X_WB: np.ndarray, X_FS: np.ndarray) -> np.ndarray:
+    """Flange pose in the robot base frame (X_BF, 4x4) that puts the sensor frame at X_WS."""
+    return np.linalg.inv(X_WB) @ X_WS @ np.linalg.inv(X_FS)
+
+
+class ReachabilityChecker:
+    """IK + collision checking in a Drake RobotDiagram of the same cell (robot + sensor vs cell and itself)."""
+
+    def __init__(self, config: CellConfig, workpiece: Workpiece, spec: SensorSpec) -> None:
+        from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker
+
+        from vpdrake.systems.cell import populate_plant
+
+        builder = RobotDiagramBuilder(time_step=0.0)
+        handles = populate_plant(builder.plant(), config, workpiece, spec, mode="robot")
+        builder.plant().Finalize()
+        self.robot_diagram = builder.Build()
+        plant = self.robot_diagram.plant()
+        sensor_instance = plant.GetModelInstanceByName("n35")
+        margin = config.collision_margin_m
+        self.checker = SceneGraphCollisionChecker(
+            model=self.robot_diagram, robot_model_instances=[handles.robot, sensor_instance],
+            edge_step_size=0.02, env_collision_padding=margin, self_collision_padding=margin)
+        # The bracket is bolted to the flange: sensor vs wrist_3 is no collision.
+        self.checker.SetCollisionFilteredBetween(plant.GetBodyByName("n35_sensor"),
+                                                 plant.GetBodyByName("wrist_3_link", handles.robot), True)
+        self.X_WB = handles.X_WB.GetAsMatrix4()
+        self.X_FS = handles.X_FS.GetAsMatrix4()
+        self.margin = margin
+
+    def is_free(self, q: np.ndarray) -> bool:
+        """Configuration q (6,) is collision free with the cell's margin."""
+        return bool(self.checker.CheckConfigCollisionFree(np.asarray(q, dtype=float)))
+
+    def clearance(self, q: np.ndarray) -> float:
+        """Smallest signed distance (m) between the robot (with sensor) and anything it may hit, at q."""
+        c = self.checker.CalcRobotClearance(np.asarray(q, dtype=float), 1.0)
+        d = c.distances()
+        return float(d.min()) if len(d) else float("inf")
+
+    def edge_free(self, q0: np.ndarray, q1: np.ndarray) -> bool:
+        """The straight joint-space segment q0 -> q1 is collision free (checked every edge_step_size rad)."""
+        return bool(self.checker.CheckEdgeCollisionFree(np.asarray(q0, float), np.asarray(q1, float)))
+
+    def check(self, X_WS: np.ndarray, q_ref: np.ndarray | None = None) -> Reach:
+        """All IK branches for sensor pose X_WS, filtered by joint limits and collisions."""
+        q_ref = Q_HOME if q_ref is None else q_ref
+        X_BF = flange_target(np.asarray(X_WS, dtype=float), self.X_WB, self.X_FS)
+        branches = ik(X_BF, UR10E, q_ref=q_ref)
+        if len(branches) == 0:
+            status = ik_status(X_BF, UR10E)
+            return Reach("out_of_reach" if status == "out_of_reach" else "joint_limits", None, np.zeros((0, 6)))
+        free = np.array([self.is_free(q) for q in branches], dtype=bool)
+        if not free.any():
+            return Reach("collision", None, np.zeros((0, 6)))
+        ok = branches[free]
+        return Reach("ok", ok[0], ok)
+
+    def check_many(self, poses: Sequence[np.ndarray], q_ref: np.ndarray | None = None) -> list[Reach]:
+        """`check` for each pose."""
+        return [self.check(X, q_ref) for X in poses]
+
+
+def count_reasons(reaches: Sequence[Reach]) -> dict[str, int]:
+    """How many poses ended with each reason (all REASONS present)."""
+    c = Counter(r.reason for r in reaches)
+    return {k: int(c.get(k, 0)) for k in REASONS}
+
+
+def look_at(p_W_target: np.ndarray, p_W_eye: np.ndarray, up_hint: np.ndarray | None = None) -> np.ndarray:
+    """Sensor pose (4x4) at p_W_eye with +z towards the target; +x as horizontal as possible."""
+    z = np.asarray(p_W_target, float) - np.asarray(p_W_eye, float)
+    z /= np.linalg.norm(z)
+    ref = np.array([1.0, 0.0, 0.0]) if up_hint is None else np.asarray(up_hint, float)
+    if abs(ref @ z) > 0.95:
+        ref = np.array([0.0, 1.0, 0.0])
+    y = np.cross(z, ref)
+    y /= np.linalg.norm(y)
+    x = np.cross(y, z)
+    X = np.eye(4)
+    X[:3, :3] = np.column_stack([x, y, z])
+    X[:3, 3] = p_W_eye
+    return X
+
+
+def rotate_about_optical_axis(X_WS: np.ndarray, angle: float) -> np.ndarray:
+    """The same view rolled by `angle` (rad) about its own +z."""
+    c, s = np.cos(angle), np.sin(angle)
+    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    X = X_WS.copy()
+    X[:3, :3] = X_WS[:3, :3] @ R
+    return X
+
+
+def default_view_of_part(workpiece: Workpiece, spec: SensorSpec) -> np.ndarray:
+    """Straight down onto the part's top centre at the middle of the working range."""
+    lo, hi = workpiece.mesh_in_world().bounds
+    centre = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2]])
+    standoff = 0.5 * (spec.depth_min + spec.depth_max)
+    X = np.eye(4)
+    X[:3, :3] = np.diag([1.0, -1.0, -1.0])  # (qx, qy, qz, qw) = (1, 0, 0, 0): looking straight down
+    X[:3, 3] = centre + np.array([0.0, 0.0, standoff])
+    return X
+
+
+def reachable_joints(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, X_WS: np.ndarray,
+                     rolls: int = 12) -> tuple[np.ndarray, np.ndarray] | None:
+    """A collision-free configuration for X_WS or the same view rolled about its axis; (q, X_WS) or None."""
+    checker = ReachabilityChecker(config, workpiece, spec)
+    for k in range(rolls):
+        X = rotate_about_optical_axis(X_WS, 2 * np.pi * k / rolls)
+        r = checker.check(X)
+        if r.reachable:
+            return r.q, X
+    return None

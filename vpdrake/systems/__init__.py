@@ -1,0 +1,1 @@
+"""Drake systems: the cell builder, depth noise and the coverage system."""

@@ -1,0 +1,261 @@
+"""Builds the inspection cell as a Drake Diagram: UR10e, table, workpiece, N35 sensor with RgbdSensors.
+
+Two variants share one plant description (`populate_plant`):
+- mode "robot": the sensor housing is welded to the UR10e flange; input port `joint_positions` (6).
+- mode "sensor": the sensor alone, as a free body; input port `sensor_pose` (7: qw qx qy qz x y z).
+Either way the plant is posed kinematically (MultibodyPositionToGeometryPose), so rendering needs no
+simulation. Output ports `depth_image_{i}` (metres, with seeded noise when enabled) and
+`color_image_{i}` for each camera i (two for the stereo N35, one for the single-viewpoint model).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.geometry import (
+    Box,
+    ClippingRange,
+    CollisionFilterDeclaration,
+    ColorRenderCamera,
+    DepthRange,
+    DepthRenderCamera,
+    GeometrySet,
+    MakeRenderEngineVtk,
+    Mesh,
+    RenderCameraCore,
+    RenderEngineVtkParams,
+    SceneGraph,
+)
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
+from pydrake.multibody.tree import ModelInstanceIndex, SpatialInertia, UnitInertia
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder
+from pydrake.systems.rendering import MultibodyPositionToGeometryPose
+from pydrake.systems.sensors import CameraInfo, RgbdSensor
+
+from vpdrake.cell_config import CellConfig
+from vpdrake.mesh.workpieces import Workpiece
+from vpdrake.paths import UR10E_URDF
+from vpdrake.sensor import SensorSpec
+from vpdrake.systems.depth_noise import DepthNoise
+
+RENDERER = "vtk"
+ROBOT_JOINTS = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
+                "wrist_1_joint", "wrist_2_joint", "wrist_3_joint")
+WORKPIECE_RGBA = (0.72, 0.74, 0.78, 1.0)
+TABLE_RGBA = (0.45, 0.35, 0.25, 1.0)
+SENSOR_RGBA = (0.15, 0.15, 0.18, 1.0)
+
+
+def xyzrpy_to_transform(pose: tuple[float, ...] | np.ndarray) -> RigidTransform:
+    """(x, y, z, roll, pitch, yaw) in m/rad -> RigidTransform (R = Rz(yaw) Ry(pitch) Rx(roll))."""
+    p = np.asarray(pose, dtype=float)
+    return RigidTransform(RollPitchYaw(p[3:6]), p[:3])
+
+
+@dataclass
+class CellHandles:
+    """What `populate_plant` added: model instances, bodies and the frames users need."""
+
+    robot: ModelInstanceIndex | None
+    sensor_body_name: str
+    X_WB: RigidTransform            # robot base in the world
+    X_FS: RigidTransform            # sensor frame in the flange frame tool0
+    workpiece_geometry: list = field(default_factory=list)
+    table_geometry: list = field(default_factory=list)
+
+
+def populate_plant(plant: MultibodyPlant, config: CellConfig, workpiece: Workpiece,
+                   spec: SensorSpec, mode: str = "robot") -> CellHandles:
+    """Add table, workpiece, sensor housing and (mode "robot") the UR10e to an unfinalized plant."""
+    world = plant.world_body()
+    friction = CoulombFriction(0.8, 0.6)
+    t = config.table
+    X_WTable = RigidTransform([t.center_xy[0], t.center_xy[1], t.top_z - t.thickness / 2])
+    table_box = Box(t.size_xy[0], t.size_xy[1], t.thickness)
+    table_geom = [plant.RegisterVisualGeometry(world, X_WTable, table_box, "table_visual", np.array(TABLE_RGBA)),
+                  plant.RegisterCollisionGeometry(world, X_WTable, table_box, "table_collision", friction)]
+
+    X_WP = RigidTransform(workpiece.X_WP())
+    mesh = Mesh(str(workpiece.obj_path()))
+    # Proximity queries see a Mesh as its convex hull: conservative for robot/sensor clearance.
+    wp_geom = [plant.RegisterVisualGeometry(world, X_WP, mesh, "workpiece_visual", np.array(WORKPIECE_RGBA)),
+               plant.RegisterCollisionGeometry(world, X_WP, mesh, "workpiece_collision", friction)]
+
+    X_WB = xyzrpy_to_transform(config.robot_base_xyzrpy)
+    X_FS = RigidTransform(spec.X_FS)
+    sensor_instance = plant.AddModelInstance("n35")
+    sensor_body = plant.AddRigidBody("n35_sensor", sensor_instance,
+                                     SpatialInertia(0.5, np.zeros(3), UnitInertia.SolidBox(*spec.housing_size)))
+    _add_housing_geometry(plant, sensor_body, spec, with_bracket=(mode == "robot"))
+
+    robot = None
+    if mode == "robot":
+        robot = Parser(plant).AddModels(str(UR10E_URDF))[0]
+        plant.WeldFrames(world, plant.GetFrameByName("base_link", robot), X_WB)
+        plant.WeldFrames(plant.GetFrameByName("tool0", robot), sensor_body.body_frame(), X_FS)
+    elif mode != "sensor":
+        raise ValueError(f"mode must be 'robot' or 'sensor', not {mode!r}")
+    return CellHandles(robot=robot, sensor_body_name="n35_sensor", X_WB=X_WB, X_FS=X_FS,
+                       workpiece_geometry=wp_geom, table_geometry=table_geom)
+
+
+def _add_housing_geometry(plant: MultibodyPlant, body, spec: SensorSpec, with_bracket: bool) -> None:
+    """The N35 housing box and (on the robot) the bracket from the flange to the housing's back."""
+    housing = Box(*spec.housing_size)
+    X_SH = RigidTransform(np.asarray(spec.housing_center))
+    plant.RegisterVisualGeometry(body, X_SH, housing, "n35_housing_visual", np.array(SENSOR_RGBA))
+    plant.RegisterCollisionGeometry(body, X_SH, housing, "n35_housing_collision", CoulombFriction(0.8, 0.6))
+    if not with_bracket:
+        return
+    # The bracket runs from just past the flange face (so it never touches wrist_3) to the housing.
+    X_SF = RigidTransform(spec.X_FS).inverse()
+    p_S_start = X_SF.multiply(np.array([0.0, 0.0, 0.01]))
+    p_S_end = np.asarray(spec.housing_center) - np.array([0.0, 0.0, spec.housing_size[2] / 2])
+    axis = p_S_end - p_S_start
+    length = float(np.linalg.norm(axis))
+    if length < 1e-3:
+        return
+    R = RotationMatrix.MakeFromOneVector(axis / length, 2)
+    X_SBracket = RigidTransform(R, (p_S_start + p_S_end) / 2)
+    w = spec.bracket_width
+    bracket = Box(w, w, max(length - 0.002, 1e-3))
+    plant.RegisterVisualGeometry(body, X_SBracket, bracket, "n35_bracket_visual", np.array((0.6, 0.6, 0.62, 1.0)))
+    plant.RegisterCollisionGeometry(body, X_SBracket, bracket, "n35_bracket_collision", CoulombFriction(0.8, 0.6))
+
+
+def make_depth_camera(spec: SensorSpec, depth_range: tuple[float, float] | None = None) -> DepthRenderCamera:
+    """A Drake depth camera with the sensor's intrinsics; `depth_range` defaults to the sensor's range."""
+    info = CameraInfo(spec.width, spec.height, spec.fx, spec.fy, spec.cx, spec.cy)
+    core = RenderCameraCore(RENDERER, info, ClippingRange(spec.clipping_near, spec.clipping_far), RigidTransform())
+    lo, hi = depth_range if depth_range is not None else (spec.depth_min, spec.depth_max)
+    return DepthRenderCamera(core, DepthRange(lo, hi))
+
+
+class Cell:
+    """The built cell: a Diagram plus the handles to pose it and read its images.
+
+    Use `new_context()`, then `set_joints` (mode "robot") or `set_sensor_pose` (mode "sensor"),
+    then `depth_images` / `color_images`.
+    """
+
+    def __init__(self, config: CellConfig, workpiece: Workpiece, spec: SensorSpec, *, mode: str = "robot",
+                 camera_model: str | None = None, noise: bool | None = None,
+                 depth_range: tuple[float, float] | None = None, meshcat=None) -> None:
+        self.config = config
+        self.workpiece = workpiece
+        self.spec = spec
+        self.mode = mode
+        self.camera_model = camera_model or config.camera_model
+        self.noise = config.noise if noise is None else noise
+
+        builder = DiagramBuilder()
+        self.scene_graph = builder.AddSystem(SceneGraph())
+        self.scene_graph.AddRenderer(RENDERER, MakeRenderEngineVtk(RenderEngineVtkParams()))
+        self.plant = MultibodyPlant(0.0)
+        self.plant.RegisterAsSourceForSceneGraph(self.scene_graph)
+        self.handles = populate_plant(self.plant, config, workpiece, spec, mode)
+        self.plant.Finalize()
+        self._plant_context = self.plant.CreateDefaultContext()
+        self.sensor_frame = self.plant.GetBodyByName(self.handles.sensor_body_name).body_frame()
+        if mode == "robot":
+            self._exclude_flange_contacts()
+
+        to_pose = builder.AddSystem(MultibodyPositionToGeometryPose(self.plant))
+        builder.Connect(to_pose.get_output_port(), self.scene_graph.get_source_pose_port(self.plant.get_source_id()))
+        builder.ExportInput(to_pose.get_input_port(), "joint_positions" if mode == "robot" else "sensor_pose")
+
+        sensor_frame_id = self.plant.GetBodyFrameIdOrThrow(self.plant.GetBodyByName(self.handles.sensor_body_name).index())
+        depth_camera = make_depth_camera(spec, depth_range)
+        color_camera = ColorRenderCamera(depth_camera.core(), False)
+        self.camera_offsets = spec.camera_offsets(self.camera_model)
+        self.rgbd_sensors: list[RgbdSensor] = []
+        self.noise_systems: list[DepthNoise] = []
+        for i, p_SC in enumerate(self.camera_offsets):
+            rgbd = builder.AddSystem(RgbdSensor(sensor_frame_id, RigidTransform(p_SC), color_camera, depth_camera))
+            rgbd.set_name(f"camera_{i}")
+            builder.Connect(self.scene_graph.get_query_output_port(), rgbd.query_object_input_port())
+            noise_sys = builder.AddSystem(DepthNoise(spec, enabled=self.noise, stream=i))
+            noise_sys.set_name(f"depth_noise_{i}")
+            builder.Connect(rgbd.depth_image_32F_output_port(), noise_sys.get_input_port(0))
+            builder.ExportOutput(noise_sys.get_output_port(0), f"depth_image_{i}")
+            builder.ExportOutput(rgbd.color_image_output_port(), f"color_image_{i}")
+            self.rgbd_sensors.append(rgbd)
+            self.noise_systems.append(noise_sys)
+
+        self.meshcat = meshcat
+        if meshcat is not None:
+            from pydrake.geometry import MeshcatVisualizer
+
+            MeshcatVisualizer.AddToBuilder(builder, self.scene_graph, meshcat)
+        self.diagram: Diagram = builder.Build()
+        self.diagram.set_name(f"vpdrake_cell_{mode}")
+
+    def _exclude_flange_contacts(self) -> None:
+        """The bracket is bolted to the flange: never report sensor vs wrist_3 / tool0 contacts."""
+        sensor = self.plant.GetBodyByName(self.handles.sensor_body_name)
+        wrist3 = self.plant.GetBodyByName("wrist_3_link", self.handles.robot)
+        ids = [*self.plant.GetCollisionGeometriesForBody(sensor), *self.plant.GetCollisionGeometriesForBody(wrist3)]
+        self.scene_graph.collision_filter_manager().Apply(CollisionFilterDeclaration().ExcludeWithin(GeometrySet(ids)))
+
+    @property
+    def num_cameras(self) -> int:
+        """Cameras rendered per measurement (2 stereo, 1 single)."""
+        return len(self.rgbd_sensors)
+
+    def new_context(self) -> Context:
+        """A fresh diagram context posed at the home configuration (robot) or above the part (sensor)."""
+        context = self.diagram.CreateDefaultContext()
+        if self.mode == "robot":
+            from vpdrake.robot.ur_kinematics import Q_HOME
+
+            self.set_joints(context, Q_HOME)
+        else:
+            self.set_sensor_pose(context, np.eye(4))
+        self.set_noise_seed(context, self.config.noise_seed)
+        return context
+
+    def set_noise_seed(self, context: Context, seed: int) -> None:
+        """Choose the depth-noise realisation of every camera."""
+        for i, sys in enumerate(self.noise_systems):
+            sys.set_seed(sys.GetMyMutableContextFromRoot(context), seed)
+
+    def set_joints(self, context: Context, q: np.ndarray) -> None:
+        """Pose the robot (mode "robot") at joint positions q (6, rad)."""
+        q = np.asarray(q, dtype=float)
+        self.diagram.get_input_port(0).FixValue(context, q)
+        self.plant.SetPositions(self._plant_context, q)
+
+    def set_sensor_pose(self, context: Context, X_WS: np.ndarray) -> None:
+        """Place the sensor alone (mode "sensor") at X_WS (4x4, sensor optical frame in the world)."""
+        X = RigidTransform(np.asarray(X_WS, dtype=float))
+        q = np.concatenate([X.rotation().ToQuaternion().wxyz(), X.translation()])
+        self.diagram.get_input_port(0).FixValue(context, q)
+        self.plant.SetPositions(self._plant_context, q)
+
+    def X_WS(self) -> np.ndarray:
+        """Sensor optical frame in the world (4x4) at the last pose set."""
+        return self.sensor_frame.CalcPoseInWorld(self._plant_context).GetAsMatrix4()
+
+    def X_WC(self, i: int) -> np.ndarray:
+        """Camera i's frame in the world (4x4)."""
+        X = self.X_WS().copy()
+        X[:3, 3] += X[:3, :3] @ self.camera_offsets[i]
+        return X
+
+    def depth_images(self, context: Context) -> list[np.ndarray]:
+        """Depth (m) per camera, (h, w) float32; 0 = closer than the range, inf = beyond it."""
+        return [self.diagram.GetOutputPort(f"depth_image_{i}").Eval(context).data[:, :, 0].copy()
+                for i in range(self.num_cameras)]
+
+    def color_images(self, context: Context) -> list[np.ndarray]:
+        """RGB colour image per camera, (h, w, 3) uint8."""
+        return [self.diagram.GetOutputPort(f"color_image_{i}").Eval(context).data[:, :, :3].copy()
+                for i in range(self.num_cameras)]
+
+    def publish(self, context: Context) -> None:
+        """Send the current pose to Meshcat, when the cell was built with one."""
+        if self.meshcat is not None:
+            self.diagram.ForcedPublish(context)
