@@ -10,7 +10,10 @@ import numpy as np
 
 from vpdrake.cell_config import CellConfig
 from vpdrake.mesh.workpieces import Workpiece
-from vpdrake.robot.ur_kinematics import Q_HOME, UR10E, ik, ik_status
+try:
+    from vpdrake.robot.ur_kinematics import Q_HOME, UR10E, ik, ik_status
+except ImportError:
+    pass
 from vpdrake.sensor import SensorSpec
 
 REASONS = ("ok", "out_of_reach", "joint_limits", "collision")

@@ -131,7 +131,8 @@ def load_sensor_spec(path: str | Path | None = None) -> SensorSpec:
             source=str(path),
         )
     except (KeyError, TypeError, ValueError, IndexError, yaml.YAMLError) as e:
-        raise VpdrakeError(f"sensor file {path} is malformed ({type(e).__name__}: {e}); "
+        detail = " ".join(str(e).split())
+        raise VpdrakeError(f"sensor file {path} is malformed ({type(e).__name__}: {detail}); "
                            f"compare it with {DEFAULT_SENSOR_FILE}") from None
     if not (0 < spec.depth_min < spec.depth_max) or spec.width <= 0 or spec.height <= 0:
         raise VpdrakeError(f"sensor file {path}: need 0 < depth_min < depth_max and a positive image size")

@@ -9,7 +9,7 @@ camera:
   # 0.383 mm per pixel at the 400 mm working distance -> f = 400 / 0.383 = 1044.39 px.
   fx: 1044.386
   fy: 1044.386
-  cx: 639.5            # principal point at the image centre (px)
+  cx: 639.5            # principal point at the image centre (px; OpenCV convention: pixel centres at integers)
   cy: 511.5
   clipping_near_m: 0.05
   clipping_far_m: 2.0

@@ -128,7 +128,8 @@ def _add_housing_geometry(plant: MultibodyPlant, body, spec: SensorSpec, with_br
 
 def make_depth_camera(spec: SensorSpec, depth_range: tuple[float, float] | None = None) -> DepthRenderCamera:
     """A Drake depth camera with the sensor's intrinsics; `depth_range` defaults to the sensor's range."""
-    info = CameraInfo(spec.width, spec.height, spec.fx, spec.fy, spec.cx, spec.cy)
+    # The description uses the OpenCV convention (pixel centres at integers); Drake puts them at +0.5.
+    info = CameraInfo(spec.width, spec.height, spec.fx, spec.fy, spec.cx + 0.5, spec.cy + 0.5)
     core = RenderCameraCore(RENDERER, info, ClippingRange(spec.clipping_near, spec.clipping_far), RigidTransform())
     lo, hi = depth_range if depth_range is not None else (spec.depth_min, spec.depth_max)
     return DepthRenderCamera(core, DepthRange(lo, hi))
