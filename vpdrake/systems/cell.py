@@ -94,7 +94,7 @@ def populate_plant(plant: MultibodyPlant, config: CellConfig, workpiece: Workpie
     robot = None
     if mode == "robot":
         robot = Parser(plant).AddModels(str(UR10E_URDF))[0]
-        plant.WeldFrames(world, plant.GetFrameByName("base_link", robot), X_WB)
+        plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base_link", robot), X_WB)
         plant.WeldFrames(plant.GetFrameByName("tool0", robot), sensor_body.body_frame(), X_FS)
     elif mode != "sensor":
         raise ValueError(f"mode must be 'robot' or 'sensor', not {mode!r}")
@@ -183,6 +183,7 @@ class Cell:
             builder.Connect(rgbd.depth_image_32F_output_port(), noise_sys.get_input_port(0))
             builder.ExportOutput(noise_sys.get_output_port(0), f"depth_image_{i}")
             builder.ExportOutput(rgbd.color_image_output_port(), f"color_image_{i}")
+            builder.ExportOutput(rgbd.body_pose_in_world_output_port(), f"camera_pose_{i}")
             self.rgbd_sensors.append(rgbd)
             self.noise_systems.append(noise_sys)
 

@@ -1,0 +1,72 @@
+"""The seed paper's coverage measure, for comparison: smoothed point clouds merged into a 2 mm voxel grid.
+
+Each scan is smoothed by moving least squares (radius 3.5 mm, first order: each point is projected
+onto the plane fitted to its neighbours), the cumulative cloud is voxelised with Open3D, and the
+covered area is voxels x voxel^2 (SEED_SETUP.md). It is not vpdrake's measure: voxel counting
+over-counts slanted and noisy surfaces and under-counts thin ones.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+SEED_VOXEL_M = 0.002
+SEED_MLS_RADIUS_M = 0.0035
+
+
+def mls_smooth(points: np.ndarray, radius: float = SEED_MLS_RADIUS_M, max_neighbours: int = 16) -> np.ndarray:
+    """Project each point (n, 3) onto the least-squares plane of its neighbours within `radius`."""
+    if len(points) < 4:
+        return points.copy()
+    tree = cKDTree(points)
+    dist, idx = tree.query(points, k=min(max_neighbours, len(points)), distance_upper_bound=radius)
+    valid = np.isfinite(dist)
+    idx = np.where(valid, idx, np.arange(len(points))[:, None])  # pad with the point itself
+    nbrs = points[idx]                                             # (n, k, 3)
+    w = valid.astype(float)
+    cnt = w.sum(axis=1, keepdims=True)
+    centroid = (nbrs * w[..., None]).sum(axis=1) / cnt
+    d = (nbrs - centroid[:, None, :]) * w[..., None]
+    cov = np.einsum("nki,nkj->nij", d, d)
+    _, vecs = np.linalg.eigh(cov)
+    normal = vecs[:, :, 0]
+    enough = cnt[:, 0] >= 4  # fewer neighbours cannot define a plane: leave the point as it is
+    offset = np.einsum("ni,ni->n", points - centroid, normal)
+    out = points.copy()
+    out[enough] -= offset[enough, None] * normal[enough]
+    return out
+
+
+class SeedVoxelCoverage:
+    """Cumulative voxel-grid area of the measured clouds, as the seed computes its reward."""
+
+    def __init__(self, voxel: float = SEED_VOXEL_M, smooth: bool = True) -> None:
+        self.voxel = voxel
+        self.smooth = smooth
+        self._keys = np.zeros(0, dtype=np.int64)
+
+    def add(self, points: np.ndarray) -> float:
+        """Merge one scan (n, 3 world points); returns the newly covered area (m^2)."""
+        import open3d as o3d
+
+        if len(points) == 0:
+            return 0.0
+        pts = mls_smooth(points) if self.smooth else points
+        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+        # A grid anchored at the world origin, so voxels of different scans line up.
+        grid = o3d.geometry.VoxelGrid.create_from_point_cloud_within_bounds(
+            pcd, self.voxel, np.floor(pts.min(axis=0) / self.voxel) * self.voxel - self.voxel,
+            np.ceil(pts.max(axis=0) / self.voxel) * self.voxel + self.voxel)
+        origin = np.round(np.asarray(grid.origin) / self.voxel).astype(np.int64)
+        idx = np.array([v.grid_index for v in grid.get_voxels()], dtype=np.int64).reshape(-1, 3) + origin
+        # One int64 per voxel (21 bits an axis: +-4 km at 2 mm) so merging is a sorted union.
+        keys = ((idx[:, 0] + (1 << 20)) << 42) | ((idx[:, 1] + (1 << 20)) << 21) | (idx[:, 2] + (1 << 20))
+        before = len(self._keys)
+        self._keys = np.union1d(self._keys, keys)
+        return (len(self._keys) - before) * self.voxel**2
+
+    @property
+    def area(self) -> float:
+        """Covered area so far (m^2)."""
+        return len(self._keys) * self.voxel**2

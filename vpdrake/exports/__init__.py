@@ -1,0 +1,16 @@
+"""Plan exports: URScript for the UR10e, the seed's pose CSV, and an MCAP log for Foxglove."""
+
+from vpdrake.exports.mcap_log import write_mcap_log
+from vpdrake.exports.poses_csv import read_poses_csv, write_poses_csv
+from vpdrake.exports.urscript import ProgramStep, parse_urscript, render_urscript, sanitize_name, write_urscript
+
+__all__ = [
+    "ProgramStep",
+    "parse_urscript",
+    "read_poses_csv",
+    "render_urscript",
+    "sanitize_name",
+    "write_mcap_log",
+    "write_poses_csv",
+    "write_urscript",
+]
