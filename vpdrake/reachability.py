@@ -10,10 +10,7 @@ import numpy as np
 
 from vpdrake.cell_config import CellConfig
 from vpdrake.mesh.workpieces import Workpiece
-try:
-    from vpdrake.robot.ur_kinematics import Q_HOME, UR10E, ik, ik_status
-except ImportError:
-    pass
+from vpdrake.robot.ur_kinematics import Q_HOME, UR10E, ik, ik_status
 from vpdrake.sensor import SensorSpec
 
 REASONS = ("ok", "out_of_reach", "joint_limits", "collision")
