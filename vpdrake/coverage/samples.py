@@ -59,8 +59,12 @@ def sample_surface(mesh_W: trimesh.Trimesh, spacing: float = DEFAULT_SPACING_M, 
     cum = np.cumsum(face_areas)
     targets = (np.arange(n) + rng.uniform(0.0, 1.0)) * step
     faces = np.minimum(np.searchsorted(cum, targets, side="right"), len(face_areas) - 1)
-    # Uniform point in each chosen triangle (folded barycentric square).
-    r1, r2 = rng.uniform(size=(2, n))
+    # Points inside each triangle from the R2 low-discrepancy sequence (a face's samples are
+    # consecutive), folded from the unit square: far more even than independent uniform points.
+    g = 1.32471795724474602596
+    k = np.arange(n) + rng.integers(0, 1 << 20)
+    r1 = np.mod(0.5 + k / g, 1.0)
+    r2 = np.mod(0.5 + k / g**2, 1.0)
     fold = r1 + r2 > 1.0
     r1[fold], r2[fold] = 1.0 - r1[fold], 1.0 - r2[fold]
     tri = mesh_W.triangles[faces]

@@ -1,0 +1,144 @@
+"""The coverage engine against closed-form geometry: footprints, occlusion, stereo, incidence, cache."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from vpdrake.cell_config import CellConfig
+from vpdrake.coverage.engine import CoverageEngine
+from vpdrake.coverage.matrix import build_visibility_matrix, cache_key
+from vpdrake.mesh.workpieces import load_workpiece
+from vpdrake.reachability import ReachabilityChecker
+from vpdrake.sensor import load_sensor_spec
+
+TABLE_Z = 1.02
+CENTRE = np.array([1.25, -0.6])
+
+
+def _part(tmp_path, mesh: trimesh.Trimesh, name: str):
+    path = tmp_path / f"{name}.stl"
+    mesh.export(path)
+    return load_workpiece(path)  # default pose: centred at (1.25, -0.6), resting on the table
+
+
+def _down(z: float, xy=CENTRE) -> np.ndarray:
+    X = np.eye(4)
+    X[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    X[:3, 3] = [xy[0], xy[1], z]
+    return X
+
+
+def _top_area(engine, mask, z_top):
+    s = engine.samples
+    top = (s.normals[:, 2] > 0.99) & (np.abs(s.points[:, 2] - z_top) < 1e-6)
+    return float(s.areas[mask & top].sum())
+
+
+@pytest.fixture(scope="module")
+def spec():
+    return load_sensor_spec()
+
+
+@pytest.mark.parametrize("camera", ["single", "stereo"])
+def test_flat_plate_footprint_is_analytic(tmp_path, spec, camera):
+    plate = trimesh.creation.box((1.0, 0.8, 0.01))
+    wp = _part(tmp_path, plate, "plate")
+    engine = CoverageEngine(CellConfig(noise=False), wp, spec, spacing=0.003, camera_model=camera)
+    d = 0.39
+    top = TABLE_Z + 0.01
+    m = engine.measure(_down(top + d))
+    w, h = spec.width * d / spec.fx, spec.height * d / spec.fy
+    if camera == "stereo":
+        w -= spec.baseline  # both cameras: the overlap of two footprints shifted by the baseline
+    footprint = w * h
+    assert _top_area(engine, m, top) == pytest.approx(footprint, rel=0.02)
+    # As coverage: footprint over the inspectable area (the bottom rests on the table).
+    s = engine.samples
+    assert s.areas[m].sum() / s.inspectable_area == pytest.approx(footprint / (1.0 * 0.8 + 2 * 0.01 * 1.8), rel=0.02)
+
+
+def test_cube_from_above_sees_its_top_only_and_a_block_casts_the_predicted_shadow(tmp_path, spec):
+    cube = trimesh.creation.box((0.2, 0.2, 0.2))
+    wp = _part(tmp_path, cube, "cube")
+    engine = CoverageEngine(CellConfig(noise=False), wp, spec, spacing=0.004, camera_model="single")
+    top = TABLE_Z + 0.2
+    m = engine.measure(_down(top + 0.39))
+    s = engine.samples
+    assert np.all(s.normals[m][:, 2] > 0.99)
+    assert _top_area(engine, m, top) == pytest.approx(0.04, rel=0.02)
+
+    # A 0.1 m block on a plate: from height H above the plate the block's top hides a square of
+    # side a * H / (H - h) of the plate (central projection), the block's own footprint included.
+    a, h, H = 0.1, 0.05, 0.40
+    plate = trimesh.creation.box((0.6, 0.5, 0.01))
+    block = trimesh.creation.box((a, a, h))
+    block.apply_translation([0, 0, 0.005 + h / 2])
+    wp2 = _part(tmp_path, trimesh.util.concatenate([plate, block]), "plate_block")
+    engine2 = CoverageEngine(CellConfig(noise=False), wp2, spec, spacing=0.003, camera_model="single")
+    plate_top = TABLE_Z + 0.01
+    m2 = engine2.measure(_down(plate_top + H))
+    foot = (spec.width * H / spec.fx) * (spec.height * H / spec.fy)
+    shadow = (a * H / (H - h)) ** 2
+    assert _top_area(engine2, m2, plate_top) == pytest.approx(foot - shadow, rel=0.02)
+    unoccluded = engine2.measure_without_occlusion(_down(plate_top + H))
+    assert _top_area(engine2, unoccluded, plate_top) == pytest.approx(foot, rel=0.02)
+
+
+def test_stereo_sees_less_than_one_viewpoint_at_a_step(tmp_path, spec):
+    step = trimesh.util.concatenate([trimesh.creation.box((0.5, 0.4, 0.01)),
+                                     trimesh.creation.box((0.25, 0.4, 0.12)).apply_translation([-0.125, 0, 0.065])])
+    wp = _part(tmp_path, step, "step")
+    X = _down(TABLE_Z + 0.01 + 0.40, xy=CENTRE)
+    single = CoverageEngine(CellConfig(noise=False), wp, spec, spacing=0.003, camera_model="single")
+    stereo = CoverageEngine(CellConfig(noise=False), wp, spec, samples=single.samples, camera_model="stereo")
+    ms, mt = single.measure(X), stereo.measure(X)
+    a = single.samples.areas
+    assert a[mt].sum() < a[ms].sum()
+    # Right beside the step's foot, in the baseline direction, one camera is shadowed.
+    p = single.samples.points
+    foot = ms & ~mt & (np.abs(p[:, 2] - (TABLE_Z + 0.01)) < 1e-6) & (p[:, 0] - (CENTRE[0]) < 0.05)
+    assert foot.sum() > 10
+
+
+@pytest.mark.parametrize("tilt_deg, seen", [(60.0, True), (75.0, False)])
+def test_incidence_beyond_the_maximum_is_not_measured(tmp_path, spec, tilt_deg, seen):
+    plate = trimesh.creation.box((0.3, 0.3, 0.004))
+    plate.apply_transform(trimesh.transformations.rotation_matrix(np.radians(tilt_deg), [1, 0, 0]))
+    wp = _part(tmp_path, plate, f"tilted{tilt_deg:g}")
+    engine = CoverageEngine(CellConfig(noise=False), wp, spec, spacing=0.003, camera_model="single")
+    centre = wp.mesh_in_world().bounds.mean(axis=0)
+    m = engine.measure(_down(centre[2] + 0.39, xy=centre[:2]))
+    s = engine.samples
+    # The plate's upper face: its normal is tilted by tilt_deg from +z.
+    upper = s.normals[:, 2] > np.cos(np.radians(tilt_deg)) - 0.01
+    assert (s.areas[m & upper].sum() > 0.01) == seen
+
+
+def test_a_pose_two_metres_away_is_out_of_reach(spec):
+    config = CellConfig()
+    wp = load_workpiece("flange")
+    checker = ReachabilityChecker(config, wp, spec)
+    X = _down(TABLE_Z + 0.5, xy=np.array([0.5 + 2.0, -0.6]))
+    r = checker.check(X)
+    assert not r.reachable and r.reason == "out_of_reach" and r.q is None
+
+
+def test_visibility_cache_is_identical_and_invalidated(tmp_path, spec):
+    wp = load_workpiece("flange")
+    engine = CoverageEngine(CellConfig(noise=False), wp, spec, spacing=0.008)
+    poses = np.array([_down(TABLE_Z + 0.09 + 0.39, xy=CENTRE + [dx, 0]) for dx in (-0.1, 0.0, 0.1)])
+    a = build_visibility_matrix(engine, poses, workers=1)
+    b = build_visibility_matrix(engine, poses, workers=1)
+    fresh = build_visibility_matrix(engine, poses, workers=1, use_cache=False)
+    assert a.key == b.key
+    assert (a.matrix != b.matrix).nnz == 0 and (a.matrix != fresh.matrix).nnz == 0
+    assert a.matrix.nnz > 0
+    moved = load_workpiece("flange", pose=(1.26, -0.6, 1.02, 0, 0, 0))
+    other = [CoverageEngine(CellConfig(noise=False), moved, spec, spacing=0.008),
+             CoverageEngine(CellConfig(noise=False), wp, spec, spacing=0.006),
+             CoverageEngine(CellConfig(noise=False), wp, spec.scaled(640), spacing=0.008),
+             CoverageEngine(CellConfig(noise=False), wp, spec, spacing=0.008, camera_model="single")]
+    keys = {cache_key(e, poses, None) for e in other} | {cache_key(engine, poses[:2], None)}
+    assert a.key not in keys and len(keys) == 5
