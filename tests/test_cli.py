@@ -89,3 +89,29 @@ def test_cell_view_writes_images_and_point_cloud(tmp_path):
     mesh_W = wp.mesh_in_world()
     _, dist, _ = trimesh.proximity.closest_point(mesh_W, pts[:: max(1, len(pts) // 500)])
     assert np.percentile(dist, 99) < 0.002
+
+
+def test_score_reports_every_pose_and_normalisation(tmp_path):
+    from vpdrake.exports.poses_csv import write_poses_csv
+    from vpdrake.mesh.workpieces import load_workpiece
+    from vpdrake.reachability import default_view_of_part
+    from vpdrake.sensor import load_sensor_spec
+
+    wp = load_workpiece("flange")
+    X = default_view_of_part(wp, load_sensor_spec())
+    far = X.copy()
+    far[:3, 3] += [2.0, 0.0, 0.0]  # 2 m away: out of reach, and sees nothing
+    csv = tmp_path / "poses.csv"
+    write_poses_csv(csv, np.array([X, far]))
+    out = tmp_path / "score.json"
+    r = vpdrake("score", "--workpiece", "flange", "--poses", str(csv), "--json", str(out))
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(out.read_text())
+    assert [p["reason"] for p in doc["poses"]] == ["ok", "out_of_reach"]
+    assert doc["poses"][1]["gain"] == 0.0
+    cov = doc["coverage"]
+    assert set(cov) == {"reachable", "measurable", "inspectable", "total_area", "seed_voxel"}
+    assert cov["inspectable"] == pytest.approx(sum(p["gain"] for p in doc["poses"]))
+    assert cov["total_area"] == pytest.approx(cov["inspectable"] * doc["inspectable_area_m2"] / doc["area_m2"])
+    assert 0 < doc["reachable_area_m2"] <= doc["measurable_area_m2"] <= doc["inspectable_area_m2"] < doc["area_m2"]
+    assert 0 < cov["seed_voxel"] < 1

@@ -1,0 +1,91 @@
+"""Candidate generators: the seed's grids by its equations, its frame convention, surface-driven views."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vpdrake.candidates import (
+    SeedGridParams,
+    action_box,
+    seed_angles_to_rotation,
+    seed_continuous_bounds,
+    seed_frame_to_view,
+    seed_grid,
+    seed_random,
+    surface_views,
+    view_to_seed_frame,
+)
+from vpdrake.cell_config import CellConfig
+from vpdrake.coverage.samples import sample_surface
+from vpdrake.mesh.workpieces import load_workpiece
+
+BOUNDS = np.array([[1.0, -1.0, 1.02], [1.62, -0.18, 1.114]])  # workpiece_1's extents 0.62 x 0.82 x 0.094
+
+
+def test_square_grid_follows_equation_3():
+    p = SeedGridParams(step_x=0.2, step_y=0.2, eps=0.1)
+    grid = seed_grid(BOUNDS, p)
+    # x from x0 = xmin - eps while x < xmax + eps: ceil((0.62 + 0.2) / 0.2) = 5; y: ceil(1.02 / 0.2) = 6.
+    assert len(grid) == 5 * 6 * 4
+    xs = np.unique(np.round(grid.poses[:, 0, 3], 9))
+    assert np.allclose(xs, 0.9 + 0.2 * np.arange(5))
+    assert np.allclose(grid.poses[:, 2, 3], BOUNDS.mean(axis=0)[2] + 0.3)
+
+
+def test_triangular_grid_shifts_every_second_column():
+    sq, tri = seed_grid(BOUNDS), seed_grid(BOUNDS, triangular=True)
+    assert len(sq) == len(tri)
+    x = sq.poses[:, 0, 3]
+    odd = np.isclose(x, np.unique(np.round(x, 9))[1])
+    assert np.allclose(tri.poses[odd, 1, 3] - sq.poses[odd, 1, 3], 0.1)
+    even = np.isclose(x, np.unique(np.round(x, 9))[0])
+    assert np.allclose(tri.poses[even, 1, 3], sq.poses[even, 1, 3])
+
+
+def test_seed_angles_pitch_270_looks_down_and_255_tilts_15_degrees():
+    assert np.allclose(seed_angles_to_rotation(0, 270, 0)[:, 2], [0, 0, -1], atol=1e-12)
+    for yaw in (45, 135, 225, 315):
+        z = seed_angles_to_rotation(0, 255, yaw)[:, 2]
+        assert np.degrees(np.arccos(-z[2])) == pytest.approx(15.0)
+
+
+def test_seed_frame_conversion_round_trips_and_maps_lens_axis():
+    rng = np.random.default_rng(2)
+    from scipy.spatial.transform import Rotation
+
+    X = np.eye(4)
+    X[:3, :3] = Rotation.random(random_state=rng).as_matrix()
+    X[:3, 3] = rng.normal(size=3)
+    S = seed_frame_to_view(X)
+    assert np.allclose(S[:3, 2], X[:3, 0])       # +x out of the lens becomes +z
+    assert np.allclose(view_to_seed_frame(S), X)
+
+
+def test_random_poses_point_at_the_part_inside_the_box():
+    c = seed_random(BOUNDS, n=70, seed=4)
+    lo, hi = action_box(BOUNDS, 0.1, 0.312, 0.464)
+    p = c.poses[:, :3, 3]
+    assert np.all((p >= lo - 1e-12) & (p <= hi + 1e-12))
+    to_centre = BOUNDS.mean(axis=0) - p
+    to_centre /= np.linalg.norm(to_centre, axis=1, keepdims=True)
+    assert np.allclose(np.einsum("ij,ij->i", c.poses[:, :3, 2], to_centre), 1.0)
+    low, high = seed_continuous_bounds(BOUNDS)
+    assert np.allclose(low[3:], [0, 210, 0]) and np.allclose(high[3:], [360, 330, 360])
+
+
+def test_surface_views_look_at_their_anchor_from_the_middle_of_the_range():
+    wp = load_workpiece("bracket")
+    samples = sample_surface(wp.mesh_in_world(), 0.01, table_z=CellConfig().table.top_z)
+    views = surface_views(samples, (0.312, 0.464))
+    assert len(views) > 100
+    R = views.poses[:, :3, :3]
+    assert np.allclose(np.einsum("nij,nik->njk", R, R), np.eye(3), atol=1e-9)
+    assert np.allclose(np.linalg.det(R), 1.0)
+    # Each view's axis passes through a sample 0.388 m ahead of it.
+    ahead = views.poses[:, :3, 3] + 0.388 * views.poses[:, :3, 2]
+    from scipy.spatial import cKDTree
+
+    d, _ = cKDTree(samples.points).query(ahead)
+    assert np.all(d < 1e-9)
+    assert np.all(views.poses[:, 2, 2] <= 0.2)  # never looking up from under the table
