@@ -1,6 +1,6 @@
 """View-selection planners (greedy / HiGHS max coverage and set cover) and view sequencing (GTSP)."""
 
-#SEQ from vpdrake.planning.sequencing import Sequence, order_views, travel_time, travel_time_matrix
+from vpdrake.planning.sequencing import Sequence, order_views, travel_time, travel_time_matrix
 from vpdrake.planning.set_cover import (
     CoverPlan,
     InfeasibleTargetError,

@@ -2,8 +2,12 @@
 
 `A` is a (n_samples, n_views) sparse bool matrix (A[i, j]: view j measures sample i) and `weights` the
 area (m^2) each sample stands for. Budgeted max coverage picks k views maximising the covered area;
-partial set cover picks the fewest views reaching a target area. Both MIPs run on the merged rows
-(identical visibility rows summed), which is what makes them solvable at 20k-60k samples.
+partial set cover picks the fewest views reaching a target area.
+
+The "ilp" pipeline: merge identical visibility rows (what makes the MIPs tractable at 20k-60k
+samples), polish the greedy start by swap local search, run the HiGHS MIP from it (in a worker
+process for large models, so the time limit holds), and meanwhile tighten a Lagrangian bound.
+Every reported bound is proven; the gap is measured against the tightest one.
 """
 
 from __future__ import annotations
@@ -11,9 +15,15 @@ from __future__ import annotations
 import heapq
 import math
 import os
+import pickle
+import signal
+import subprocess
+import sys
 import threading
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import highspy
 import numpy as np
@@ -174,19 +184,60 @@ def _greedy(A: sp.csc_matrix, w: np.ndarray, *, k: int | None = None, target: fl
 
 def _max_coverage_bound(A: sp.csc_matrix, w: np.ndarray, k: int, covered: np.ndarray, area: float,
                         coverable: float) -> float:
-    """Upper bound (m^2) on the best k-view coverage, given a greedy solution's covered mask and area.
+    """Upper bound (m^2) on the best k-view coverage, given the greedy solution's covered mask and area.
 
-    The tightest of: the classic greedy guarantee area / (1 - (1 - 1/k)^k); the coverable area; and
-    the submodular online bound area + (sum of the k largest marginal gains w.r.t. the solution).
+    The tighter of the classic greedy guarantee area / (1 - (1 - 1/k)^k) and the online bound
+    (coverable area, area + the k largest marginal gains w.r.t. the solution).
     """
     if k <= 0:
         return 0.0
     if area >= coverable * (1.0 - _TOL):
         return area
     classic = area / (1.0 - (1.0 - 1.0 / k) ** k)
-    marginal = A.T @ np.where(covered, 0.0, w)
-    online = area + float(np.sort(marginal)[::-1][:k].sum())
-    return max(area, min(classic, coverable, online))
+    return max(area, min(classic, _online_bound(A, w, k, covered, area, coverable)))
+
+
+def _swap_search(M: sp.csc_matrix, w: np.ndarray, views: np.ndarray, deadline: float) -> np.ndarray:
+    """1-swap local search: replace a view by the best outside one while that adds area; same count.
+
+    A cheap polish of the greedy start (typically +1-3 % area) that a large MIP may not reach in time.
+    """
+    sel = [int(j) for j in views]
+    count = np.zeros(M.shape[0], dtype=np.int64)  # how many selected views see each row
+    for j in sel:
+        count[_column_rows(M, j)] += 1
+    Mt = M.T.tocsr().astype(np.float64)
+    improved = True
+    while improved and time.time() < deadline:
+        improved = False
+        for pos in range(len(sel)):
+            if time.time() >= deadline:
+                break
+            j = sel[pos]
+            rows = _column_rows(M, j)
+            loss = float(w[rows[count[rows] == 1]].sum())
+            count[rows] -= 1
+            gains = Mt @ np.where(count > 0, 0.0, w)
+            gains[sel] = -1.0
+            best = int(np.argmax(gains))
+            if gains[best] > loss * (1.0 + 1e-9):
+                sel[pos] = best
+                count[_column_rows(M, best)] += 1
+                improved = True
+            else:
+                count[rows] += 1
+    return np.asarray(sel, dtype=np.int64)
+
+
+def _shrink_cover(M: sp.csc_matrix, w: np.ndarray, views: np.ndarray, target: float, deadline: float) -> np.ndarray:
+    """Drop one view at a time while a swap-polished prefix of the cover (greedy order) still reaches target."""
+    best = np.asarray(_greedy(M, w, candidates=views)[0], dtype=np.int64)
+    while len(best) > 1 and time.time() < deadline:
+        trial = _swap_search(M, w, best[:-1], deadline)
+        if w[_union_mask(M, trial)].sum() < target:
+            break
+        best = np.asarray(_greedy(M, w, candidates=trial)[0], dtype=np.int64)
+    return best
 
 
 def _set_cover_lower_bound(A: sp.csc_matrix, w: np.ndarray, target: float) -> int:
@@ -201,7 +252,7 @@ def _check_target(target_area: float, coverable: float) -> float:
     """The target relaxed by float slack; raises InfeasibleTargetError if no set of views reaches it."""
     if not math.isfinite(target_area):
         raise ValueError(f"target_area must be finite, got {target_area}")
-    if target_area > coverable * (1.0 + _TOL) + 1e-300:
+    if target_area > coverable * (1.0 + _TOL):
         raise InfeasibleTargetError(
             f"target area {target_area:.6g} m^2 exceeds the {coverable:.6g} m^2 that the union of all "
             f"views covers; lower the target (e.g. use a target fraction of the coverable area)")
@@ -251,8 +302,11 @@ def greedy_max_coverage(A, weights, k: int | None = None, target_area: float | N
     target_eff = _check_target(target, coverable)
     views, gains, covered = _greedy(A, w, k=k, target=target_eff)
     lb = _set_cover_lower_bound(A, w, target_eff)
-    return _plan(A, w, views, gains, covered, objective="set_cover", bound=lb, optimal=False,
+    plan = _plan(A, w, views, gains, covered, objective="set_cover", bound=lb, optimal=False,
                  solver="greedy", t0=t0)
+    if plan.covered_area < target_eff:  # stopped by k short of the target: not a cover at all
+        plan = replace(plan, optimal=False)
+    return plan
 
 
 def coverage_curve(A, weights, views: np.ndarray) -> np.ndarray:
@@ -273,10 +327,20 @@ def coverage_curve(A, weights, views: np.ndarray) -> np.ndarray:
 
 # ----------------------------------------------------------------------------------------------------
 # HiGHS MIPs
+#
+# HiGHS checks its time limit only between phases, and root cut separation on a large coverage MIP can
+# run many seconds past it. Large MIPs therefore run in a worker process that streams its incumbents
+# and dual bounds back and is killed at the deadline; small ones (where the ~0.3 s worker start would
+# dominate and HiGHS keeps time well) run in-process.
+
+_SUBPROCESS_MIN_NNZ = 20_000  # merged-matrix nonzeros from which the MIP runs in a worker process
+_POLISH_SHARE = 1 / 3  # at most this share of an ILP's time goes to local search on its start
+_HIGHS_MARGIN_S = 0.3  # HiGHS's own limit ends this much before the deadline, to hand its result over
+_WORKER_CMD = "from vpdrake.planning.set_cover import _worker_main; _worker_main()"
 
 
-def _new_highs() -> highspy.Highs:
-    """A silent, seeded Highs instance; the once-per-process banner is kept off stdout."""
+def _new_highs(threads: int | None = None) -> highspy.Highs:
+    """A silent, seeded Highs instance (default: all cores); the once-per-process banner is kept off stdout."""
     global _banner_done
     with _banner_lock:
         if _banner_done:
@@ -302,7 +366,7 @@ def _new_highs() -> highspy.Highs:
     h.setOptionValue("output_flag", False)
     h.setOptionValue("random_seed", _SEED)
     h.setOptionValue("mip_rel_gap", MIP_REL_GAP)
-    h.setOptionValue("threads", _threads())
+    h.setOptionValue("threads", threads or _threads())
     return h
 
 
@@ -315,61 +379,63 @@ def _threads() -> int:
 
 
 @dataclass(frozen=True)
+class _MipTask:
+    """Everything a (possibly remote) MIP solve needs; plain arrays so it pickles cheaply."""
+
+    kind: str  # "max_coverage" | "set_cover"
+    indptr: np.ndarray  # merged (m, n) bool CSC matrix
+    indices: np.ndarray
+    shape: tuple[int, int]
+    weights: np.ndarray  # (m,) merged weights, scaled to mean 1
+    rhs: float  # view budget k (max_coverage) or scaled target area (set_cover)
+    start: np.ndarray  # MIP-start view indices
+    deadline: float  # time.time() by which the result must be back
+    threads: int | None = None  # HiGHS threads (None: all cores)
+
+    def matrix(self) -> sp.csc_matrix:
+        """The merged (m, n) visibility matrix."""
+        return sp.csc_matrix((np.ones(len(self.indices), dtype=bool), self.indices, self.indptr),
+                             shape=self.shape)
+
+
+@dataclass(frozen=True)
 class _MipResult:
     """What a HiGHS solve gave: selected views (None without a feasible solution) and the dual bound."""
 
     views: np.ndarray | None
-    dual_bound: float  # in the model's objective units; nan when HiGHS has none
+    dual_bound: float  # in the (scaled) objective units; nan when HiGHS reported none
     optimal: bool
 
 
-def _solve(lp: highspy.HighsLp, n_views: int, start: np.ndarray, time_limit: float) -> _MipResult:
-    """Solve the MIP with `start` (full column vector) as MIP start, within `time_limit` seconds."""
-    h = _new_highs()
-    h.setOptionValue("time_limit", max(float(time_limit), 1e-3))
-    status = h.passModel(lp)
-    if status == highspy.HighsStatus.kError:
-        raise RuntimeError("HiGHS rejected the coverage MIP model")
-    sol = highspy.HighsSolution()
-    sol.col_value = start
-    sol.value_valid = True
-    h.setSolution(sol)  # a rejected (infeasible) start only costs HiGHS its own first incumbent
-    if h.run() == highspy.HighsStatus.kError:
-        raise RuntimeError(f"HiGHS failed: {h.modelStatusToString(h.getModelStatus())}")
-    model_status = h.getModelStatus()
-    info = h.getInfo()
-    views = None
-    if info.primal_solution_status == 2:  # kSolutionStatusFeasible
-        x = np.asarray(h.getSolution().col_value[:n_views])
-        views = np.flatnonzero(x > 0.5)
-    bound = float(info.mip_dual_bound)
-    if not math.isfinite(bound):
-        bound = math.nan
-    return _MipResult(views=views, dual_bound=bound, optimal=model_status == highspy.HighsModelStatus.kOptimal)
-
-
-def _lp(cost: np.ndarray, col_upper: np.ndarray, n_int: int, C: sp.spmatrix, row_lower: np.ndarray,
-        row_upper: np.ndarray, maximize: bool) -> highspy.HighsLp:
-    """A HighsLp from arrays: first n_int columns integer, constraint matrix C passed column-wise in one go."""
-    C = sp.csc_matrix(C, dtype=np.float64)
+def _mip_lp(task: _MipTask) -> highspy.HighsLp:
+    """The MIP as a HighsLp: columns x (n binaries) then y (m in [0, 1]); constraint matrix built in one go."""
+    M = task.matrix().astype(np.float64)
+    m, n = task.shape
+    coverage = [-M, sp.identity(m, format="csc")]  # rows 0..m-1: y_i - sum_j A_ij x_j <= 0
+    if task.kind == "max_coverage":  # max sum w_i y_i, row m: sum_j x_j <= k
+        C = sp.bmat([coverage, [sp.csc_matrix(np.ones((1, n))), None]], format="csc")
+        cost = np.concatenate([np.zeros(n), task.weights])
+        row_lower, row_upper = np.full(m + 1, -np.inf), np.concatenate([np.zeros(m), [task.rhs]])
+    else:  # min sum x_j, row m: sum_i w_i y_i >= target
+        C = sp.bmat([coverage, [None, sp.csc_matrix(task.weights[None, :])]], format="csc")
+        cost = np.concatenate([np.ones(n), np.zeros(m)])
+        row_lower = np.concatenate([np.full(m, -np.inf), [task.rhs]])
+        row_upper = np.concatenate([np.zeros(m), [np.inf]])
     C.sort_indices()
     lp = highspy.HighsLp()
-    lp.num_col_ = C.shape[1]
-    lp.num_row_ = C.shape[0]
-    lp.col_cost_ = np.ascontiguousarray(cost, dtype=np.float64)
-    lp.col_lower_ = np.zeros(C.shape[1])
-    lp.col_upper_ = np.ascontiguousarray(col_upper, dtype=np.float64)
-    lp.row_lower_ = np.ascontiguousarray(row_lower, dtype=np.float64)
-    lp.row_upper_ = np.ascontiguousarray(row_upper, dtype=np.float64)
+    lp.num_col_, lp.num_row_ = n + m, m + 1
+    lp.col_cost_ = cost
+    lp.col_lower_ = np.zeros(n + m)
+    lp.col_upper_ = np.ones(n + m)
+    lp.row_lower_ = row_lower
+    lp.row_upper_ = row_upper
     lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
-    lp.a_matrix_.num_col_ = C.shape[1]
-    lp.a_matrix_.num_row_ = C.shape[0]
+    lp.a_matrix_.num_col_, lp.a_matrix_.num_row_ = n + m, m + 1
     lp.a_matrix_.start_ = C.indptr.astype(np.int32)
     lp.a_matrix_.index_ = C.indices.astype(np.int32)
     lp.a_matrix_.value_ = C.data
-    lp.integrality_ = [highspy.HighsVarType.kInteger] * n_int + \
-        [highspy.HighsVarType.kContinuous] * (C.shape[1] - n_int)
-    lp.sense_ = highspy.ObjSense.kMaximize if maximize else highspy.ObjSense.kMinimize
+    lp.integrality_ = [highspy.HighsVarType.kInteger] * n + [highspy.HighsVarType.kContinuous] * m
+    lp.sense_ = highspy.ObjSense.kMaximize if task.kind == "max_coverage" else highspy.ObjSense.kMinimize
     return lp
 
 
@@ -380,87 +446,316 @@ def _start_vector(M: sp.csc_matrix, views: np.ndarray) -> np.ndarray:
     return np.concatenate([x, _union_mask(M, views).astype(np.float64)])
 
 
+def _finite_or_nan(v: float) -> float:
+    """v, or nan when HiGHS reports +-inf (no bound yet)."""
+    v = float(v)
+    return v if math.isfinite(v) else math.nan
+
+
+def _solve_in_process(task: _MipTask, report=None) -> _MipResult:
+    """Solve the task's MIP here; `report(msg)` (if given) receives incumbents and dual bounds as found."""
+    n = task.shape[1]
+    h = _new_highs(task.threads)
+    h.setOptionValue("time_limit", max(task.deadline - _HIGHS_MARGIN_S - time.time(), 1e-3))
+    if h.passModel(_mip_lp(task)) == highspy.HighsStatus.kError:
+        raise RuntimeError("HiGHS rejected the coverage MIP model")
+    sol = highspy.HighsSolution()
+    sol.col_value = _start_vector(task.matrix(), task.start)
+    sol.value_valid = True
+    h.setSolution(sol)  # an infeasible start is simply not used
+    if report is not None:
+        # the log is the only place HiGHS publishes its dual bound while solving; send it, not print it
+        h.setOptionValue("output_flag", True)
+        h.setOptionValue("log_to_console", False)
+        h.setOptionValue("mip_min_logging_interval", 0.2)
+        h.cbMipImprovingSolution += lambda e: report(
+            ("solution", np.flatnonzero(np.asarray(e.data_out.mip_solution)[:n] > 0.5)))
+        h.cbMipLogging += lambda e: report(("bound", _finite_or_nan(e.data_out.mip_dual_bound)))
+    if h.run() == highspy.HighsStatus.kError:
+        raise RuntimeError(f"HiGHS failed: {h.modelStatusToString(h.getModelStatus())}")
+    info = h.getInfo()
+    views = None
+    if info.primal_solution_status == 2:  # kSolutionStatusFeasible
+        views = np.flatnonzero(np.asarray(h.getSolution().col_value[:n]) > 0.5)
+    return _MipResult(views=views, dual_bound=_finite_or_nan(info.mip_dual_bound),
+                      optimal=h.getModelStatus() == highspy.HighsModelStatus.kOptimal)
+
+
+def _worker_main() -> None:
+    """MIP worker process: a pickled _MipTask on stdin; pickled progress messages and the result on stdout."""
+    out = os.fdopen(os.dup(1), "wb")
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)  # whatever HiGHS prints must not corrupt the message stream
+    os.close(devnull)
+    task = pickle.load(sys.stdin.buffer)
+
+    def report(msg: tuple) -> None:
+        pickle.dump(msg, out, protocol=pickle.HIGHEST_PROTOCOL)
+        out.flush()
+
+    report(("done", _solve_in_process(task, report)))
+    out.close()
+
+
+def _solve_in_subprocess(task: _MipTask, side: Iterator) -> _MipResult:
+    """Solve the task's MIP in a worker process killed at task.deadline, stepping `side` while it runs."""
+    env = dict(os.environ)
+    root = str(Path(__file__).resolve().parents[2])  # so the worker imports this very vpdrake
+    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    try:
+        proc = subprocess.Popen([sys.executable, "-c", _WORKER_CMD], stdin=subprocess.PIPE,
+                                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env)
+    except OSError:  # no interpreter to start (embedded Python): solve here, time limit as HiGHS keeps it
+        return _solve_in_process(task)
+    state: dict = {"views": None, "bound": math.nan, "done": None}
+
+    def read() -> None:
+        try:
+            while True:
+                kind, value = pickle.load(proc.stdout)
+                if kind == "solution":
+                    state["views"] = value
+                elif kind == "bound" and not math.isnan(value):
+                    state["bound"] = value
+                elif kind == "done":
+                    state["done"] = value
+        except (EOFError, pickle.UnpicklingError, OSError, ValueError):
+            pass  # stream ended, or cut mid-message by the kill
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    try:
+        try:
+            proc.stdin.write(pickle.dumps(task, protocol=pickle.HIGHEST_PROTOCOL))
+            proc.stdin.close()
+        except BrokenPipeError:
+            pass  # the worker died at start-up; its exit code tells below
+        for _ in side:  # this process would only wait: bound meanwhile
+            if proc.poll() is not None or time.time() >= task.deadline:
+                break
+        try:
+            proc.wait(timeout=max(task.deadline - time.time(), 0.0))
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    reader.join(timeout=5.0)
+    proc.stdout.close()
+    if state["done"] is not None:
+        return state["done"]
+    if proc.returncode not in (0, -signal.SIGKILL):
+        raise RuntimeError(f"the HiGHS worker process failed (exit code {proc.returncode})")
+    return _MipResult(views=state["views"], dual_bound=state["bound"], optimal=False)
+
+
+def _record(values: Iterator, into: list) -> Iterator:
+    """Pass `values` through, keeping the latest in into[0]."""
+    for v in values:
+        into[0] = v
+        yield v
+
+
+def _solve_mip(task: _MipTask, side: Iterator) -> _MipResult:
+    """Solve in-process when small, else in a worker process that cannot overrun the deadline.
+
+    `side` (a Lagrangian bound iterator) is stepped while the worker runs, or after an in-process
+    solve that did not prove optimality, until the deadline.
+    """
+    if len(task.indices) >= _SUBPROCESS_MIN_NNZ:
+        # leave a core to the Lagrangian bound computed here meanwhile (HiGHS's MIP is mostly serial)
+        return _solve_in_subprocess(replace(task, threads=max(1, _threads() - 1)), side)
+    res = _solve_in_process(task)
+    if not res.optimal:
+        for _ in side:
+            if time.time() >= task.deadline:
+                break
+    return res
+
+
+class _CoverageDual:
+    """Lagrangian bounds: for any u in [0, w], no t views cover more than sum(w - u) + top_t(A^T u).
+
+    (Relax y_i <= sum_j A_ij x_j with multipliers u_i.) Minimising over u by projected subgradient
+    approaches the LP bound in a few hundred sparse products, while the MIP's root LP may take minutes;
+    every iterate is a valid bound, so stopping early is always safe.
+    """
+
+    def __init__(self, M: sp.csc_matrix, w: np.ndarray):
+        self.w = w
+        self._At = M.T.tocsr().astype(np.float64)
+        self._A = M.tocsr().astype(np.float64)
+
+    def value(self, u: np.ndarray, t: int) -> tuple[float, np.ndarray]:
+        """(Upper bound (m^2) on any t-view coverage, the t columns attaining it)."""
+        s = self._At @ u
+        top = np.argpartition(-s, t - 1)[:t] if t < len(s) else np.arange(len(s))
+        return float((self.w - u).sum() + s[top].sum()), top
+
+    def descend(self, u: np.ndarray, t: int, target: float) -> Iterator[tuple[float, np.ndarray]]:
+        """Polyak steps towards `target` (a t-view coverage achieved): yields (best bound so far, its u)."""
+        step, stall, best, best_u = 2.0, 0, math.inf, u
+        while step >= 1e-3:
+            val, top = self.value(u, t)
+            if val < best * (1.0 - 1e-9):
+                best, best_u, stall = val, u, 0
+            else:
+                stall += 1
+                if stall >= 40:  # no progress: shorten the step
+                    step, stall = step * 0.5, 0
+            yield best, best_u
+            if best <= target:
+                return  # the bound meets an achieved coverage: nothing left to prove
+            ind = np.zeros(self._At.shape[0])
+            ind[top] = 1.0
+            g = self._A @ ind - 1.0  # d/du_i: (#chosen columns covering i) - 1
+            g[((u <= 0.0) & (g > 0.0)) | ((u >= self.w) & (g < 0.0))] = 0.0  # projected on the box
+            nn = float(g @ g)
+            if nn == 0.0:
+                return
+            u = np.clip(u - step * max(val - target, 1e-12 * val) / nn * g, 0.0, self.w)
+
+
+def _max_coverage_dual(dual: _CoverageDual, covered: np.ndarray, k: int, area: float) -> Iterator[float]:
+    """Upper bounds (m^2) on the best k-view coverage, from the incumbent's uncovered rows as start."""
+    for val, _ in dual.descend(np.where(covered, 0.0, dual.w), k, area):
+        yield val
+
+
+def _set_cover_dual(dual: _CoverageDual, M: sp.csc_matrix, order: np.ndarray, target: float,
+                    lb: int) -> Iterator[int]:
+    """Lower bounds on #views: t is refuted once some u bounds every t-view coverage below target.
+
+    `order` is a cover in greedy order; its prefixes give the achieved t-view coverages to aim at.
+    """
+    curve = coverage_curve(M, dual.w, order)
+    u = None
+    t = lb
+    while 0 < t < len(order):
+        if u is None:
+            u = np.where(_union_mask(M, order[:t]), 0.0, dual.w)
+        refuted = False
+        for val, u in dual.descend(u, t, float(curve[t - 1])):
+            if val < target * (1.0 - 1e-9):
+                refuted = True
+                break
+            yield t
+        if not refuted:
+            return
+        t += 1
+        yield t
+
+
+def _online_bound(A: sp.csc_matrix, w: np.ndarray, k: int, covered: np.ndarray, area: float,
+                  coverable: float) -> float:
+    """Upper bound (m^2) on any k-view coverage from one solution: area + its k largest marginal gains."""
+    marginal = A.T @ np.where(covered, 0.0, w)
+    return min(coverable, area + float(np.sort(marginal)[::-1][:k].sum()))
+
+
+def _dedupe(views: np.ndarray) -> np.ndarray:
+    """views without repeats, first occurrences kept in order."""
+    _, first = np.unique(views, return_index=True)
+    return views[np.sort(first)]
+
+
 def ilp_max_coverage(A, weights, k: int, time_limit: float = 30.0,
                      warm_start: np.ndarray | None = None) -> CoverPlan:
     """Budgeted max coverage by HiGHS MIP: max sum w_i y_i s.t. sum x_j <= k, y_i <= sum_j A_ij x_j.
 
-    Runs on the merged rows with `warm_start` (default: the greedy plan) as MIP start; the whole call
-    keeps to `time_limit` seconds. The bound is HiGHS's dual bound; views adding nothing are dropped.
+    Runs on the merged rows. MIP start: the better of `warm_start` and the greedy plan, polished by
+    1-swap local search. The whole call keeps to `time_limit` seconds. The bound is the tightest of
+    HiGHS's dual bound, a Lagrangian bound (computed while HiGHS runs), the greedy bound and the
+    submodular bound of the returned solution. Views adding nothing are dropped.
     """
     t0 = time.perf_counter()
+    deadline = time.time() + time_limit
     A = _canonical(A)
     w = _weights(weights, A.shape[0])
     if k < 0:
         raise ValueError(f"k must be >= 0, got {k}")
     coverable = float(w[np.unique(A.indices)].sum())
-    if warm_start is None:
-        warm_start = greedy_max_coverage(A, w, k=k).views
-    start = _views_array(warm_start, A.shape[1])[:k]  # an over-budget start would be rejected anyway
+    greedy = greedy_max_coverage(A, w, k=k)  # cheap next to the MIP, and its (1-1/e) bound holds for OPT
+    start = greedy.views
+    if warm_start is not None:
+        given = _dedupe(_views_array(warm_start, A.shape[1]))[:k]  # an over-budget start would be rejected
+        if w[_union_mask(A, given)].sum() > greedy.covered_area:
+            start = given
     M, wm = merge_identical_rows(A, w)
-    m, n = M.shape
-    if m == 0 or k == 0:
-        views, gains, covered = _greedy(A, w, candidates=start)
-        return _plan(A, w, views, gains, covered, objective="max_coverage", bound=coverable if k else 0.0,
-                     optimal=True, solver="highs", t0=t0)
-    scale = float(wm.mean())  # objective in "average merged row" units keeps HiGHS's tolerances meaningful
-    # rows 0..m-1: y_i - sum_j A_ij x_j <= 0; row m: sum_j x_j <= k
-    C = sp.bmat([[-M.astype(np.float64), sp.identity(m, format="csc")],
-                 [sp.csc_matrix(np.ones((1, n))), None]], format="csc")
-    lp = _lp(cost=np.concatenate([np.zeros(n), wm / scale]), col_upper=np.ones(n + m), n_int=n, C=C,
-             row_lower=np.full(m + 1, -np.inf), row_upper=np.concatenate([np.zeros(m), [float(k)]]),
-             maximize=True)
-    res = _solve(lp, n, _start_vector(M, start), time_limit - (time.perf_counter() - t0))
-    chosen = start if res.views is None else res.views
+    res = _MipResult(views=None, dual_bound=math.nan, optimal=True)
+    lagrangian = [math.inf]
+    if not greedy.optimal:
+        start = _swap_search(M, wm, start, time.time() + (deadline - time.time()) * _POLISH_SHARE)
+        scale = float(wm.mean())  # objective in "mean merged row" units suits HiGHS's tolerances
+        task = _MipTask(kind="max_coverage", indptr=M.indptr, indices=M.indices, shape=M.shape,
+                        weights=wm / scale, rhs=float(k), start=start, deadline=deadline)
+        covered_m = _union_mask(M, start)
+        dual = _max_coverage_dual(_CoverageDual(M, wm), covered_m, k, float(wm[covered_m].sum()))
+        res = _solve_mip(task, _record(dual, lagrangian))
+        if not math.isnan(res.dual_bound):
+            lagrangian[0] = min(lagrangian[0], res.dual_bound * scale)
+    chosen = start
+    if res.views is not None and len(res.views) <= k:
+        if w[_union_mask(A, res.views)].sum() >= w[_union_mask(A, start)].sum():
+            chosen = res.views
     views, gains, covered = _greedy(A, w, candidates=chosen)
     area = float(w[covered].sum())
-    start_area = float(w[_union_mask(A, start)].sum())
-    if start_area > area:  # HiGHS found nothing better than (or dropped) the start
-        views, gains, covered = _greedy(A, w, candidates=start)
-    bound = coverable if math.isnan(res.dual_bound) else min(coverable, res.dual_bound * scale)
-    return _plan(A, w, views, gains, covered, objective="max_coverage", bound=bound, optimal=res.optimal,
-                 solver="highs", t0=t0)
+    bound = min(greedy.bound, _online_bound(A, w, k, covered, area, coverable), lagrangian[0])
+    return _plan(A, w, views, gains, covered, objective="max_coverage", bound=bound,
+                 optimal=res.optimal, solver="highs", t0=t0)
 
 
 def ilp_set_cover(A, weights, target_area: float, time_limit: float = 30.0,
                   warm_start: np.ndarray | None = None) -> CoverPlan:
     """Partial set cover by HiGHS MIP: min sum x_j s.t. sum w_i y_i >= target_area (m^2), y_i <= sum_j A_ij x_j.
 
-    Runs on the merged rows with `warm_start` (default: greedy up to the target) as MIP start; the
-    whole call keeps to `time_limit` seconds. Raises InfeasibleTargetError (a ValueError) when the
-    target exceeds the union of all views.
+    Runs on the merged rows. MIP start: the smaller of `warm_start` (completed greedily if short) and
+    the greedy cover, shrunk by swap local search. The whole call keeps to `time_limit` seconds. The
+    lower bound is the best of HiGHS's, a Lagrangian one (computed while HiGHS runs) and the
+    largest-views count. Raises InfeasibleTargetError (a ValueError) when the target exceeds the union
+    of all views.
     """
     t0 = time.perf_counter()
+    deadline = time.time() + time_limit
     A = _canonical(A)
     w = _weights(weights, A.shape[0])
     coverable = float(w[np.unique(A.indices)].sum())
     target_eff = _check_target(float(target_area), coverable)
-    if warm_start is None:
-        warm_start = greedy_max_coverage(A, w, target_area=target_area).views
-    start = _views_array(warm_start, A.shape[1])
-    lb_cheap = _set_cover_lower_bound(A, w, target_eff)
-    M, wm = merge_identical_rows(A, w)
-    m, n = M.shape
-    if target_eff <= 0 or m == 0:
-        return _plan(A, w, [], [], np.zeros(A.shape[0], dtype=bool), objective="set_cover", bound=0,
-                     optimal=True, solver="highs", t0=t0)
-    scale = float(wm.mean())
-    # rows 0..m-1: y_i - sum_j A_ij x_j <= 0; row m: sum_i w_i y_i >= target
-    C = sp.bmat([[-M.astype(np.float64), sp.identity(m, format="csc")],
-                 [None, sp.csc_matrix((wm / scale)[None, :])]], format="csc")
-    lp = _lp(cost=np.concatenate([np.ones(n), np.zeros(m)]), col_upper=np.ones(n + m), n_int=n, C=C,
-             row_lower=np.concatenate([np.full(m, -np.inf), [target_eff / scale]]),
-             row_upper=np.concatenate([np.zeros(m), [np.inf]]), maximize=False)
-    res = _solve(lp, n, _start_vector(M, start), time_limit - (time.perf_counter() - t0))
-    chosen = start if res.views is None else res.views
-    if float(w[_union_mask(A, chosen)].sum()) < target_eff:
-        # HiGHS's feasibility tolerance let the cover fall short by a hair: top it up greedily
-        extra, _, _ = _greedy(A, w, target=target_eff, initial=chosen)
-        chosen = np.concatenate([chosen, np.asarray(extra, dtype=np.int64)])
+    greedy = greedy_max_coverage(A, w, target_area=target_area)
+    start = greedy.views
+    if warm_start is not None:
+        given = _dedupe(_views_array(warm_start, A.shape[1]))
+        if w[_union_mask(A, given)].sum() < target_eff:  # complete a short start so it is a cover
+            extra, _, _ = _greedy(A, w, target=target_eff, initial=given)
+            given = np.concatenate([given, np.asarray(extra, dtype=np.int64)])
+        if len(given) < len(start):
+            start = given
+    lb = int(greedy.bound)
+    res = _MipResult(views=None, dual_bound=math.nan, optimal=True)
+    if lb < len(start):
+        M, wm = merge_identical_rows(A, w)
+        start = _shrink_cover(M, wm, start, target_eff, time.time() + (deadline - time.time()) * _POLISH_SHARE)
+        scale = float(wm.mean())
+        task = _MipTask(kind="set_cover", indptr=M.indptr, indices=M.indices, shape=M.shape,
+                        weights=wm / scale, rhs=target_eff / scale, start=start, deadline=deadline)
+        lagrangian = [lb]
+        dual = _set_cover_dual(_CoverageDual(M, wm), M, start, target_eff, lb)  # start is in greedy order
+        res = _solve_mip(task, _record(dual, lagrangian))
+        lb = max(lb, lagrangian[0])
+        if not math.isnan(res.dual_bound):
+            lb = max(lb, math.ceil(res.dual_bound - 1e-6))
+    chosen = start
+    if res.views is not None and len(res.views) < len(start):
+        found = res.views
+        if w[_union_mask(A, found)].sum() < target_eff:
+            # HiGHS's feasibility tolerance let the cover fall short by a hair: top it up greedily
+            extra, _, _ = _greedy(A, w, target=target_eff, initial=found)
+            found = np.concatenate([found, np.asarray(extra, dtype=np.int64)])
+        if len(found) < len(start):
+            chosen = found
     views, gains, covered = _greedy(A, w, candidates=chosen)
-    start_ok = float(w[_union_mask(A, start)].sum()) >= target_eff
-    if start_ok and len(start) < len(views):
-        views, gains, covered = _greedy(A, w, candidates=start)
-    lb = lb_cheap if math.isnan(res.dual_bound) else max(lb_cheap, math.ceil(res.dual_bound - 1e-6))
     return _plan(A, w, views, gains, covered, objective="set_cover", bound=lb, optimal=res.optimal,
                  solver="highs", t0=t0)
 

@@ -1,0 +1,237 @@
+"""View selection: greedy and HiGHS plans checked against brute force on small instances, bounds and limits on a large one."""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from vpdrake.planning import set_cover as sc
+from vpdrake.planning.set_cover import (
+    MIP_REL_GAP,
+    InfeasibleTargetError,
+    coverable_area,
+    coverage_curve,
+    covered_area,
+    greedy_max_coverage,
+    ilp_max_coverage,
+    ilp_set_cover,
+    merge_identical_rows,
+    plan_views,
+)
+
+E_FACTOR = 1.0 - 1.0 / math.e
+
+
+def random_instance(seed: int, n_samples: int = 40, n_views: int = 12,
+                    density: float = 0.2) -> tuple[sp.csc_matrix, np.ndarray]:
+    """Small random visibility matrix with a few zero-weight and unseen samples."""
+    rng = np.random.default_rng(seed)
+    A = rng.random((n_samples, n_views)) < density
+    w = rng.uniform(0.5, 1.5, n_samples) * 1e-4
+    w[rng.random(n_samples) < 0.1] = 0.0
+    return sp.csc_matrix(A), w
+
+
+def spatial_instance(seed: int = 0, n_samples: int = 20_000, n_views: int = 500,
+                     cap_fraction: float = 0.03) -> tuple[sp.csc_matrix, np.ndarray]:
+    """Samples on a sphere, each view sees a spherical cap (~cap_fraction of the surface) minus 3% dropout."""
+    rng = np.random.default_rng(seed)
+    P = rng.normal(size=(n_samples, 3))
+    P /= np.linalg.norm(P, axis=1, keepdims=True)
+    C = rng.normal(size=(n_views, 3))
+    C /= np.linalg.norm(C, axis=1, keepdims=True)
+    cos_t = 1.0 - 2.0 * cap_fraction * rng.uniform(0.5, 1.5, n_views)
+    vis = (P @ C.T > cos_t) & (rng.random((n_samples, n_views)) > 0.03)
+    w = np.full(n_samples, 4 * np.pi * 0.1 ** 2 / n_samples) * rng.uniform(0.5, 1.5, n_samples)
+    return sp.csc_matrix(vis), w
+
+
+def union_area(A: sp.csc_matrix, w: np.ndarray, views) -> float:
+    """Independent union area: any() over the dense selected columns."""
+    views = list(views)
+    if not views:
+        return 0.0
+    return float(w[np.asarray(A[:, views].todense()).any(axis=1)].sum())
+
+
+def brute_max_coverage(A: sp.csc_matrix, w: np.ndarray, k: int) -> float:
+    """Best k-view union area over all k-subsets."""
+    return max(union_area(A, w, c) for c in itertools.combinations(range(A.shape[1]), k))
+
+
+def brute_set_cover(A: sp.csc_matrix, w: np.ndarray, target: float) -> int:
+    """Fewest views whose union area reaches target (with 1e-12 relative float slack)."""
+    for t in range(A.shape[1] + 1):
+        if any(union_area(A, w, c) >= target * (1 - 1e-12) for c in itertools.combinations(range(A.shape[1]), t)):
+            return t
+    raise AssertionError("target not reachable")
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_max_coverage_matches_brute_force(seed):
+    A, w = random_instance(seed)
+    k = 3
+    best = brute_max_coverage(A, w, k)
+    ilp = ilp_max_coverage(A, w, k, time_limit=10)
+    greedy = greedy_max_coverage(A, w, k=k)
+    assert ilp.covered_area == pytest.approx(best, rel=1e-9)
+    assert ilp.optimal and ilp.solver == "highs" and ilp.objective == "max_coverage"
+    assert 0.0 <= ilp.gap <= MIP_REL_GAP
+    assert len(ilp.views) <= k
+    assert ilp.covered_area == pytest.approx(union_area(A, w, ilp.views), rel=1e-12)
+    # greedy: never better than optimal, within the (1 - 1/e) guarantee, and its bound really bounds OPT
+    assert greedy.covered_area <= best * (1 + 1e-12)
+    assert greedy.covered_area >= E_FACTOR * best
+    assert greedy.bound >= best * (1 - 1e-12)
+    assert ilp.bound >= best * (1 - 1e-9)
+    assert 0.0 <= greedy.gap <= 1.0 and greedy.solver == "greedy"
+
+
+def test_greedy_gains_are_non_increasing_and_curve_consistent():
+    A, w = random_instance(3, n_samples=200, n_views=30, density=0.1)
+    for plan in (greedy_max_coverage(A, w, k=8), ilp_max_coverage(A, w, 8, time_limit=10)):
+        curve = coverage_curve(A, w, plan.views)
+        assert np.all(np.diff(curve) >= 0)
+        assert curve[-1] == pytest.approx(plan.covered_area, rel=1e-12)
+        np.testing.assert_allclose(curve, np.cumsum(plan.gains), rtol=1e-12)
+        assert np.all(np.diff(plan.gains) <= 1e-15)  # greedy-gain order, ILP plans included
+        assert np.all(plan.gains > 0)
+
+
+def test_coverage_curve_arbitrary_order_is_monotone():
+    A, w = random_instance(5, n_samples=100, n_views=20)
+    views = np.array([7, 3, 3, 19, 0, 11])
+    curve = coverage_curve(A, w, views)
+    assert np.all(np.diff(curve) >= 0)
+    assert curve[2] == curve[1]  # a repeated view adds nothing
+    for i in range(len(views)):
+        assert curve[i] == pytest.approx(union_area(A, w, views[:i + 1]), rel=1e-12)
+    assert coverage_curve(A, w, np.array([], dtype=int)).shape == (0,)
+
+
+def test_merge_identical_rows_keeps_the_optimum():
+    A, w = random_instance(11, n_samples=30, n_views=10, density=0.3)
+    rng = np.random.default_rng(0)
+    dup = rng.integers(0, 30, 40)  # 40 extra copies of existing rows, with their own weights
+    A_big = sp.vstack([A, A[dup], sp.csc_matrix((5, 10), dtype=bool)]).tocsc()  # + 5 unseen rows
+    w_big = np.concatenate([w, rng.uniform(0, 2e-4, 40), np.full(5, 1e-4)])
+    M, wm = merge_identical_rows(A_big, w_big)
+    assert M.shape[1] == 10 and M.shape[0] <= 30
+    assert np.all(wm > 0) and np.all(np.diff(M.tocsr().indptr) > 0)
+    rows = {tuple(r) for r in np.asarray(M.todense())}
+    assert len(rows) == M.shape[0]  # no two merged rows alike
+    assert wm.sum() == pytest.approx(coverable_area(A_big, w_big), rel=1e-12)
+    for k in (2, 3):
+        best = brute_max_coverage(A_big, w_big, k)
+        assert brute_max_coverage(M, wm, k) == pytest.approx(best, rel=1e-12)
+        assert ilp_max_coverage(A_big, w_big, k, time_limit=10).covered_area == pytest.approx(best, rel=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_set_cover_matches_brute_force(seed):
+    A, w = random_instance(seed + 100)
+    target = 0.85 * coverable_area(A, w)
+    fewest = brute_set_cover(A, w, target)
+    ilp = ilp_set_cover(A, w, target, time_limit=10)
+    greedy = greedy_max_coverage(A, w, target_area=target)
+    assert len(ilp.views) == fewest
+    assert ilp.optimal and ilp.gap == 0.0 and ilp.bound == fewest and ilp.objective == "set_cover"
+    assert ilp.covered_area >= target * (1 - 1e-9)
+    assert union_area(A, w, ilp.views) == pytest.approx(ilp.covered_area, rel=1e-12)
+    assert len(greedy.views) >= fewest and greedy.bound <= fewest
+    assert greedy.covered_area >= target * (1 - 1e-9)
+
+
+def test_infeasible_target_raises():
+    A, w = random_instance(1)
+    too_much = coverable_area(A, w) * 1.01
+    with pytest.raises(ValueError, match="exceeds"):
+        ilp_set_cover(A, w, too_much)
+    with pytest.raises(InfeasibleTargetError):
+        greedy_max_coverage(A, w, target_area=too_much)
+    with pytest.raises(ValueError):
+        plan_views(A, w, target_fraction=1.2)
+    # the whole coverable area is a feasible target
+    plan = ilp_set_cover(A, w, coverable_area(A, w), time_limit=10)
+    assert plan.covered_area == pytest.approx(coverable_area(A, w), rel=1e-12)
+
+
+def test_plan_views_arguments_and_edge_cases():
+    A, w = random_instance(2)
+    with pytest.raises(ValueError):
+        plan_views(A, w)
+    with pytest.raises(ValueError):
+        plan_views(A, w, k=2, target_fraction=0.5)
+    with pytest.raises(ValueError):
+        plan_views(A, w, k=2, planner="magic")
+    with pytest.raises(ValueError):
+        greedy_max_coverage(A, w[:-1], k=2)
+    empty = plan_views(A, w, k=0)
+    assert len(empty.views) == 0 and empty.covered_area == 0.0
+    every = plan_views(A, w, k=A.shape[1])  # budget for all views: covers all, trivially optimal
+    assert every.covered_area == pytest.approx(coverable_area(A, w)) and every.optimal and every.gap == 0.0
+    nothing = plan_views(A, w, target_fraction=0.0)
+    assert len(nothing.views) == 0 and nothing.optimal
+
+
+def test_plan_views_ilp_is_at_least_greedy_and_deterministic():
+    A, w = random_instance(7, n_samples=300, n_views=40, density=0.08)
+    greedy = plan_views(A, w, k=5, planner="greedy")
+    ilp = plan_views(A, w, k=5)
+    again = plan_views(A, w, k=5)
+    assert ilp.covered_area >= greedy.covered_area
+    assert ilp.bound <= greedy.bound + 1e-15  # the tighter of both bounds
+    np.testing.assert_array_equal(ilp.views, again.views)
+    sc_greedy = plan_views(A, w, target_fraction=0.9, planner="greedy")
+    sc_ilp = plan_views(A, w, target_fraction=0.9)
+    assert len(sc_ilp.views) <= len(sc_greedy.views)
+    assert sc_ilp.covered_area >= 0.9 * coverable_area(A, w) * (1 - 1e-9)
+    assert covered_area(A, w, sc_ilp.views) == pytest.approx(sc_ilp.covered_area)
+
+
+def test_worker_process_gives_the_in_process_optimum(monkeypatch):
+    A, w = random_instance(4, n_samples=120, n_views=14, density=0.15)
+    here_mc = ilp_max_coverage(A, w, 4, time_limit=20)
+    here_sc = ilp_set_cover(A, w, 0.9 * coverable_area(A, w), time_limit=20)
+    monkeypatch.setattr(sc, "_SUBPROCESS_MIN_NNZ", 0)
+    there_mc = ilp_max_coverage(A, w, 4, time_limit=20)
+    there_sc = ilp_set_cover(A, w, 0.9 * coverable_area(A, w), time_limit=20)
+    assert there_mc.optimal and there_mc.covered_area == pytest.approx(here_mc.covered_area, rel=1e-9)
+    assert there_sc.optimal and len(there_sc.views) == len(here_sc.views)
+
+
+def test_large_instance_respects_time_limit_and_reports_a_gap():
+    A, w = spatial_instance()
+    limit = 4.0
+    for kwargs in ({"k": 25}, {"target_fraction": 0.95}):
+        greedy = plan_views(A, w, planner="greedy", **kwargs)
+        t0 = time.perf_counter()
+        plan = plan_views(A, w, time_limit=limit, **kwargs)
+        wall = time.perf_counter() - t0
+        assert wall <= limit + 1.0, f"{kwargs}: {wall:.2f} s for a {limit} s limit"
+        assert plan.seconds <= wall
+        assert 0.0 <= plan.gap <= 1.0
+        assert plan.covered_area == pytest.approx(union_area(A, w, plan.views), rel=1e-9)
+        if "k" in kwargs:
+            assert len(plan.views) <= 25
+            assert plan.covered_area >= greedy.covered_area and plan.bound >= plan.covered_area
+        else:
+            assert len(plan.views) <= len(greedy.views) and plan.bound <= len(plan.views)
+            assert plan.covered_area >= 0.95 * coverable_area(A, w) * (1 - 1e-9)
+
+
+def test_worker_is_killed_at_the_deadline(monkeypatch):
+    A, w = spatial_instance(seed=1)
+    monkeypatch.setattr(sc, "_HIGHS_MARGIN_S", -60.0)  # HiGHS would run a minute past the deadline
+    greedy = greedy_max_coverage(A, w, k=20)
+    t0 = time.perf_counter()
+    plan = ilp_max_coverage(A, w, 20, time_limit=3.0)
+    wall = time.perf_counter() - t0
+    assert wall <= 4.0
+    assert len(plan.views) <= 20 and plan.covered_area >= greedy.covered_area
+    assert plan.covered_area <= plan.bound <= greedy.bound
