@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.vpdrake-installed
 SYSTEM_PACKAGES := libusb-1.0-0 libegl1 libgl1 libgomp1
-MAIN_JOB ?= cell
+MAIN_JOB ?= plan
 
 .PHONY: run test
 

@@ -67,7 +67,8 @@ class ReachabilityChecker:
         """Smallest signed distance (m) between the robot (with sensor) and anything it may hit, at q."""
         c = self.checker.CalcRobotClearance(np.asarray(q, dtype=float), 1.0)
         d = c.distances()
-        return float(d.min()) if len(d) else float("inf")
+        # Drake reports distances less the padding; add the (uniform) margin back for true distances.
+        return float(d.min()) + self.margin if len(d) else float("inf")
 
     def edge_free(self, q0: np.ndarray, q1: np.ndarray) -> bool:
         """The straight joint-space segment q0 -> q1 is collision free (checked every edge_step_size rad)."""

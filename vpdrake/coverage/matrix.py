@@ -63,9 +63,16 @@ def _init_worker(config, workpiece, spec, samples, occlusion_width, camera_model
                                        occlusion_width=occlusion_width, camera_model=camera_model)
 
 
+def _joints(qs: np.ndarray | None, i: int) -> np.ndarray | None:
+    """Row i of qs, or None (the sensor alone) where qs is None or the row is NaN."""
+    if qs is None or not np.all(np.isfinite(qs[i])):
+        return None
+    return qs[i]
+
+
 def _measure_chunk(start: int, poses: np.ndarray, qs: np.ndarray | None) -> tuple[int, list[np.ndarray]]:
     engine = _WORKER["engine"]
-    cols = [np.flatnonzero(engine.measure(X, None if qs is None else qs[i])).astype(np.int32)
+    cols = [np.flatnonzero(engine.measure(X, _joints(qs, i))).astype(np.int32)
             for i, X in enumerate(poses)]
     return start, cols
 
@@ -81,7 +88,7 @@ def _to_csc(cols: list[np.ndarray], n_samples: int) -> sp.csc_matrix:
 def build_visibility_matrix(engine, poses: np.ndarray, qs: np.ndarray | None = None, *,
                             workers: int | None = None, use_cache: bool = True,
                             progress: ProgressFn | None = None, chunk: int = 24) -> VisibilityMatrix:
-    """Measure every view (robot at qs[j] when given, else the sensor alone) into a sparse matrix."""
+    """Measure every view into a sparse matrix: the robot at qs[j], or the sensor alone where qs is None / row j NaN."""
     poses = np.asarray(poses, dtype=float).reshape(-1, 4, 4)
     key = cache_key(engine, poses, qs)
     path = cache_dir() / "visibility" / f"{key}.npz"
@@ -98,7 +105,7 @@ def build_visibility_matrix(engine, poses: np.ndarray, qs: np.ndarray | None = N
     done = 0
     if workers == 1:
         for j in range(n):
-            cols[j] = np.flatnonzero(engine.measure(poses[j], None if qs is None else qs[j])).astype(np.int32)
+            cols[j] = np.flatnonzero(engine.measure(poses[j], _joints(qs, j))).astype(np.int32)
             done += 1
             if progress:
                 progress(done, n)

@@ -1,0 +1,98 @@
+"""`vpdrake plan`: from a mesh to a verified, ordered robot program with its log and report."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from vpdrake.cli.common import add_cell_args, add_workpiece_args, load_setup
+from vpdrake.errors import VpdrakeError
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from vpdrake.planning.pipeline import CANDIDATE_SETS
+
+    p = sub.add_parser("plan", help="plan, order and verify the views; write URScript, plan.json, poses.csv, MCAP, report")
+    add_workpiece_args(p, positional=True)
+    add_cell_args(p)
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--views", type=int, default=None, metavar="K", help="most coverage with K views")
+    g.add_argument("--coverage", type=float, default=None, metavar="C",
+                   help="fewest views covering C of the reachable area (default 0.95)")
+    p.add_argument("--planner", default="ilp", help="greedy or ilp (HiGHS from the greedy start; default)")
+    p.add_argument("--candidates", choices=CANDIDATE_SETS, default="surface", help="candidate view set")
+    p.add_argument("--time-limit", type=float, default=10.0, metavar="S", help="planner time limit (s)")
+    p.add_argument("--out", default=None, metavar="DIR", help="output folder (default programs/<workpiece>)")
+    p.add_argument("--meshcat", action="store_true", help="show the planned views in Meshcat")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from vpdrake.cli.progress import stage_progress
+    from vpdrake.coverage.scoring import seed_voxel_coverage
+    from vpdrake.exports.plan_files import write_plan_outputs
+    from vpdrake.exports.urscript import sanitize_name
+    from vpdrake.paths import PROGRAMS_DIR
+    from vpdrake.planning.pipeline import plan_inspection
+    from vpdrake.planning.verification import view_points
+
+    if args.planner not in ("greedy", "ilp"):
+        raise VpdrakeError(f"--planner {args.planner!r}: use greedy or ilp (policies from `vpdrake train` "
+                           "are not supported yet)")
+    coverage = args.coverage if args.coverage is not None else (None if args.views else 0.95)
+    if coverage is not None and not 0 < coverage <= 1:
+        raise VpdrakeError(f"--coverage {coverage} must lie in (0, 1]")
+    config, workpiece, spec = load_setup(args)
+    progress, close = stage_progress()
+    try:
+        plan = plan_inspection(config, workpiece, spec, views=args.views, coverage=coverage, planner=args.planner,
+                               candidates=args.candidates, time_limit=args.time_limit, progress=progress)
+    finally:
+        close()
+    if not all(plan.verified.values()):
+        failed = [k for k, v in plan.verified.items() if not v]
+        raise VpdrakeError(f"the plan failed verification ({', '.join(failed)}); no program written. "
+                           "Try another --pose or --candidates")
+    poses = [v.X_WS for v in plan.views]
+    joints = [v.joints for v in plan.views]
+    import numpy as np
+
+    seed_voxel = seed_voxel_coverage(plan.prepared.engine, np.array(poses))
+    points = view_points(config, workpiece, spec, np.array(joints))
+    out = Path(args.out) if args.out else PROGRAMS_DIR / sanitize_name(workpiece.name)
+    files = write_plan_outputs(out, plan, workpiece, spec, config, candidates=args.candidates,
+                               planner=args.planner, seed_voxel=seed_voxel, view_points=points)
+    if args.meshcat:
+        _show(config, workpiece, spec, joints)
+    a = plan.prepared.basis.areas_m2()
+    c = plan.coverage
+    print(f"workpiece {workpiece.name}: area {a['total_area']:.4f} m2, inspectable {a['inspectable']:.4f}, "
+          f"measurable {a['measurable']:.4f}, reachable {a['reachable']:.4f} "
+          f"({a['reachable'] / a['inspectable']:.1%} of the inspectable surface is reachable at all)")
+    r = plan.prepared.candidate_reasons
+    print(f"candidates ({args.candidates}): {len(plan.prepared.candidates)}, reachable {r['ok']}, "
+          f"out of reach {r['out_of_reach']}, joint limits {r['joint_limits']}, collision {r['collision']}")
+    gap = f"proven gap {plan.cover.gap:.2%}" if not plan.cover.optimal else "proven optimal"
+    print(f"views: {len(plan.views)} ({args.planner}, {gap}); coverage {c['reachable']:.4f} of reachable, "
+          f"{c['inspectable']:.4f} of inspectable, {c['total_area']:.4f} of the whole mesh (seed's normalisation), "
+          f"seed voxel method {seed_voxel:.4f}")
+    print(f"path: {plan.path.duration:.1f} s of joint motion, min clearance {plan.path.min_clearance * 1000:.1f} mm, "
+          f"{sum(w.kind == 'via' for w in plan.path.waypoints)} via-points; verified reachable and collision free")
+    for f in files:
+        print(f"wrote {f}")
+    return 0
+
+
+def _show(config, workpiece, spec, joints) -> None:
+    from pydrake.geometry import StartMeshcat
+
+    from vpdrake.systems.cell import Cell
+
+    meshcat = StartMeshcat()
+    cell = Cell(config, workpiece, spec.scaled(160), mode="robot", meshcat=meshcat)
+    context = cell.new_context()
+    print(f"Meshcat: {meshcat.web_url()}  (Enter steps through the views)")
+    for q in joints:
+        cell.set_joints(context, q)
+        cell.publish(context)
+        input()

@@ -1,0 +1,143 @@
+"""Write a verified plan's files together: plan.json, program.script, poses.csv, log.mcap, report.png.
+
+Everything is written into a temporary folder first and moved into place only when all of it
+succeeded, so a failed run leaves no partial program.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from vpdrake import __version__
+from vpdrake.exports.mcap_log import write_mcap_log
+from vpdrake.exports.poses_csv import write_poses_csv
+from vpdrake.exports.urscript import ProgramStep, sanitize_name, write_urscript
+from vpdrake.robot.ur_kinematics import Q_HOME
+
+PLAN_FILES = ("plan.json", "program.script", "poses.csv", "log.mcap", "report.png")
+
+
+def plan_document(plan, workpiece, spec, config, candidates: str, planner: str, seed_voxel: float) -> dict:
+    """The plan.json document."""
+    areas = plan.prepared.basis.areas_m2()
+    cover = plan.cover
+    return {
+        "vpdrake_version": __version__,
+        "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+        "workpiece": {"name": workpiece.name, "source": str(workpiece.source), "sha256": workpiece.sha256,
+                      "units": getattr(workpiece, "units", "m"), "pose_xyzrpy": list(workpiece.pose_xyzrpy),
+                      "area_m2": areas["total_area"], "inspectable_area_m2": areas["inspectable"],
+                      "measurable_area_m2": areas["measurable"], "reachable_area_m2": areas["reachable"]},
+        "sensor": spec.to_dict(),
+        "cell": config.to_dict(),
+        "candidates": {"set": candidates, "count": len(plan.prepared.candidates),
+                       "reachability": plan.prepared.candidate_reasons},
+        "planner": {"name": planner, "objective": cover.objective, "solver": cover.solver,
+                    "optimal": bool(cover.optimal), "gap": float(cover.gap), "bound": float(cover.bound),
+                    "seconds": float(cover.seconds)},
+        "views": [{"index": v.index, "position": v.X_WS[:3, 3].tolist(),
+                   "quaternion_wxyz": np.roll(Rotation.from_matrix(v.X_WS[:3, :3]).as_quat(), 1).tolist(),
+                   "joints": v.joints.tolist(), "gain": v.gain, "coverage": v.coverage} for v in plan.views],
+        "coverage": {**plan.coverage, "seed_voxel": seed_voxel},
+        "coverage_curve": plan.curve,
+        "path": {"duration_s": plan.path.duration, "min_clearance_m": plan.path.min_clearance,
+                 "waypoints": len(plan.path.waypoints),
+                 "via_points": sum(w.kind == "via" for w in plan.path.waypoints)},
+        "sequence": {"method": plan.sequence.method, "optimal": bool(plan.sequence.optimal)},
+        "verified": plan.verified,
+        "timings_s": plan.timings,
+    }
+
+
+def _program_steps(plan) -> list[ProgramStep]:
+    steps = []
+    for w in plan.path.waypoints[1:-1]:
+        steps.append(ProgramStep("view" if w.kind == "view" else "via", w.q, w.view_index))
+    return steps
+
+
+def _joint_samples(plan, rate_hz: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
+    """The joint path sampled in time (straight synchronous moves between waypoints)."""
+    qs = np.array([w.q for w in plan.path.waypoints])
+    t = plan.path.times
+    ts = np.arange(0.0, t[-1] + 1e-9, 1.0 / rate_hz)
+    if ts[-1] < t[-1]:
+        ts = np.append(ts, t[-1])
+    return ts, np.column_stack([np.interp(ts, t, qs[:, j]) for j in range(6)])
+
+
+def write_report_png(path: Path, plan, workpiece) -> None:
+    """Coverage vs number of views, and the part with covered (green) and uncovered (red) surface."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    s = plan.prepared.engine.samples
+    fig = plt.figure(figsize=(15, 5))
+    ax = fig.add_subplot(1, 3, 1)
+    k = np.arange(1, len(plan.curve) + 1)
+    for key, label in (("reachable", "of reachable"), ("inspectable", "of inspectable"),
+                       ("total_area", "of whole mesh (seed)")):
+        ax.plot(k, [c[key] for c in plan.curve], marker="o", label=label)
+    ax.set_xlabel("views")
+    ax.set_ylabel("coverage")
+    ax.set_ylim(0, 1.02)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="lower right")
+    ax.set_title(f"{sanitize_name(workpiece.name)}: {len(plan.views)} views")
+    idx = np.flatnonzero(s.inspectable)
+    idx = idx[np.random.default_rng(0).permutation(len(idx))[:12000]]
+    colors = np.where(plan.covered[idx, None], [[0.1, 0.7, 0.2]], [[0.85, 0.1, 0.1]])
+    p = s.points[idx]
+    for i, (elev, azim) in enumerate(((35, -60), (35, 120))):
+        a3 = fig.add_subplot(1, 3, 2 + i, projection="3d")
+        a3.scatter(p[:, 0], p[:, 1], p[:, 2], c=colors, s=1.5, depthshade=False)
+        a3.view_init(elev=elev, azim=azim)
+        a3.set_box_aspect(np.ptp(p, axis=0) + 1e-3)
+        a3.set_axis_off()
+        a3.set_title("covered (green) / not covered (red)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def write_plan_outputs(out_dir: Path, plan, workpiece, spec, config, *, candidates: str, planner: str,
+                       seed_voxel: float, view_points: list[np.ndarray]) -> list[Path]:
+    """Write every plan file into out_dir, all or nothing."""
+    out_dir = Path(out_dir)
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    try:
+        doc = plan_document(plan, workpiece, spec, config, candidates, planner, seed_voxel)
+        (tmp / "plan.json").write_text(json.dumps(doc, indent=2) + "\n")
+        write_urscript(tmp / "program.script", _program_steps(plan), q_home=Q_HOME, workpiece=workpiece.name,
+                       sha256=workpiece.sha256, version=__version__, created=doc["created"])
+        write_poses_csv(tmp / "poses.csv", np.array([v.X_WS for v in plan.views]))
+        ts, qs = _joint_samples(plan)
+        view_times = np.array([plan.path.times[i] for i, w in enumerate(plan.path.waypoints) if w.kind == "view"])
+        mesh_W = workpiece.mesh_in_world()
+        t = config.table
+        table = (np.array([t.center_xy[0], t.center_xy[1], t.top_z - t.thickness / 2]),
+                 np.array([t.size_xy[0], t.size_xy[1], t.thickness]))
+        s = plan.prepared.engine.samples
+        write_mcap_log(tmp / "log.mcap", workpiece_mesh_W=mesh_W, table_box=table,
+                       views_X_WS=np.array([v.X_WS for v in plan.views]), view_points=view_points,
+                       sample_points=s.points, sample_first_view=plan.first_view, joint_times=ts, joint_path=qs,
+                       view_times=view_times)
+        write_report_png(tmp / "report.png", plan, workpiece)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        # The program goes last: a reader that sees program.script sees a complete plan beside it.
+        for name in ("plan.json", "poses.csv", "log.mcap", "report.png", "program.script"):
+            os.replace(tmp / name, out_dir / name)
+        return [out_dir / n for n in PLAN_FILES]
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)

@@ -1,0 +1,202 @@
+"""From a workpiece to a verified, ordered view sequence: the data flow of `vpdrake plan`.
+
+mesh -> samples -> candidate views -> reachable views -> visibility -> plan -> order and paths -> verified.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from vpdrake.candidates import CandidateSet, seed_grid, seed_random, surface_views
+from vpdrake.cell_config import CellConfig
+from vpdrake.coverage.engine import CoverageEngine
+from vpdrake.coverage.matrix import build_visibility_matrix
+from vpdrake.coverage.metrics import AreaBasis
+from vpdrake.coverage.reference import reference_views
+from vpdrake.errors import VpdrakeError
+from vpdrake.mesh.workpieces import Workpiece
+from vpdrake.planning.paths import JointPath, plan_joint_path
+from vpdrake.planning.sequencing import Sequence, order_views
+from vpdrake.planning.set_cover import CoverPlan, InfeasibleTargetError, plan_views
+from vpdrake.reachability import Reach, ReachabilityChecker, count_reasons
+from vpdrake.robot.ur_kinematics import Q_HOME, UR10E, fk
+from vpdrake.sensor import SensorSpec
+
+CANDIDATE_SETS = ("surface", "seed-square", "seed-triangle", "seed-random")
+Progress = Callable[[str, int, int], None]
+
+
+def make_candidates(name: str, engine: CoverageEngine) -> CandidateSet:
+    """The candidate view set by name (see CANDIDATE_SETS)."""
+    bounds = engine.workpiece.mesh_in_world().bounds
+    if name == "surface":
+        return surface_views(engine.samples, (engine.spec.depth_min, engine.spec.depth_max))
+    if name == "seed-square":
+        return seed_grid(bounds)
+    if name == "seed-triangle":
+        return seed_grid(bounds, triangular=True)
+    if name == "seed-random":
+        return seed_random(bounds)
+    raise VpdrakeError(f"unknown candidate set {name!r}; choose one of {', '.join(CANDIDATE_SETS)}")
+
+
+@dataclass
+class Prepared:
+    """Everything a plan and its verification share: engine, checker, area basis, the reachable pool."""
+
+    engine: CoverageEngine
+    checker: ReachabilityChecker
+    basis: AreaBasis
+    candidates: CandidateSet
+    candidate_reasons: dict[str, int]
+    pool_index: np.ndarray          # candidate indices that are reachable
+    pool_reach: list[Reach]
+    pool_matrix: object             # csc (samples x pool views), robot rendered
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+def prepare(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, candidates: str = "surface",
+            progress: Progress | None = None) -> Prepared:
+    """Samples, candidates, reachability and one visibility build for the reference set and the candidates."""
+    t0 = time.perf_counter()
+    engine = CoverageEngine(replace(config, noise=False), workpiece, spec)
+    checker = ReachabilityChecker(config, workpiece, spec)
+    cand = make_candidates(candidates, engine)
+    ref = reference_views(engine)
+    cand_reach = checker.check_many(cand.poses)
+    ref_reach = checker.check_many(ref.poses)
+    t1 = time.perf_counter()
+    pool_index = np.array([i for i, r in enumerate(cand_reach) if r.reachable], dtype=int)
+    ref_ok = np.array([i for i, r in enumerate(ref_reach) if r.reachable], dtype=int)
+    # One build (one worker pool): reference views with the sensor alone (NaN joints), the reachable
+    # reference views with the robot, the reachable candidates with the robot.
+    poses = np.concatenate([ref.poses, ref.poses[ref_ok], cand.poses[pool_index]])
+    nan = np.full((len(ref), 6), np.nan)
+    qs = np.concatenate([nan, np.array([ref_reach[i].q for i in ref_ok]).reshape(-1, 6),
+                         np.array([cand_reach[i].q for i in pool_index]).reshape(-1, 6)])
+    cb = (lambda d, n: progress("visibility", d, n)) if progress else None
+    V = build_visibility_matrix(engine, poses, qs, progress=cb).matrix
+    t2 = time.perf_counter()
+    n_ref = len(ref)
+    seen = lambda M: np.asarray(M.sum(axis=1)).ravel() > 0  # noqa: E731
+    robot = V[:, n_ref:]
+    insp = engine.samples.inspectable
+    reachable = seen(robot) & insp
+    measurable = (seen(V[:, :n_ref]) | reachable) & insp
+    basis = AreaBasis(engine.samples, measurable, reachable)
+    pool_matrix = V[:, n_ref + len(ref_ok):]
+    return Prepared(engine, checker, basis, cand, count_reasons(cand_reach), pool_index,
+                    [cand_reach[i] for i in pool_index], pool_matrix.tocsc(),
+                    {"reachability_s": t1 - t0, "visibility_s": t2 - t1})
+
+
+@dataclass
+class PlannedView:
+    """One view of the sequence, in execution order."""
+
+    index: int
+    X_WS: np.ndarray
+    joints: np.ndarray
+    gain: float                     # newly covered reachable area / reachable area
+    coverage: dict[str, float]      # cumulative after this view
+    candidate: int                  # index into the candidate set
+
+
+@dataclass
+class InspectionPlan:
+    prepared: Prepared
+    cover: CoverPlan
+    sequence: Sequence
+    path: JointPath
+    views: list[PlannedView]
+    covered: np.ndarray
+    first_view: np.ndarray          # (n,) index of the first view (execution order) measuring each sample, -1 none
+    coverage: dict[str, float]
+    curve: list[dict[str, float]]  # coverage after 1..k views in the planner's gain order
+    verified: dict[str, bool]
+    timings: dict[str, float]
+
+
+def replay_views(engine: CoverageEngine, basis: AreaBasis, joints: np.ndarray) -> tuple[list[dict], np.ndarray, list]:
+    """Re-render each view with the robot at its joints; per-view gain and cumulative coverage."""
+    s = engine.samples
+    X_WB = engine._cell("robot")[0].handles.X_WB.GetAsMatrix4()
+    covered = np.zeros(len(s), dtype=bool)
+    reach_area = basis.areas_m2()["reachable"]
+    out, masks = [], []
+    for q in joints:
+        X_WS = X_WB @ fk(q) @ engine.spec.X_FS
+        m = engine.measure(X_WS, q)
+        new = m & ~covered & basis.reachable
+        covered |= m
+        masks.append(m)
+        out.append({"X_WS": X_WS, "gain": float(s.areas[new].sum() / reach_area) if reach_area else 0.0,
+                    "coverage": basis.coverage(covered)})
+    return out, covered, masks
+
+
+def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, *, views: int | None = None,
+                    coverage: float | None = 0.95, planner: str = "ilp", candidates: str = "surface",
+                    time_limit: float = 15.0, progress: Progress | None = None) -> InspectionPlan:
+    """Plan, order, connect and verify the views for a workpiece (K views, or coverage C of the reachable area)."""
+    t0 = time.perf_counter()
+    prep = prepare(config, workpiece, spec, candidates, progress)
+    basis, s = prep.basis, prep.engine.samples
+    areas = basis.areas_m2()
+    if areas["reachable"] <= 1e-3 * max(areas["inspectable"], 1e-12) or len(prep.pool_index) == 0:
+        frac = areas["reachable"] / areas["inspectable"] if areas["inspectable"] else 0.0
+        raise VpdrakeError(f"the robot reaches {100 * frac:.1f} % of the inspectable surface from "
+                           f"{len(prep.pool_index)} of {len(prep.candidates)} candidate views; "
+                           "move the part closer to the robot (--pose) or check its units (--units mm)")
+    weights = s.areas * basis.reachable
+    t1 = time.perf_counter()
+    if views is not None:
+        if views < 1:
+            raise VpdrakeError("--views must be at least 1")
+        cover = plan_views(prep.pool_matrix, weights, k=min(views, prep.pool_matrix.shape[1]),
+                           planner=planner, time_limit=time_limit)
+    else:
+        poolable = float(weights[np.asarray(prep.pool_matrix.sum(axis=1)).ravel() > 0].sum())
+        target = coverage * areas["reachable"]
+        if target > poolable * (1 + 1e-9):
+            raise VpdrakeError(f"the {candidates} candidates reach {poolable / areas['reachable']:.3f} of the "
+                               f"reachable area, below --coverage {coverage}; lower --coverage or use "
+                               "--candidates surface")
+        try:
+            cover = plan_views(prep.pool_matrix, weights, target_fraction=min(1.0, target / poolable),
+                               planner=planner, time_limit=time_limit)
+        except InfeasibleTargetError as e:
+            raise VpdrakeError(f"coverage target cannot be met: {e}") from None
+    t2 = time.perf_counter()
+    chosen = [int(j) for j in cover.views]
+    branches = [prep.pool_reach[j].branches for j in chosen]
+    seq = order_views(Q_HOME, branches, np.asarray(UR10E.v_max), time_limit=min(5.0, time_limit))
+    path = plan_joint_path(prep.checker, Q_HOME, seq.joints, np.asarray(UR10E.v_max))
+    t3 = time.perf_counter()
+    # Verification: the ordered joints re-rendered in the cell (the robot may occlude differently in
+    # the branch chosen for the order), the path's collisions and the joint limits.
+    replay, covered, masks = replay_views(prep.engine, basis, seq.joints)
+    first_view = np.full(len(s), -1, dtype=np.int64)
+    for i in range(len(masks) - 1, -1, -1):
+        first_view[masks[i]] = i
+    views_out = []
+    for i, (r, q, j) in enumerate(zip(replay, seq.joints, seq.order)):
+        views_out.append(PlannedView(i, r["X_WS"], q, r["gain"], r["coverage"], int(prep.pool_index[chosen[j]])))
+    limits_ok = bool(np.all(seq.joints >= np.asarray(UR10E.q_lower)) and np.all(seq.joints <= np.asarray(UR10E.q_upper)))
+    verified = {"reachable": limits_ok and all(prep.checker.is_free(q) for q in seq.joints),
+                "collision_free": path.collision_free}
+    curve_masks = np.zeros(len(s), dtype=bool)
+    curve = []
+    for j in cover.views:
+        col = prep.pool_matrix.indices[prep.pool_matrix.indptr[j]:prep.pool_matrix.indptr[j + 1]]
+        curve_masks[col] = True
+        curve.append(basis.coverage(curve_masks))
+    t4 = time.perf_counter()
+    timings = {**prep.timings, "planner_s": t2 - t1, "sequencing_s": t3 - t2, "verification_s": t4 - t3,
+               "total_s": t4 - t0}
+    return InspectionPlan(prep, cover, seq, path, views_out, covered, first_view, basis.coverage(covered), curve,
+                          verified, timings)
