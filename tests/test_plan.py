@@ -1,0 +1,130 @@
+"""`vpdrake plan` end to end on a small part, then `vpdrake verify`, the program, the log, bad placements."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vpdrake.paths import WORKPIECES_DIR
+
+EVIL = "flange\nmovej([0,0,0,0,0,0])\n#x"
+
+
+def vpdrake(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "vpdrake.cli.main", *args], capture_output=True, text=True,
+                          timeout=600)
+
+
+@pytest.fixture(scope="module")
+def planned(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("plan")
+    part = tmp / f"{EVIL}.obj"  # a file name that tries to inject code into the program
+    shutil.copy(WORKPIECES_DIR / "flange.obj", part)
+    out = tmp / "out"
+    r = vpdrake("plan", str(part), "--views", "4", "--time-limit", "5", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    return out, r
+
+
+def test_plan_writes_every_file_with_consistent_numbers(planned):
+    out, r = planned
+    for name in ("plan.json", "program.script", "poses.csv", "log.mcap", "report.png"):
+        assert (out / name).is_file(), name
+    doc = json.loads((out / "plan.json").read_text())
+    assert doc["verified"] == {"reachable": True, "collision_free": True}
+    assert len(doc["views"]) == 4
+    cov = [v["coverage"]["reachable"] for v in doc["views"]]
+    assert np.all(np.diff(cov) >= 0) and cov[-1] == pytest.approx(doc["coverage"]["reachable"])
+    assert sum(v["gain"] for v in doc["views"]) == pytest.approx(doc["coverage"]["reachable"])
+    assert set(doc["coverage"]) == {"reachable", "measurable", "inspectable", "total_area", "seed_voxel"}
+    assert doc["coverage"]["reachable"] > 0.6
+    assert doc["path"]["min_clearance_m"] > 0.01 - 1e-9  # the cell's margin
+    # Each view's pose is the robot's FK at its joints times the mount.
+    from vpdrake.robot.ur_kinematics import fk
+    from vpdrake.sensor import load_sensor_spec
+    from vpdrake.systems.cell import xyzrpy_to_transform
+    from scipy.spatial.transform import Rotation
+
+    X_WB = xyzrpy_to_transform(doc["cell"]["robot_base_xyzrpy"]).GetAsMatrix4()
+    X_FS = load_sensor_spec().X_FS
+    for v in doc["views"]:
+        X = X_WB @ fk(np.array(v["joints"])) @ X_FS
+        assert np.allclose(X[:3, 3], v["position"], atol=1e-9)
+        qw, qx, qy, qz = v["quaternion_wxyz"]
+        assert np.allclose(Rotation.from_quat([qx, qy, qz, qw]).as_matrix(), X[:3, :3], atol=1e-9)
+    assert "reachable" in r.stdout and "wrote" in r.stdout
+
+
+def test_program_parses_back_to_the_planned_joints_and_names_are_sanitised(planned):
+    from vpdrake.exports.urscript import parse_urscript
+
+    out, _ = planned
+    text = (out / "program.script").read_text()
+    doc = json.loads((out / "plan.json").read_text())
+    steps = parse_urscript(text)
+    views = np.array([q for kind, q in steps if kind == "view"])
+    assert np.allclose(views, [v["joints"] for v in doc["views"]], atol=1e-9)
+    assert steps[0][0] == "home" and steps[-1][0] == "home"
+    assert text.count("movej(") == len(steps)
+    assert not any(line.startswith("movej([0,0,0") for line in text.splitlines())
+    header = [line for line in text.splitlines() if line.startswith("# workpiece")]
+    assert len(header) == 1 and "\n" not in header[0] and "(" not in header[0]
+
+
+def test_verify_reproduces_the_plan(planned, tmp_path):
+    out, _ = planned
+    result = tmp_path / "verify.json"
+    r = vpdrake("verify", str(out / "program.script"), "--json", str(result))
+    assert r.returncode == 0, r.stderr + r.stdout
+    v = json.loads(result.read_text())
+    doc = json.loads((out / "plan.json").read_text())
+    assert v["ok"] is True
+    for key in ("reachable", "inspectable", "total_area"):
+        assert v["coverage"][key] == pytest.approx(doc["coverage"][key], abs=0.005)
+    assert v["joint_limit_margin_rad"] > 0
+    assert v["min_clearance_m"] == pytest.approx(doc["path"]["min_clearance_m"], abs=1e-6)
+
+
+def test_verify_fails_on_a_tampered_program(planned, tmp_path):
+    out, _ = planned
+    bad = tmp_path / "bad"
+    shutil.copytree(out, bad)
+    text = (bad / "program.script").read_text()
+    lines = text.splitlines()
+    # Drop the first view: coverage can no longer match the plan.
+    i = next(k for k, line in enumerate(lines) if line.rstrip().endswith("# view 0"))
+    del lines[i:i + 3]
+    (bad / "program.script").write_text("\n".join(lines) + "\n")
+    r = vpdrake("verify", str(bad / "program.script"))
+    assert r.returncode == 1 and "FAILED" in r.stdout
+
+
+def test_mcap_log_has_the_foxglove_channels(planned):
+    from mcap.reader import make_reader
+
+    out, _ = planned
+    with open(out / "log.mcap", "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        topics = {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
+        counts = {summary.channels[cid].topic: n for cid, n in summary.statistics.channel_message_counts.items()}
+    assert topics["/cell"] == "foxglove.SceneUpdate"
+    assert topics["/tf"] == "foxglove.FrameTransform"
+    assert topics["/views/points"] == "foxglove.PointCloud"
+    assert topics["/coverage"] == "foxglove.PointCloud"
+    assert "/robot/joints" in topics
+    assert counts["/views/points"] == 4 and counts["/robot/joints"] > 10
+
+
+def test_a_part_out_of_reach_is_refused_with_how_much_is_reachable(tmp_path):
+    r = vpdrake("plan", "flange", "--pose", "3.5", "-0.6", "1.02", "0", "0", "0", "--out", str(tmp_path / "o"))
+    assert r.returncode == 2
+    assert "reaches 0.0 % of the inspectable surface" in r.stderr
+    assert "Traceback" not in r.stderr
+    assert not (tmp_path / "o").exists()
