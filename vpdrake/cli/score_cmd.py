@@ -20,26 +20,20 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from dataclasses import replace
-
     from vpdrake.atomic import write_json_atomic
     from vpdrake.cli.progress import stage_progress
-    from vpdrake.coverage.engine import CoverageEngine
-    from vpdrake.coverage.reference import compute_area_basis
     from vpdrake.coverage.scoring import score_poses
     from vpdrake.exports.poses_csv import read_poses_csv
-    from vpdrake.reachability import ReachabilityChecker
+    from vpdrake.planning.pipeline import prepare
 
     config, workpiece, spec = load_setup(args)
     poses = read_poses_csv(args.poses, convention=args.convention)
-    engine = CoverageEngine(replace(config, noise=False), workpiece, spec)
-    checker = ReachabilityChecker(config, workpiece, spec)
     progress, close = stage_progress()
     try:
-        basis, _ = compute_area_basis(engine, checker, progress=progress)
+        prep = prepare(config, workpiece, spec, "surface", progress=progress)
     finally:
         close()
-    result = score_poses(engine, basis, poses, checker.check_many(poses))
+    result = score_poses(prep.engine, prep.basis, poses, prep.checker.check_many(poses))
     print(f"{'pose':>4} {'reach':<13} {'gain':>7} {'reachable':>9} {'inspect.':>8} {'total':>7}")
     for p in result.poses:
         c = p.coverage

@@ -61,36 +61,43 @@ class Prepared:
 
 def prepare(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, candidates: str = "surface",
             progress: Progress | None = None) -> Prepared:
-    """Samples, candidates, reachability and one visibility build for the reference set and the candidates."""
+    """Samples, candidates, reachability, one visibility build, and the area basis.
+
+    The basis is the same whatever candidate set plans: measurable = the reference views with the
+    sensor alone; reachable = the reachable reference and surface-candidate views with the robot.
+    """
     t0 = time.perf_counter()
     engine = CoverageEngine(replace(config, noise=False), workpiece, spec)
     checker = ReachabilityChecker(config, workpiece, spec)
-    cand = make_candidates(candidates, engine)
     ref = reference_views(engine)
-    cand_reach = checker.check_many(cand.poses)
+    surface = make_candidates("surface", engine)
+    cand = surface if candidates == "surface" else make_candidates(candidates, engine)
     ref_reach = checker.check_many(ref.poses)
+    surf_reach = checker.check_many(surface.poses)
+    cand_reach = surf_reach if cand is surface else checker.check_many(cand.poses)
     t1 = time.perf_counter()
-    pool_index = np.array([i for i, r in enumerate(cand_reach) if r.reachable], dtype=int)
-    ref_ok = np.array([i for i, r in enumerate(ref_reach) if r.reachable], dtype=int)
-    # One build (one worker pool): reference views with the sensor alone (NaN joints), the reachable
-    # reference views with the robot, the reachable candidates with the robot.
-    poses = np.concatenate([ref.poses, ref.poses[ref_ok], cand.poses[pool_index]])
-    nan = np.full((len(ref), 6), np.nan)
-    qs = np.concatenate([nan, np.array([ref_reach[i].q for i in ref_ok]).reshape(-1, 6),
-                         np.array([cand_reach[i].q for i in pool_index]).reshape(-1, 6)])
+    ok = lambda reaches: np.array([i for i, r in enumerate(reaches) if r.reachable], dtype=int)  # noqa: E731
+    joints = lambda reaches, idx: np.array([reaches[i].q for i in idx]).reshape(-1, 6)  # noqa: E731
+    ref_ok, surf_ok, pool_index = ok(ref_reach), ok(surf_reach), ok(cand_reach)
+    # One build (one worker pool): reference views with the sensor alone (NaN joints), then the
+    # reachable reference, surface and (another set's) candidate views with the robot.
+    blocks = [(ref.poses, np.full((len(ref), 6), np.nan)), (ref.poses[ref_ok], joints(ref_reach, ref_ok)),
+              (surface.poses[surf_ok], joints(surf_reach, surf_ok))]
+    if cand is not surface:
+        blocks.append((cand.poses[pool_index], joints(cand_reach, pool_index)))
     cb = (lambda d, n: progress("visibility", d, n)) if progress else None
-    V = build_visibility_matrix(engine, poses, qs, progress=cb).matrix
+    V = build_visibility_matrix(engine, np.concatenate([b[0] for b in blocks]),
+                                np.concatenate([b[1] for b in blocks]), progress=cb).matrix
     t2 = time.perf_counter()
-    n_ref = len(ref)
+    starts = np.cumsum([0] + [len(b[0]) for b in blocks])
     seen = lambda M: np.asarray(M.sum(axis=1)).ravel() > 0  # noqa: E731
-    robot = V[:, n_ref:]
     insp = engine.samples.inspectable
-    reachable = seen(robot) & insp
-    measurable = (seen(V[:, :n_ref]) | reachable) & insp
+    reachable = seen(V[:, starts[1]:starts[3]]) & insp
+    measurable = (seen(V[:, :starts[1]]) | reachable) & insp
     basis = AreaBasis(engine.samples, measurable, reachable)
-    pool_matrix = V[:, n_ref + len(ref_ok):]
+    pool = V[:, starts[2]:starts[3]] if cand is surface else V[:, starts[3]:]
     return Prepared(engine, checker, basis, cand, count_reasons(cand_reach), pool_index,
-                    [cand_reach[i] for i in pool_index], pool_matrix.tocsc(),
+                    [cand_reach[i] for i in pool_index], pool.tocsc(),
                     {"reachability_s": t1 - t0, "visibility_s": t2 - t1})
 
 
