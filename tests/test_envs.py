@@ -1,0 +1,108 @@
+"""The discrete view-planning environment through DrakeGymEnv, on real geometry, and tabular Q-learning."""
+
+from __future__ import annotations
+
+import types
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import vpdrake.envs  # noqa: F401  (registers the ids)
+from vpdrake.agents.qlearning import QLearningAgent, QLearningParams
+from vpdrake.candidates import SeedGridParams, seed_grid
+from vpdrake.cell_config import CellConfig
+from vpdrake.coverage.engine import CoverageEngine
+from vpdrake.coverage.matrix import build_visibility_matrix
+from vpdrake.envs.factory import discrete_env_from_prepared
+from vpdrake.mesh.workpieces import load_workpiece
+from vpdrake.sensor import load_sensor_spec
+
+
+@pytest.fixture(scope="module")
+def prepared():
+    """A small real setup: the flange, the seed's square grid looking straight down at 0.4 m."""
+    wp = load_workpiece("flange")
+    engine = CoverageEngine(CellConfig(noise=False), wp, load_sensor_spec(), spacing=0.006)
+    bounds = wp.mesh_in_world().bounds
+    cands = seed_grid(bounds, SeedGridParams(step_x=0.15, step_y=0.15, z_offsets=(0.42,), pitches_deg=(255.0,),
+                                             yaws_deg=(45.0, 225.0)))
+    reachable = np.arange(len(cands)) % 5 != 3  # mark some as unreachable: they must be masked
+    idx = np.flatnonzero(reachable)
+    M = build_visibility_matrix(engine, cands.poses[idx], None, workers=1).matrix
+    return types.SimpleNamespace(engine=engine, candidates=cands, pool_index=idx, pool_matrix=M)
+
+
+def test_check_env_reset_and_spaces(prepared):
+    env = discrete_env_from_prepared(prepared, budget=4)
+    check_env(env, skip_render_check=True)
+    a, _ = env.reset(seed=7)
+    b, _ = env.reset(seed=7)
+    assert np.array_equal(a, b) and env.observation_space.contains(a)
+
+
+def test_masking_prevents_repeats_and_unreachable(prepared):
+    env = discrete_env_from_prepared(prepared, budget=6)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    taken, done = [], False
+    assert not env.action_masks()[~np.isin(np.arange(len(prepared.candidates)), prepared.pool_index)].any()
+    while not done:
+        a = int(rng.choice(np.flatnonzero(env.action_masks())))
+        _, _, term, trunc, info = env.step(a)
+        assert not env.action_masks()[a]
+        taken.append(a)
+        done = term or trunc
+    assert len(taken) == len(set(taken)) == 6
+
+
+def test_env_coverage_equals_the_engine(prepared):
+    env = discrete_env_from_prepared(prepared, budget=3)
+    env.reset(seed=1)
+    views = prepared.pool_index[[0, 4, 9]]
+    total = 0.0
+    for a in views:
+        _, r, _, _, info = env.step(int(a))
+        total += r
+    e = prepared.engine
+    s = e.samples
+    covered = np.zeros(len(s), dtype=bool)
+    for a in views:
+        covered |= e.measure(prepared.candidates.poses[a])
+    expected = s.areas[covered & s.inspectable].sum() / s.inspectable_area
+    assert info["coverage"] == pytest.approx(expected, rel=1e-9)
+    assert total == pytest.approx(expected, rel=1e-9)
+
+
+def test_bad_actions_are_rejected(prepared):
+    env = discrete_env_from_prepared(prepared, budget=3)
+    env.reset(seed=0)
+    for bad in (np.nan, -1, len(prepared.candidates), 1.5):
+        with pytest.raises(ValueError, match="view index"):
+            env.step(bad)
+
+
+def test_registered_id_makes_the_env(prepared):
+    env = gymnasium.make("vpdrake/DiscreteViews-v0", matrix=prepared.pool_matrix, sample_area=1e-4,
+        count_mask=np.ones(prepared.pool_matrix.shape[0], bool), region=prepared.engine.samples.region,
+        num_regions=prepared.engine.samples.num_regions, poses=prepared.candidates.poses[prepared.pool_index],
+        bounds_W=prepared.engine.workpiece.mesh_in_world().bounds, budget=3)
+    obs, _ = env.reset(seed=3)
+    assert env.observation_space.contains(obs)
+
+
+def test_q_learning_beats_random(prepared):
+    env = discrete_env_from_prepared(prepared, budget=3)
+    rng = np.random.default_rng(4)
+    random_cov = []
+    for _ in range(40):
+        env.reset()
+        for _ in range(3):
+            _, _, _, _, info = env.step(int(rng.choice(np.flatnonzero(env.action_masks()))))
+        random_cov.append(info["coverage"])
+    agent = QLearningAgent(env.action_space.n, QLearningParams(epsilon_decay=0.99), seed=0)
+    agent.train(env, episodes=400)
+    learned = agent.run_episode(env, learn=False)
+    assert learned > np.mean(random_cov) + 2 * np.std(random_cov) / np.sqrt(len(random_cov))
+    assert learned >= np.percentile(random_cov, 75)

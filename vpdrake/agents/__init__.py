@@ -1,0 +1,1 @@
+"""Agents for the view-planning environments: tabular Q-learning here, SB3 algorithms through configs."""

@@ -1,0 +1,5 @@
+"""Gymnasium environments built with Drake's adapter (pydrake.gym.DrakeGymEnv)."""
+
+import gymnasium
+
+gymnasium.register(id="vpdrake/DiscreteViews-v0", entry_point="vpdrake.envs.discrete:DiscreteViewEnv")

@@ -1,0 +1,94 @@
+"""Discrete view planning: actions are candidate views, coverage comes from the cached visibility matrix."""
+
+from __future__ import annotations
+
+import gymnasium
+import numpy as np
+import scipy.sparse as sp
+from pydrake.gym import DrakeGymEnv
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, EventStatus
+
+from vpdrake.systems.cached_coverage import CachedCoverageSystem
+
+
+def view_features(poses: np.ndarray, bounds_W: np.ndarray) -> np.ndarray:
+    """Per view (m, 9): position scaled to the part's box ([-1, 1] across it) and the optical z and x axes."""
+    lo, hi = np.asarray(bounds_W, dtype=float)
+    c, half = (lo + hi) / 2, np.maximum((hi - lo) / 2, 1e-3)
+    p = (poses[:, :3, 3] - c) / half
+    return np.concatenate([np.clip(p, -5, 5) / 5, poses[:, :3, 2], poses[:, :3, 0]], axis=1)
+
+
+class DiscreteViewEnv(gymnasium.Env):
+    """One step = one view from a fixed candidate set; the episode ends after `budget` views.
+
+    Reward: the view's gain of coverage (newly covered area / the normalising area, by default the
+    inspectable area). Observation: the last view's pose features, last gain, cumulative coverage,
+    coverage of each surface region, and the fraction of the budget used. Unreachable candidates and
+    views already taken are masked (`action_masks()`, as sb3-contrib's MaskablePPO expects).
+    The Drake diagram is a `CachedCoverageSystem` wrapped by `pydrake.gym.DrakeGymEnv`.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, matrix: sp.csc_matrix, sample_area: float, count_mask: np.ndarray, region: np.ndarray,
+                 num_regions: int, poses: np.ndarray, bounds_W: np.ndarray, reachable: np.ndarray | None = None,
+                 budget: int = 5) -> None:
+        super().__init__()
+        self.poses = np.asarray(poses, dtype=float)
+        m = matrix.shape[1]
+        self.reachable = np.ones(m, dtype=bool) if reachable is None else np.asarray(reachable, dtype=bool)
+        self.budget = int(budget)
+        builder = DiagramBuilder()
+        self.coverage_system = builder.AddSystem(CachedCoverageSystem(
+            matrix, sample_area, count_mask, region, num_regions, view_features(self.poses, bounds_W), budget))
+        builder.ExportInput(self.coverage_system.get_input_port(0), "actions")
+        builder.ExportOutput(self.coverage_system.GetOutputPort("observations"), "observations")
+        builder.ExportOutput(self.coverage_system.GetOutputPort("reward"), "reward")
+        builder.ExportOutput(self.coverage_system.GetOutputPort("coverage"), "coverage")
+        diagram = builder.Build()
+        simulator = Simulator(diagram)
+        system = self.coverage_system
+
+        def monitor(context):
+            sub = system.GetMyContextFromRoot(context)
+            if system.steps(sub) >= self.budget:
+                return EventStatus.ReachedTermination(system, "view budget used")
+            return EventStatus.Succeeded()
+
+        simulator.set_monitor(monitor)
+        n_obs = system.obs_size
+        self.observation_space = gymnasium.spaces.Box(-1.0, 1.0, shape=(n_obs,), dtype=np.float64)
+        self.action_space = gymnasium.spaces.Discrete(m)
+        self._drake = DrakeGymEnv(simulator, time_step=1.0,
+                                  action_space=gymnasium.spaces.Box(0.0, float(m - 1), shape=(1,), dtype=np.float64),
+                                  observation_space=self.observation_space, reward="reward",
+                                  action_port_id="actions", observation_port_id="observations",
+                                  reset_handler=self._reset_handler)
+        self._used = np.zeros(m, dtype=bool)
+
+    def _reset_handler(self, simulator, context, seed) -> None:
+        self.coverage_system.reset(self.coverage_system.GetMyMutableContextFromRoot(context))
+
+    def action_masks(self) -> np.ndarray:
+        """Valid actions now: reachable views not taken yet."""
+        return self.reachable & ~self._used
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self._used[:] = False
+        obs, _ = self._drake.reset(seed=seed)
+        return np.asarray(obs, dtype=np.float64), {"coverage": 0.0}
+
+    def step(self, action):
+        a = np.asarray(action)
+        if a.size != 1 or not np.isfinite(a.astype(float)).all() or float(a) != int(a) or not 0 <= int(a) < self.action_space.n:
+            raise ValueError(f"action {action!r} is not a view index in [0, {self.action_space.n})")
+        a = int(a)
+        self._used[a] = True
+        obs, reward, terminated, truncated, _ = self._drake.step(np.array([float(a)]))
+        context = self._drake.simulator.get_context()
+        coverage = float(self._drake.simulator.get_system().GetOutputPort("coverage").Eval(context)[0])
+        info = {"coverage": coverage, "gain": float(reward), "view": a, "reachable": bool(self.reachable[a])}
+        return np.asarray(obs, dtype=np.float64), float(reward), bool(terminated), bool(truncated), info

@@ -1,0 +1,34 @@
+"""Environments for a real cell and workpiece: the cached visibility matrix of a candidate set."""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from vpdrake.envs.discrete import DiscreteViewEnv
+
+
+def discrete_env_from_prepared(prep, budget: int, normalisation: str = "inspectable") -> DiscreteViewEnv:
+    """A DiscreteViewEnv over every candidate of `prep` (a planning.pipeline.Prepared); unreachable ones masked.
+
+    normalisation "inspectable" (ours) or "total_area" (the seed's reward: the whole mesh area).
+    """
+    s = prep.engine.samples
+    m = len(prep.candidates)
+    pool = prep.pool_matrix.tocsc()
+    # Place the reachable columns at their candidate indices; unreachable candidates see nothing.
+    cols = np.zeros(m + 1, dtype=np.int64)
+    counts = np.zeros(m, dtype=np.int64)
+    counts[prep.pool_index] = np.diff(pool.indptr)
+    cols[1:] = np.cumsum(counts)
+    full = sp.csc_matrix((pool.data, pool.indices, cols), shape=(len(s), m))
+    if normalisation == "inspectable":
+        mask = s.inspectable
+    elif normalisation == "total_area":
+        mask = np.ones(len(s), dtype=bool)
+    else:
+        raise ValueError(f"normalisation must be 'inspectable' or 'total_area', not {normalisation!r}")
+    reachable = np.zeros(m, dtype=bool)
+    reachable[prep.pool_index] = True
+    return DiscreteViewEnv(full, float(s.areas[0]), mask, s.region, s.num_regions, prep.candidates.poses,
+                           prep.engine.workpiece.mesh_in_world().bounds, reachable=reachable, budget=budget)
