@@ -87,7 +87,7 @@ def action_box(bounds_W: np.ndarray, eps: float, z_dist_min: float, z_dist_max: 
 
 def _axis_values(start: float, limit: float, step: float) -> np.ndarray:
     """start + i*step for i = 0, 1, ... while below limit (the seed's eq. 3)."""
-    n = max(1, int(np.ceil((limit - start) / step - 1e-9)))
+    n = max(1, int(np.ceil((limit - start) / step - 1e-6)))  # a tolerance: 0.8 / 0.2 is 4, not 4.0000001
     return start + step * np.arange(n)
 
 

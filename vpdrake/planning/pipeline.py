@@ -101,6 +101,23 @@ def prepare(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, candidat
                     {"reachability_s": t1 - t0, "visibility_s": t2 - t1})
 
 
+def prepare_candidates(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, cand: CandidateSet,
+                       progress: Progress | None = None):
+    """Only what an environment over a fixed candidate set needs: reachability and the robot-rendered matrix."""
+    import types
+
+    engine = CoverageEngine(replace(config, noise=False), workpiece, spec)
+    checker = ReachabilityChecker(config, workpiece, spec)
+    reaches = checker.check_many(cand.poses)
+    idx = np.array([i for i, r in enumerate(reaches) if r.reachable], dtype=int)
+    qs = np.array([reaches[i].q for i in idx]).reshape(-1, 6)
+    cb = (lambda d, n: progress("visibility", d, n)) if progress else None
+    M = build_visibility_matrix(engine, cand.poses[idx], qs, progress=cb).matrix
+    return types.SimpleNamespace(engine=engine, checker=checker, candidates=cand, pool_index=idx,
+                                 pool_reach=[reaches[i] for i in idx], pool_matrix=M.tocsc(),
+                                 candidate_reasons=count_reasons(reaches))
+
+
 @dataclass
 class PlannedView:
     """One view of the sequence, in execution order."""

@@ -1,0 +1,70 @@
+"""`vpdrake train` and `vpdrake evaluate`: RL experiments from config files."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("train", help="train an agent from a config (bundled name, e.g. seed-run01, or a YAML file)")
+    p.add_argument("config", metavar="CONFIG")
+    p.add_argument("--workpiece", default=None, metavar="FILE", help="mesh file instead of the config's")
+    p.add_argument("--steps", type=int, default=None, metavar="N", help="environment steps (default: the config's)")
+    p.add_argument("--out", default=None, metavar="DIR", help="run folder (default runs/<config name>)")
+    p.set_defaults(func=run_train)
+    e = sub.add_parser("evaluate", help="deterministic rollouts of a trained model; coverage statistics")
+    e.add_argument("model", metavar="runs/NAME/model.zip")
+    e.add_argument("--episodes", type=int, default=10)
+    e.add_argument("--workpiece", default=None, metavar="FILE", help="mesh file instead of the config's")
+    e.add_argument("--json", default=None, metavar="OUT")
+    e.set_defaults(func=run_evaluate)
+
+
+def run_train(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from vpdrake.errors import VpdrakeError
+    from vpdrake.training import build_setup, load_experiment, train
+
+    cfg = load_experiment(args.config)
+    if args.steps is not None and args.steps < 1:
+        raise VpdrakeError("--steps must be positive")
+    setup = build_setup(cfg, args.workpiece)
+    out = Path(args.out) if args.out else Path("runs") / cfg.name
+    bar = tqdm(total=args.steps or cfg.episodes * cfg.budget, desc="train", unit="step")
+
+    def progress(done: int, total: int) -> None:
+        bar.n = done
+        bar.refresh()
+
+    try:
+        info = train(setup, out, args.steps, progress)
+    finally:
+        bar.close()
+    print(f"{cfg.name}: {cfg.algorithm}, {info['steps']} steps in {info['seconds']:.1f} s, "
+          f"{info['reachable_actions']} of {info['num_actions']} actions reachable; wrote {out / 'model.zip'}")
+    return 0
+
+
+def run_evaluate(args: argparse.Namespace) -> int:
+    from vpdrake.atomic import write_json_atomic
+    from vpdrake.errors import VpdrakeError
+    from vpdrake.training import build_setup, evaluate, load_experiment
+
+    model = Path(args.model)
+    config_file = model.with_name("config.yaml")
+    if not config_file.is_file():
+        raise VpdrakeError(f"{config_file} not found; evaluate needs the config.yaml that `vpdrake train` wrote")
+    cfg = load_experiment(str(config_file))
+    setup = build_setup(cfg, args.workpiece)
+    result, best = evaluate(setup, model, args.episodes)
+    c, g = result["coverage"], result["greedy_same_budget"]
+    print(f"{cfg.name}: {args.episodes} deterministic rollouts of {cfg.budget} views")
+    print(f"coverage of inspectable {c['inspectable']['mean']:.4f} +- {c['inspectable']['std']:.4f} "
+          f"(max {c['inspectable']['max']:.4f}); of the whole mesh {c['total_area']['mean']:.4f}; "
+          f"greedy at the same budget {g['inspectable']:.4f} / {g['total_area']:.4f}")
+    result["best_rollout"] = best
+    if args.json:
+        write_json_atomic(args.json, result)
+    return 0

@@ -1,0 +1,30 @@
+# A seed-paper run as published (seed_results.csv); mesh path relative to the repository root.
+name: seed-run12
+description: 'The seed paper''s run 12: dqn, 61 sampled poses, 3 poses per episode'
+algorithm: dqn
+workpiece: ../shared/reference/workpieces/workpiece_1.STL
+pose_xyzrpy:
+- 1.9
+- -0.2
+- 1.06
+- 0.0
+- 0.0
+- 3.141592653589793
+candidates:
+  set: seed-random
+  n: 61
+budget: 3
+episodes: 5216
+reward: total_area
+hyperparameters:
+  learning_rate: 0.0001
+  gamma: 0.99
+  exploration_initial_eps: 0.9
+  exploration_final_eps: 0.05
+  exploration_fraction: 0.2
+  net_arch:
+  - 64
+  - 64
+seed_result:
+  final_mean_coverage: 0.083
+  best_coverage: 0.149
