@@ -6,6 +6,16 @@ import numpy as np
 import scipy.sparse as sp
 
 
+def pack_columns(matrix: sp.csc_matrix, mask: np.ndarray | None = None) -> np.ndarray:
+    """Visibility columns (n, m) as bitsets (m, words) of uint64, optionally restricted to `mask` (n,)."""
+    dense = matrix.T.toarray().astype(bool)
+    if mask is not None:
+        dense &= np.asarray(mask, dtype=bool)[None, :]
+    bits = np.packbits(dense, axis=1, bitorder="little")
+    bits = np.pad(bits, ((0, 0), (0, (-bits.shape[1]) % 8)))
+    return np.ascontiguousarray(bits).view(np.uint64)
+
+
 class PackedCoverage:
     """Covered samples as a bitset; each view's visibility column pre-packed to the same layout.
 
@@ -14,13 +24,8 @@ class PackedCoverage:
     """
 
     def __init__(self, matrix: sp.csc_matrix, sample_area: float, weights_mask: np.ndarray | None = None) -> None:
-        n, m = matrix.shape
-        dense = matrix.T.toarray().astype(bool)                 # (views, samples)
-        if weights_mask is not None:
-            dense &= np.asarray(weights_mask, dtype=bool)[None, :]
-        self._cols = np.packbits(dense, axis=1, bitorder="little")
-        pad = (-self._cols.shape[1]) % 8
-        self._cols = np.pad(self._cols, ((0, 0), (0, pad))).view(np.uint64)   # (views, words)
+        n = matrix.shape[0]
+        self._cols = pack_columns(matrix, weights_mask)   # (views, words)
         self._covered = np.zeros(self._cols.shape[1], dtype=np.uint64)
         self.sample_area = float(sample_area)
         self.num_samples = n

@@ -7,15 +7,7 @@ import scipy.sparse as sp
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, State
 
-
-def pack_columns(matrix: sp.csc_matrix, mask: np.ndarray | None = None) -> np.ndarray:
-    """Visibility columns (n, m) as bitsets (m, words) of uint64, optionally restricted to `mask` (n,)."""
-    dense = matrix.T.toarray().astype(bool)
-    if mask is not None:
-        dense &= np.asarray(mask, dtype=bool)[None, :]
-    bits = np.packbits(dense, axis=1, bitorder="little")
-    bits = np.pad(bits, ((0, 0), (0, (-bits.shape[1]) % 8)))
-    return np.ascontiguousarray(bits).view(np.uint64)
+from vpdrake.coverage.cached import pack_columns
 
 
 class CachedCoverageSystem(LeafSystem):
