@@ -3,3 +3,4 @@
 import gymnasium
 
 gymnasium.register(id="vpdrake/DiscreteViews-v0", entry_point="vpdrake.envs.discrete:DiscreteViewEnv")
+gymnasium.register(id="vpdrake/ContinuousViews-v0", entry_point="vpdrake.envs.continuous:ContinuousViewEnv")

@@ -26,7 +26,7 @@ class CoverageSystem(LeafSystem):
     """
 
     def __init__(self, basis: AreaBasis, spec: SensorSpec, image_spec: SensorSpec | None = None,
-                 num_cameras: int = 2, period: float = 1.0) -> None:
+                 num_cameras: int = 2, period: float = 1.0, with_valid_input: bool = False) -> None:
         super().__init__()
         self._basis = basis
         self._spec = spec
@@ -36,6 +36,8 @@ class CoverageSystem(LeafSystem):
         for i in range(num_cameras):
             self.DeclareAbstractInputPort(f"depth_image_{i}", AbstractValue.Make(ImageDepth32F()))
             self.DeclareAbstractInputPort(f"camera_pose_{i}", AbstractValue.Make(RigidTransform()))
+        # Optional `valid` input (1): a measurement is skipped when it is 0 (e.g. an unreachable view).
+        self._valid = self.DeclareVectorInputPort("valid", 1) if with_valid_input else None
         self._covered = self.DeclareAbstractState(AbstractValue.Make(np.zeros(len(samples), dtype=bool)))
         self._gain = self.DeclareDiscreteState(1)
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._Update)
@@ -57,6 +59,9 @@ class CoverageSystem(LeafSystem):
 
     def _Update(self, context: Context, state: State) -> None:
         covered = context.get_abstract_state(self._covered).get_value()
+        if self._valid is not None and self._valid.Eval(context)[0] < 0.5:
+            state.get_mutable_discrete_state(self._gain).SetAtIndex(0, 0.0)
+            return
         new = self.measured(context) & ~covered & self._basis.samples.inspectable
         samples = self._basis.samples
         state.get_mutable_abstract_state(self._covered).set_value(covered | new)
@@ -89,5 +94,5 @@ class CoverageSystem(LeafSystem):
         samples = self._basis.samples
         covered = self.covered(context)
         num = np.bincount(samples.region[covered & (samples.region >= 0)],
-                          weights=samples.areas[covered & (samples.region >= 0)], minlength=samples.num_regions)
+                          weights=samples.areas[covered & (samples.region >= 0)], minlength=samples.num_regions).astype(float)
         output.SetFromVector(np.divide(num, self._region_area, out=np.zeros_like(num), where=self._region_area > 0))

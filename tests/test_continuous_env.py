@@ -1,0 +1,56 @@
+"""The continuous (A4) environment: Gymnasium checks, unreachable views, and agreement with the discrete one."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from vpdrake.cell_config import CellConfig
+from vpdrake.coverage.matrix import build_visibility_matrix
+from vpdrake.envs.continuous import ContinuousViewEnv
+from vpdrake.mesh.workpieces import load_workpiece
+from vpdrake.sensor import load_sensor_spec
+
+
+@pytest.fixture(scope="module")
+def env():
+    return ContinuousViewEnv(CellConfig(), load_workpiece("flange"), load_sensor_spec(), budget=3)
+
+
+def test_check_env_and_reset(env):
+    check_env(env, skip_render_check=True)
+    a, _ = env.reset(seed=7)
+    b, _ = env.reset(seed=7)
+    assert np.array_equal(a, b) and env.observation_space.contains(a)
+
+
+def test_same_coverage_as_the_cached_matrix_for_the_same_poses(env):
+    actions = [np.array([-0.3, 0.2]), np.array([0.4, -0.1]), np.array([0.0, 0.5])]
+    env.reset(seed=0)
+    for a in actions:
+        _, _, _, _, info = env.step(a)
+        assert info["reachable"]
+    # The discrete route: the same poses, robot at the same IK branch, through the cached matrix.
+    e = env.engine
+    poses = np.array([env.pose_of(a) for a in actions])
+    qs = np.array([env.checker.check(X).q for X in poses])
+    M = build_visibility_matrix(e, poses, qs, workers=1).matrix
+    covered = np.asarray(M.sum(axis=1)).ravel() > 0
+    s = e.samples
+    assert info["coverage"] == pytest.approx(s.areas[covered & s.inspectable].sum() / s.inspectable_area, rel=1e-9)
+
+
+def test_unreachable_views_earn_the_penalty_and_a_reason():
+    wp = load_workpiece("flange", pose=(2.6, -0.6, 1.02, 0, 0, 0))  # beyond the UR10e's reach
+    env = ContinuousViewEnv(CellConfig(), wp, load_sensor_spec(), budget=2, penalty=0.05)
+    env.reset(seed=0)
+    _, r, _, _, info = env.step(np.zeros(2))
+    assert r == pytest.approx(-0.05) and not info["reachable"] and info["reason"] == "out_of_reach"
+    assert info["coverage"] == 0.0
+
+
+def test_nan_actions_are_rejected(env):
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.array([np.nan, 0.0]))

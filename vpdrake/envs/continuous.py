@@ -1,0 +1,143 @@
+"""Continuous view planning (the seed's A4 box): each step renders the commanded view in the Drake cell."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import gymnasium
+import numpy as np
+from pydrake.gym import DrakeGymEnv
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import BasicVector, Context, DiagramBuilder, EventStatus, LeafSystem
+
+from vpdrake.candidates import SeedGridParams, seed_continuous_bounds
+from vpdrake.cell_config import CellConfig
+from vpdrake.coverage.engine import DEFAULT_OCCLUSION_WIDTH, CoverageEngine
+from vpdrake.coverage.metrics import AreaBasis
+from vpdrake.mesh.workpieces import Workpiece
+from vpdrake.reachability import REASONS, ReachabilityChecker
+from vpdrake.sensor import SensorSpec
+from vpdrake.systems.cell import Cell
+from vpdrake.systems.coverage_system import CoverageSystem
+from vpdrake.systems.view_command import ViewCommand
+
+COMPONENTS = ("x", "y", "z", "roll", "pitch", "yaw")
+
+
+class _Observation(LeafSystem):
+    """Assembles the observation: action, last gain, inspectable coverage, region coverage, budget used."""
+
+    def __init__(self, k: int, regions: int, budget: int) -> None:
+        super().__init__()
+        self._budget = budget
+        self.DeclareVectorInputPort("actions", k)
+        self.DeclareVectorInputPort("gain", 1)
+        self.DeclareVectorInputPort("coverage", 4)
+        self.DeclareVectorInputPort("region_coverage", regions)
+        self.size = k + 3 + regions
+        self.DeclareVectorOutputPort("observations", self.size, self._Calc)
+
+    def _Calc(self, context: Context, output: BasicVector) -> None:
+        a = np.clip(self.get_input_port(0).Eval(context), -1, 1)
+        output.SetFromVector(np.concatenate([a, self.get_input_port(1).Eval(context),
+                                             [self.get_input_port(2).Eval(context)[2]],
+                                             self.get_input_port(3).Eval(context),
+                                             [min(1.0, context.get_time() / self._budget)]]))
+
+
+class ContinuousViewEnv(gymnasium.Env):
+    """One step = one view commanded as a normalised pose in the seed's A4 box; the view is rendered.
+
+    `free` names the pose components the agent sets (the seed's x-y runs: ("x", "y")); the others
+    stay at `fixed` (defaults: the box centre, looking straight down). A view the robot cannot reach
+    earns no gain, `-penalty`, and `info["reason"]`; it never crashes.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, config: CellConfig, workpiece: Workpiece, spec: SensorSpec, *, free=("x", "y"),
+                 fixed: dict[str, float] | None = None, budget: int = 3, penalty: float = 0.01,
+                 z_dist: tuple[float, float] = (0.312, 0.464), occlusion_width: int = DEFAULT_OCCLUSION_WIDTH,
+                 camera_model: str | None = None) -> None:
+        super().__init__()
+        bad = set(free) - set(COMPONENTS)
+        if bad or not free:
+            raise ValueError(f"free components {sorted(bad) or '(none)'} not among {COMPONENTS}")
+        config = replace(config, noise=False)
+        engine = CoverageEngine(config, workpiece, spec, occlusion_width=occlusion_width, camera_model=camera_model)
+        self.engine = engine
+        s = engine.samples
+        basis = AreaBasis(s, s.inspectable.copy(), s.inspectable.copy())
+        low, high = seed_continuous_bounds(workpiece.mesh_in_world().bounds, SeedGridParams(), z_dist)
+        centre = (low + high) / 2
+        defaults = {"x": centre[0], "y": centre[1], "z": centre[2], "roll": 0.0, "pitch": 270.0, "yaw": 0.0}
+        defaults.update(fixed or {})
+        free_mask = np.array([c in free for c in COMPONENTS])
+        self.checker = ReachabilityChecker(config, workpiece, spec)
+        self.budget, self.penalty = int(budget), float(penalty)
+
+        builder = DiagramBuilder()
+        command = builder.AddSystem(ViewCommand(self.checker, low, high, free_mask,
+                                                np.array([defaults[c] for c in COMPONENTS])))
+        occ = engine.occlusion_spec
+        cell = Cell(config, workpiece, occ, mode="robot", camera_model=engine.camera_model, noise=False,
+                    depth_range=(occ.depth_min, occ.depth_max))
+        cell_sys = builder.AddSystem(cell.diagram)
+        cov = builder.AddSystem(CoverageSystem(basis, spec, occ, num_cameras=cell.num_cameras, with_valid_input=True))
+        obs = builder.AddSystem(_Observation(int(free_mask.sum()), s.num_regions, self.budget))
+        builder.Connect(command.GetOutputPort("joint_positions"), cell_sys.get_input_port(0))
+        builder.Connect(command.GetOutputPort("valid"), cov.GetInputPort("valid"))
+        for i in range(cell.num_cameras):
+            builder.Connect(cell_sys.GetOutputPort(f"depth_image_{i}"), cov.GetInputPort(f"depth_image_{i}"))
+            builder.Connect(cell_sys.GetOutputPort(f"camera_pose_{i}"), cov.GetInputPort(f"camera_pose_{i}"))
+        builder.Connect(cov.GetOutputPort("gain"), obs.GetInputPort("gain"))
+        builder.Connect(cov.GetOutputPort("coverage"), obs.GetInputPort("coverage"))
+        builder.Connect(cov.GetOutputPort("region_coverage"), obs.GetInputPort("region_coverage"))
+        builder.ExportInput(command.get_input_port(0), "actions")
+        builder.ConnectInput("actions", obs.GetInputPort("actions"))
+        builder.ExportOutput(obs.get_output_port(0), "observations")
+        diagram = builder.Build()
+        self.command, self.coverage_system = command, cov
+        simulator = Simulator(diagram)
+        simulator.set_monitor(lambda c: EventStatus.ReachedTermination(diagram, "view budget used")
+                              if c.get_time() >= self.budget - 0.5 else EventStatus.Succeeded())
+        k = int(free_mask.sum())
+        self.action_space = gymnasium.spaces.Box(-1.0, 1.0, shape=(k,), dtype=np.float32)
+        self.observation_space = gymnasium.spaces.Box(-1.0, 1.0, shape=(obs.size,), dtype=np.float64)
+
+        def reward(system, context) -> float:
+            gain = cov.GetOutputPort("gain").Eval(cov.GetMyContextFromRoot(context))[0]
+            valid = command.GetOutputPort("valid").Eval(command.GetMyContextFromRoot(context))[0]
+            return float(gain - self.penalty * (1.0 - valid))
+
+        def reset_handler(sim, ctx, seed) -> None:
+            cov.reset(cov.GetMyMutableContextFromRoot(ctx))
+            # The first observation is read before any action: command the box centre meanwhile.
+            diagram.get_input_port(0).FixValue(ctx, np.zeros(k))
+
+        self._drake = DrakeGymEnv(simulator, time_step=1.0, action_space=self.action_space,
+                                  observation_space=self.observation_space, reward=reward,
+                                  action_port_id="actions", observation_port_id="observations",
+                                  reset_handler=reset_handler)
+
+    def pose_of(self, action: np.ndarray) -> np.ndarray:
+        """The sensor pose X_WS an action commands."""
+        return self.command.pose_of(action)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        obs, _ = self._drake.reset(seed=seed)
+        return np.asarray(obs, dtype=np.float64), {"coverage": 0.0}
+
+    def step(self, action):
+        a = np.asarray(action, dtype=float).reshape(-1)
+        if a.shape != self.action_space.shape or not np.all(np.isfinite(a)):
+            raise ValueError(f"action {action!r} must be {self.action_space.shape[0]} finite numbers in [-1, 1]")
+        obs, reward, terminated, truncated, _ = self._drake.step(np.clip(a, -1, 1))
+        context = self._drake.simulator.get_context()
+        cctx = self.command.GetMyContextFromRoot(context)
+        reason = REASONS[int(self.command.GetOutputPort("reason").Eval(cctx)[0])]
+        coverage = float(self.coverage_system.GetOutputPort("coverage").Eval(
+            self.coverage_system.GetMyContextFromRoot(context))[2])
+        info = {"coverage": coverage, "reachable": reason == "ok", "reason": reason}
+        return np.asarray(obs, dtype=np.float64), float(reward), bool(terminated), bool(truncated), info
