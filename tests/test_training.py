@@ -29,7 +29,7 @@ def _config(tmp_path, algorithm: str, hp: dict, budget: int = 3, name: str = "sm
 
 def test_bundled_seed_configs_load():
     names = bundled_configs()
-    for run in ("01", "03", "04", "05", "06", "10", "11", "12", "16"):
+    for run in ("01", "03", "04", "05", "06", "10", "11", "12", "14", "15", "16", "17", "18"):
         assert f"seed-run{run}" in names
         cfg = load_experiment(f"seed-run{run}")
         assert cfg.seed_result["final_mean_coverage"] > 0 and cfg.reward == "total_area"
@@ -72,3 +72,21 @@ def test_bad_and_mismatched_models_give_one_line(tmp_path):
     (out / "config.yaml").write_text(yaml.safe_dump(other))
     r = vpdrake("evaluate", str(out / "model.zip"))
     assert r.returncode == 2 and "actions" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_ppo_on_the_continuous_environment(tmp_path):
+    doc = {"name": "small-ppo", "algorithm": "ppo", "env": "continuous", "workpiece": "flange", "budget": 3,
+           "episodes": 20, "candidates": {}, "hyperparameters": {"n_steps": 32, "batch_size": 16, "net_arch": [32, 32]}}
+    cfg = tmp_path / "ppo.yaml"
+    cfg.write_text(yaml.safe_dump(doc))
+    out = tmp_path / "run"
+    r = vpdrake("train", str(cfg), "--steps", "64", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    j = tmp_path / "e.json"
+    r = vpdrake("evaluate", str(out / "model.zip"), "--episodes", "2", "--json", str(j))
+    assert r.returncode == 0, r.stderr
+    res = json.loads(j.read_text())
+    c = res["coverage"]
+    assert 0 < c["inspectable"]["mean"] <= 1 and c["total_area"]["mean"] < c["inspectable"]["mean"]
+    assert res["greedy_same_budget"]["inspectable"] > 0
+    assert len(res["best_rollout"]) == 3 and all(len(a) == 2 for a in res["best_rollout"])

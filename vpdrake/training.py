@@ -23,7 +23,7 @@ from vpdrake.errors import VpdrakeError
 from vpdrake.paths import REPO_ROOT
 
 CONFIG_DIR = Path(__file__).parent / "configs"
-ALGORITHMS = ("qlearning", "dqn", "maskable_ppo")
+ALGORITHMS = ("qlearning", "dqn", "maskable_ppo", "ppo")
 
 
 @dataclass
@@ -40,6 +40,9 @@ class ExperimentConfig:
     description: str = ""
     seed_result: dict[str, float] | None = None
     seed: int = 0
+    env: str = "discrete"                 # or "continuous" (the seed's A4 box, rendered each step)
+    free: list[str] = field(default_factory=lambda: ["x", "y"])   # continuous: the components the agent sets
+    fixed: dict[str, float] = field(default_factory=dict)         # continuous: values of the others (deg for angles)
 
 
 def bundled_configs() -> list[str]:
@@ -110,6 +113,15 @@ def build_setup(cfg: ExperimentConfig, workpiece_override: str | None = None) ->
     config = CellConfig(noise=False)
     wp = load_workpiece(_workpiece_path(cfg, workpiece_override), pose=cfg.pose_xyzrpy, table_z=config.table.top_z)
     spec = load_sensor_spec()
+    if cfg.env == "continuous":
+        from vpdrake.envs.continuous import ContinuousViewEnv
+
+        if cfg.algorithm != "ppo":
+            raise VpdrakeError(f"config {cfg.name}: the continuous environment trains with ppo, not {cfg.algorithm}")
+        env = ContinuousViewEnv(config, wp, spec, free=tuple(cfg.free), fixed=cfg.fixed, budget=cfg.budget)
+        return ExperimentSetup(cfg, env, None)
+    if cfg.algorithm == "ppo":
+        raise VpdrakeError(f"config {cfg.name}: ppo needs env: continuous; use maskable_ppo for discrete actions")
     cands = candidate_set(cfg.candidates, wp.mesh_in_world().bounds, cfg.seed)
     prep = prepare_candidates(config, wp, spec, cands)
     env = discrete_env_from_prepared(prep, budget=cfg.budget, normalisation=cfg.reward)
@@ -144,7 +156,12 @@ def train(setup: ExperimentSetup, out: Path, steps: int | None = None,
                 return True
 
         net = hp.pop("net_arch", [64, 64])
-        if cfg.algorithm == "dqn":
+        if cfg.algorithm == "ppo":
+            from stable_baselines3 import PPO
+
+            model = PPO("MlpPolicy", env, policy_kwargs={"net_arch": net}, seed=cfg.seed, verbose=0,
+                        tensorboard_log=str(out / "tb"), **hp)
+        elif cfg.algorithm == "dqn":
             from vpdrake.agents.masked_dqn import MaskedDQN
 
             model = MaskedDQN("MlpPolicy", env, policy_kwargs={"net_arch": net}, seed=cfg.seed, verbose=0,
@@ -157,8 +174,10 @@ def train(setup: ExperimentSetup, out: Path, steps: int | None = None,
         model.learn(total_timesteps=total, callback=_Progress())
         model.save(out / "model.zip")
         history = []
+    discrete = cfg.env == "discrete"
     info = {"config": cfg.name, "algorithm": cfg.algorithm, "steps": total, "seconds": time.perf_counter() - t0,
-            "num_actions": int(env.action_space.n), "reachable_actions": int(env.reachable.sum()),
+            "num_actions": int(env.action_space.n) if discrete else None,
+            "reachable_actions": int(env.reachable.sum()) if discrete else None,
             "episode_coverage": history, "command": " ".join(sys.argv)}
     (out / "config.yaml").write_text(yaml.safe_dump(asdict(cfg), sort_keys=False))
     (out / "train.json").write_text(json.dumps(info, indent=2) + "\n")
@@ -175,6 +194,18 @@ def load_policy(model_path: Path, env) -> Callable[[np.ndarray, np.ndarray, int]
             names = set(z.namelist())
     except zipfile.BadZipFile:
         raise VpdrakeError(f"{model_path} is not a vpdrake/SB3 model (not a zip file); re-train it") from None
+    if isinstance(env.action_space, __import__("gymnasium").spaces.Box):
+        from stable_baselines3 import PPO
+
+        try:
+            model = PPO.load(model_path, device="cpu")
+        except Exception as e:  # SB3 raises many types for a corrupt or foreign archive
+            raise VpdrakeError(f"{model_path} could not be loaded as a PPO model ({type(e).__name__}); re-train it") from None
+        if model.action_space.shape != env.action_space.shape or model.observation_space.shape != env.observation_space.shape:
+            raise VpdrakeError(f"{model_path} expects actions {model.action_space.shape} and observations "
+                               f"{model.observation_space.shape}; this environment has {env.action_space.shape} and "
+                               f"{env.observation_space.shape} (use the config it was trained with)")
+        return lambda obs, mask, last: model.predict(obs, deterministic=True)[0]
     n = env.action_space.n
     if "q.npy" in names:
         data = np.load(model_path)
@@ -205,16 +236,17 @@ def load_policy(model_path: Path, env) -> Callable[[np.ndarray, np.ndarray, int]
     return lambda obs, mask, last: int(model.predict(obs, deterministic=True, action_masks=mask)[0])
 
 
-def rollout(env, policy, seed: int) -> list[int]:
-    """One deterministic episode; the actions taken."""
+def rollout(env, policy, seed: int) -> tuple[list, float]:
+    """One deterministic episode: the actions taken and the env's final coverage."""
     obs, _ = env.reset(seed=seed)
-    actions, done, last = [], False, -1
+    actions, done, last, info = [], False, -1, {"coverage": 0.0}
+    masks = getattr(env, "action_masks", lambda: None)
     while not done:
-        a = policy(obs, env.action_masks(), last)
-        obs, _, term, trunc, _ = env.step(a)
+        a = policy(obs, masks(), last)
+        obs, _, term, trunc, info = env.step(a)
         actions.append(a)
         last, done = a, term or trunc
-    return actions
+    return actions, float(info["coverage"])
 
 
 def coverage_of(prep, actions: list[int]) -> dict[str, float]:
@@ -236,7 +268,10 @@ def evaluate(setup: ExperimentSetup, model_path: Path, episodes: int = 10) -> tu
     from vpdrake.planning.set_cover import greedy_max_coverage
 
     policy = load_policy(model_path, setup.env)
-    runs = [rollout(setup.env, policy, seed=k) for k in range(episodes)]
+    rolled = [rollout(setup.env, policy, seed=k) for k in range(episodes)]
+    runs = [r for r, _ in rolled]
+    if setup.prepared is None:
+        return _evaluate_continuous(setup, runs, [c for _, c in rolled])
     covs = [coverage_of(setup.prepared, r) for r in runs]
     stats = {key: {"mean": float(np.mean([c[key] for c in covs])), "std": float(np.std([c[key] for c in covs])),
                    "max": float(np.max([c[key] for c in covs]))} for key in ("inspectable", "total_area")}
@@ -247,3 +282,33 @@ def evaluate(setup: ExperimentSetup, model_path: Path, episodes: int = 10) -> tu
     best = runs[int(np.argmax([c["inspectable"] for c in covs]))]
     return {"episodes": episodes, "coverage": stats, "greedy_same_budget": greedy,
             "seed_result": setup.config.seed_result}, best
+
+
+def _evaluate_continuous(setup: ExperimentSetup, runs: list, inspectable: list[float], grid: int = 8) -> tuple[dict, list]:
+    """Continuous runs: rollout statistics, and greedy at the same budget over a grid of the free components."""
+    import itertools
+
+    from vpdrake.coverage.matrix import build_visibility_matrix
+    from vpdrake.planning.set_cover import greedy_max_coverage
+
+    env = setup.env
+    s = env.engine.samples
+    to_total = s.inspectable_area / s.total_area
+    covs = [{"inspectable": c, "total_area": c * to_total} for c in inspectable]
+    stats = {key: {"mean": float(np.mean([c[key] for c in covs])), "std": float(np.std([c[key] for c in covs])),
+                   "max": float(np.max([c[key] for c in covs]))} for key in ("inspectable", "total_area")}
+    k = env.action_space.shape[0]
+    axis = np.linspace(-1, 1, grid)
+    actions = [np.array(a) for a in itertools.product(axis, repeat=k)] if k <= 3 else []
+    reach = [(a, env.checker.check(env.pose_of(a))) for a in actions]
+    ok = [(a, r) for a, r in reach if r.reachable]
+    greedy = {"inspectable": 0.0, "total_area": 0.0}
+    if ok:
+        M = build_visibility_matrix(env.engine, np.array([env.pose_of(a) for a, _ in ok]),
+                                    np.array([r.q for _, r in ok]), workers=1).matrix
+        g = greedy_max_coverage(M, s.areas * s.inspectable, k=setup.config.budget)
+        greedy = {"inspectable": g.covered_area / s.inspectable_area, "total_area": g.covered_area / s.total_area}
+    best = runs[int(np.argmax(inspectable))]
+    return {"episodes": len(runs), "coverage": stats, "greedy_same_budget": greedy,
+            "greedy_grid": f"{grid}^{k} actions", "seed_result": setup.config.seed_result}, \
+        [np.asarray(a).tolist() for a in best]

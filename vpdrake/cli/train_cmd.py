@@ -42,8 +42,10 @@ def run_train(args: argparse.Namespace) -> int:
         info = train(setup, out, args.steps, progress)
     finally:
         bar.close()
-    print(f"{cfg.name}: {cfg.algorithm}, {info['steps']} steps in {info['seconds']:.1f} s, "
-          f"{info['reachable_actions']} of {info['num_actions']} actions reachable; wrote {out / 'model.zip'}")
+    actions = (f"{info['reachable_actions']} of {info['num_actions']} actions reachable" if info["num_actions"]
+               else "continuous actions")
+    print(f"{cfg.name}: {cfg.algorithm}, {info['steps']} steps in {info['seconds']:.1f} s, {actions}; "
+          f"wrote {out / 'model.zip'}")
     return 0
 
 
