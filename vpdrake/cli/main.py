@@ -18,7 +18,7 @@ class _OneLineFormatter(logging.Formatter):
 
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser, one subcommand per module in vpdrake.cli."""
-    from vpdrake.cli import cell_cmd, plan_cmd, score_cmd, train_cmd, verify_cmd, workpieces_cmd
+    from vpdrake.cli import bench_cmd, cell_cmd, plan_cmd, score_cmd, train_cmd, verify_cmd, workpieces_cmd
 
     parser = argparse.ArgumentParser(
         prog="vpdrake",
@@ -27,7 +27,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"vpdrake {__version__}")
     parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for module in (workpieces_cmd, cell_cmd, score_cmd, plan_cmd, verify_cmd, train_cmd):
+    for module in (workpieces_cmd, cell_cmd, score_cmd, plan_cmd, verify_cmd, train_cmd, bench_cmd):
         module.register(sub)
     return parser
 

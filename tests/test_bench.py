@@ -1,0 +1,43 @@
+"""`vpdrake bench --quick`: the JSON has every key and every figure is a positive number."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+
+def _numbers(prefix, value, out):
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _numbers(f"{prefix}.{k}", v, out)
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            _numbers(f"{prefix}[{i}]", v, out)
+    elif isinstance(value, (int, float)) and not isinstance(value, bool):
+        out.append((prefix, value))
+    else:
+        out.append((prefix, value))
+
+
+def test_bench_quick(tmp_path):
+    out = tmp_path / "bench.json"
+    r = subprocess.run([sys.executable, "-m", "vpdrake.cli.main", "bench", "--quick", "--json", str(out)],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    res = json.loads(out.read_text())
+    for key in ("machine", "env_discrete_steps_per_s", "env_continuous_steps_per_s_full_res",
+                "env_continuous_steps_per_s_seed_res", "coverage_update_speedup_vs_seed_method",
+                "visibility_views_per_s", "plan_seconds_default", "quality", "scaling"):
+        assert key in res, key
+    assert res["quality"] and res["scaling"]
+    values = []
+    _numbers("", {k: v for k, v in res.items() if k not in ("machine", "quick")}, values)
+    for name, v in values:
+        if name.endswith(".gap"):
+            assert 0 <= v <= 1, name
+        elif name.endswith("_inspectable") and "views_for" in name and v is None:
+            continue  # the cell cannot reach that much of the inspectable surface: said, not hidden
+        else:
+            assert isinstance(v, (int, float)) and v > 0, (name, v)
+    assert res["env_discrete_steps_per_s"] > 3.0  # the seed's 3 steps/s

@@ -1,0 +1,213 @@
+"""`vpdrake bench`: speed, scale and plan quality side by side with the seed's methods.
+
+Every figure is measured in this run on this machine (`machine`); ratios against the seed compare with
+its published 3 steps/s. `quick` keeps the whole run under about two minutes (smoke test).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+SEED_STEPS_PER_S = 3.0
+
+
+def _steps_per_s(env, act: Callable, seconds: float) -> float:
+    env.reset(seed=0)
+    env.step(act(env))
+    n, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        _, _, term, trunc, _ = env.step(act(env))
+        n += 1
+        if term or trunc:
+            env.reset()
+    return n / (time.perf_counter() - t0)
+
+
+def env_figures(seconds: float) -> dict:
+    """Discrete (cached matrix, run 16's grid on the flange) and continuous (rendered) steps per second."""
+    from vpdrake.cell_config import CellConfig
+    from vpdrake.envs.continuous import ContinuousViewEnv
+    from vpdrake.envs.factory import discrete_env_from_prepared
+    from vpdrake.mesh.workpieces import load_workpiece
+    from vpdrake.planning.pipeline import prepare_candidates
+    from vpdrake.sensor import load_sensor_spec
+    from vpdrake.training import candidate_set
+
+    wp, spec, config = load_workpiece("flange"), load_sensor_spec(), CellConfig()
+    rng = np.random.default_rng(0)
+    cands = candidate_set({"set": "seed-triangle", "step_x": 0.06, "step_y": 0.06, "eps": 0.05},
+                          wp.mesh_in_world().bounds)
+    env = discrete_env_from_prepared(prepare_candidates(config, wp, spec, cands), budget=10)
+    out = {"env_discrete_actions": int(env.action_space.n),
+           "env_discrete_steps_per_s": _steps_per_s(env, lambda e: int(rng.choice(np.flatnonzero(e.action_masks()))),
+                                                    seconds)}
+    for key, width in (("full_res", spec.width), ("seed_res", 256)):
+        cenv = ContinuousViewEnv(config, wp, spec, budget=5, occlusion_width=width)
+        out[f"env_continuous_steps_per_s_{key}"] = _steps_per_s(
+            cenv, lambda e: rng.uniform(-1, 1, 2).astype(np.float32), seconds)
+    for k in ("env_discrete_steps_per_s", "env_continuous_steps_per_s_full_res", "env_continuous_steps_per_s_seed_res"):
+        out[k.replace("steps_per_s", "ratio_to_seed")] = out[k] / SEED_STEPS_PER_S
+    return out
+
+
+def visibility_figures(n_views: int) -> dict:
+    """Candidate views evaluated per second (robot rendered, all cores, no cache) on the default part."""
+    from vpdrake.cell_config import CellConfig
+    from vpdrake.coverage.engine import CoverageEngine
+    from vpdrake.coverage.matrix import build_visibility_matrix
+    from vpdrake.mesh.workpieces import load_workpiece
+    from vpdrake.planning.pipeline import make_candidates
+    from vpdrake.reachability import ReachabilityChecker
+    from vpdrake.sensor import load_sensor_spec
+
+    wp, spec, config = load_workpiece(None), load_sensor_spec(), CellConfig(noise=False)
+    engine = CoverageEngine(config, wp, spec)
+    checker = ReachabilityChecker(config, wp, spec)
+    cands = make_candidates("surface", engine)
+    reaches = checker.check_many(cands.poses[: 4 * n_views])
+    ok = [i for i, r in enumerate(reaches) if r.reachable][:n_views]
+    t0 = time.perf_counter()
+    build_visibility_matrix(engine, cands.poses[ok], np.array([reaches[i].q for i in ok]), use_cache=False)
+    return {"visibility_views": len(ok), "visibility_views_per_s": len(ok) / (time.perf_counter() - t0)}
+
+
+def plan_figure() -> dict:
+    """`vpdrake plan` on the default part with an empty cache (the library call the CLI makes)."""
+    from vpdrake.cell_config import CellConfig
+    from vpdrake.mesh.workpieces import load_workpiece
+    from vpdrake.planning.pipeline import plan_inspection
+    from vpdrake.sensor import load_sensor_spec
+
+    with tempfile.TemporaryDirectory() as cache:
+        old = os.environ.get("VPDRAKE_CACHE")
+        os.environ["VPDRAKE_CACHE"] = cache
+        try:
+            t0 = time.perf_counter()
+            plan = plan_inspection(CellConfig(), load_workpiece(None), load_sensor_spec())
+            seconds = time.perf_counter() - t0
+        finally:
+            if old is None:
+                os.environ.pop("VPDRAKE_CACHE", None)
+            else:
+                os.environ["VPDRAKE_CACHE"] = old
+    return {"plan_seconds_default": seconds, "plan_views_default": len(plan.views),
+            "plan_coverage_default": plan.coverage}
+
+
+def quality_figures(parts: list[tuple[str, tuple | None]], ks: tuple[int, ...], time_limit: float) -> dict:
+    """Per part: greedy and ILP coverage at each K, views for 95 % / 99 % of the inspectable area."""
+    from vpdrake.cell_config import CellConfig
+    from vpdrake.mesh.workpieces import load_workpiece
+    from vpdrake.planning.pipeline import prepare
+    from vpdrake.planning.set_cover import plan_views
+    from vpdrake.sensor import load_sensor_spec
+
+    out = {}
+    for name, pose in parts:
+        wp = load_workpiece(name, pose=pose)
+        prep = prepare(CellConfig(), wp, load_sensor_spec())
+        s = prep.engine.samples
+        w = s.areas * s.inspectable
+        A = prep.pool_matrix
+        coverable = float(w[np.asarray(A.sum(axis=1)).ravel() > 0].sum())
+        row: dict = {"inspectable_area_m2": s.inspectable_area, "total_area_m2": s.total_area,
+                     "reachable_fraction_of_inspectable": prep.basis.areas_m2()["reachable"] / s.inspectable_area}
+        for k in ks:
+            g = plan_views(A, w, k=k, planner="greedy")
+            i = plan_views(A, w, k=k, planner="ilp", time_limit=time_limit)
+            row[f"k{k}"] = {"greedy": {"inspectable": g.covered_area / s.inspectable_area,
+                                       "total_area": g.covered_area / s.total_area},
+                            "ilp": {"inspectable": i.covered_area / s.inspectable_area,
+                                    "total_area": i.covered_area / s.total_area, "gap": i.gap}}
+        for target in (0.95, 0.99):
+            # Of the inspectable area (None where the cell cannot reach that much), and of what it can reach.
+            t = target * s.inspectable_area
+            row[f"views_for_{int(target * 100)}_inspectable"] = (
+                len(plan_views(A, w, target_fraction=t / coverable, planner="ilp", time_limit=time_limit).views)
+                if t <= coverable else None)
+            row[f"views_for_{int(target * 100)}_reachable"] = len(
+                plan_views(A, w, target_fraction=target, planner="ilp", time_limit=time_limit).views)
+        out[Path(str(name)).stem] = row
+    return out
+
+
+def _scaling_case(triangles: int, candidates: int) -> dict:
+    """One visibility build (sensor alone, one process) on the default part subdivided to ~`triangles`."""
+    import resource
+
+    import trimesh
+
+    from vpdrake.cell_config import CellConfig
+    from vpdrake.coverage.engine import CoverageEngine
+    from vpdrake.coverage.matrix import build_visibility_matrix
+    from vpdrake.mesh.workpieces import load_workpiece
+    from vpdrake.planning.pipeline import make_candidates
+    from vpdrake.sensor import load_sensor_spec
+
+    wp = load_workpiece(None)
+    mesh = wp.mesh
+    while len(mesh.faces) * 4 <= triangles * 1.5:
+        mesh = mesh.subdivide()
+    tmp = Path(tempfile.mkdtemp()) / "part.obj"
+    trimesh.Trimesh(mesh.vertices, mesh.faces).export(tmp)
+    big = load_workpiece(tmp, pose=wp.pose_xyzrpy)
+    engine = CoverageEngine(CellConfig(noise=False), big, load_sensor_spec())
+    poses = make_candidates("surface", engine).poses
+    poses = poses[np.resize(np.arange(len(poses)), candidates)]
+    t0 = time.perf_counter()
+    build_visibility_matrix(engine, poses, None, workers=1, use_cache=False)
+    return {"triangles": int(len(mesh.faces)), "candidates": candidates, "seconds": time.perf_counter() - t0,
+            "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+
+
+def scaling_figures(cases: list[tuple[int, int]]) -> list[dict]:
+    """Each case in its own process, so its peak memory is its own."""
+    out = []
+    for tri, cand in cases:
+        r = subprocess.run([sys.executable, "-m", "vpdrake.benchmarks.suite", "--case", str(tri), str(cand)],
+                           capture_output=True, text=True, timeout=7200)
+        if r.returncode != 0:
+            raise RuntimeError(f"scaling case {tri} x {cand} failed: {r.stderr.strip().splitlines()[-1:]}")
+        out.append(json.loads(r.stdout.strip().splitlines()[-1]))
+    return out
+
+
+def run(quick: bool = False, progress: Callable[[str], None] | None = None) -> dict:
+    """All benchmark figures as a dict (the `vpdrake bench --json` document)."""
+    from vpdrake.benchmarks import coverage as coverage_bench
+
+    say = progress or (lambda _: None)
+    res: dict = {"machine": coverage_bench.machine(), "quick": quick}
+    say("environments")
+    res.update(env_figures(2.0 if quick else 10.0))
+    say("coverage update vs the seed's voxel method")
+    cov = coverage_bench.run(repeats=3 if quick else 10)
+    res["coverage_update_speedup_vs_seed_method"] = cov["coverage_update_speedup_vs_seed_method"]
+    res["coverage_engine"] = cov
+    say("visibility matrix")
+    res.update(visibility_figures(60 if quick else 600))
+    say("plan, default part, cold cache")
+    res.update(plan_figure())
+    say("plan quality")
+    parts = [("flange", None)] if quick else [
+        ("bracket", None), ("ribbed_housing", None), ("welded_frame", None), ("flange", None)]
+    res["quality"] = quality_figures(parts, (3, 5) if quick else (3, 5, 10, 20, 30), 2.0 if quick else 20.0)
+    say("scaling")
+    cases = [(10_000, 100)] if quick else [(10_000, 100), (100_000, 100), (1_000_000, 100), (10_000, 1000),
+                                          (10_000, 10_000), (1_000_000, 10_000)]
+    res["scaling"] = scaling_figures(cases)
+    return res
+
+
+if __name__ == "__main__":
+    if len(sys.argv) == 4 and sys.argv[1] == "--case":
+        print(json.dumps(_scaling_case(int(sys.argv[2]), int(sys.argv[3]))))

@@ -1,0 +1,39 @@
+"""`vpdrake bench`: speed, scale and plan-quality figures, printed and as JSON."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="measure speed, scale and plan quality (README figures)")
+    p.add_argument("--quick", action="store_true", help="a smoke run of about two minutes")
+    p.add_argument("--json", default=None, metavar="OUT")
+    p.set_defaults(func=run)
+
+
+def _flat(prefix: str, value, rows: list) -> None:
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _flat(f"{prefix}.{k}" if prefix else k, v, rows)
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            _flat(f"{prefix}[{i}]", v, rows)
+    else:
+        rows.append((prefix, value))
+
+
+def run(args: argparse.Namespace) -> int:
+    import sys
+
+    from vpdrake.atomic import write_json_atomic
+    from vpdrake.benchmarks.suite import run as run_bench
+
+    res = run_bench(args.quick, progress=lambda stage: print(f"... {stage}", file=sys.stderr, flush=True))
+    rows: list = []
+    _flat("", res, rows)
+    for k, v in rows:
+        print(f"{k:<60} {v:.4g}" if isinstance(v, float) else f"{k:<60} {v}")
+    if args.json:
+        write_json_atomic(args.json, res)
+    return 0
