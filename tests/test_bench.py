@@ -34,7 +34,9 @@ def test_bench_quick(tmp_path):
     values = []
     _numbers("", {k: v for k, v in res.items() if k not in ("machine", "quick")}, values)
     for name, v in values:
-        if name.endswith(".gap"):
+        if name.endswith(".workpiece"):
+            assert isinstance(v, str)
+        elif name.endswith(".gap"):
             assert 0 <= v <= 1, name
         elif name.endswith("_inspectable") and "views_for" in name and v is None:
             continue  # the cell cannot reach that much of the inspectable surface: said, not hidden

@@ -192,6 +192,7 @@ def run(quick: bool = False, progress: Callable[[str], None] | None = None) -> d
     say("coverage update vs the seed's voxel method")
     cov = coverage_bench.run(repeats=3 if quick else 10)
     res["coverage_update_speedup_vs_seed_method"] = cov["coverage_update_speedup_vs_seed_method"]
+    cov.pop("machine")
     res["coverage_engine"] = cov
     say("visibility matrix")
     res.update(visibility_figures(60 if quick else 600))
