@@ -192,6 +192,7 @@ def load_policy(model_path: Path, env) -> Callable[[np.ndarray, np.ndarray, int]
     try:
         with zipfile.ZipFile(model_path) as z:
             names = set(z.namelist())
+            meta = json.loads(z.read("data")) if "data" in names else {}
     except zipfile.BadZipFile:
         raise VpdrakeError(f"{model_path} is not a vpdrake/SB3 model (not a zip file); re-train it") from None
     if isinstance(env.action_space, __import__("gymnasium").spaces.Box):
@@ -216,7 +217,6 @@ def load_policy(model_path: Path, env) -> Callable[[np.ndarray, np.ndarray, int]
         return lambda obs, mask, last: int(np.flatnonzero(mask)[np.argmax(q[last + 1, mask])])
     if "data" not in names:
         raise VpdrakeError(f"{model_path} is neither an SB3 model nor a vpdrake Q-table; re-train it")
-    meta = json.loads(zipfile.ZipFile(model_path).read("data"))
     algo = "dqn" if "exploration_rate" in meta else "maskable_ppo"
     try:
         if algo == "dqn":

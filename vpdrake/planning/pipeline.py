@@ -148,7 +148,9 @@ class InspectionPlan:
 def replay_views(engine: CoverageEngine, basis: AreaBasis, joints: np.ndarray) -> tuple[list[dict], np.ndarray, list]:
     """Re-render each view with the robot at its joints; per-view gain and cumulative coverage."""
     s = engine.samples
-    X_WB = engine._cell("robot")[0].handles.X_WB.GetAsMatrix4()
+    from vpdrake.systems.cell import xyzrpy_to_transform
+
+    X_WB = xyzrpy_to_transform(engine.config.robot_base_xyzrpy).GetAsMatrix4()
     covered = np.zeros(len(s), dtype=bool)
     reach_area = basis.areas_m2()["reachable"]
     out, masks = [], []
