@@ -11,6 +11,8 @@ UR10E_URDF = MODELS_DIR / "ur10e" / "ur10e.urdf"
 N35_DIR = MODELS_DIR / "ensenso_n35"
 WORKPIECES_DIR = REPO_ROOT / "workpieces"
 PROGRAMS_DIR = REPO_ROOT / "programs"
+# The seed paper's two meshes, beside the repository (not shipped with the package).
+SEED_MESHES_DIR = REPO_ROOT.parent / "shared" / "reference" / "workpieces"
 
 
 def cache_dir() -> Path:

@@ -140,9 +140,56 @@ def quality_figures(parts: list[tuple[str, tuple | None]], ks: tuple[int, ...], 
     return out
 
 
-def _scaling_case(triangles: int, candidates: int) -> dict:
-    """One visibility build (sensor alone, one process) on the default part subdivided to ~`triangles`."""
-    import resource
+def dqn_figure(steps: int) -> dict:
+    """Wall time of a DQN training run of a seed configuration (run 16; the bracket if its mesh is absent)."""
+    from vpdrake.paths import SEED_MESHES_DIR
+    from vpdrake.training import build_setup, load_experiment, train
+
+    name = "seed-run16" if (SEED_MESHES_DIR / "workpiece_1.STL").is_file() else "ours-bracket-dqn"
+    setup = build_setup(load_experiment(name))
+    with tempfile.TemporaryDirectory() as out:
+        info = train(setup, Path(out), steps=steps)
+    return {"dqn_config": name, "dqn_steps": steps, "dqn_seconds": info["seconds"],
+            "dqn_seconds_per_20k_steps": info["seconds"] * 20_000 / steps}
+
+
+def rl_figures(models: list[Path], episodes: int = 10) -> dict:
+    """Per trained model: its deterministic rollouts' coverage beside greedy on the same actions and budget."""
+    from vpdrake.errors import VpdrakeError
+    from vpdrake.training import build_setup, evaluate, load_experiment
+
+    out: dict = {}
+    for model in models:
+        config_file = Path(model).with_name("config.yaml")
+        if not config_file.is_file():
+            raise VpdrakeError(f"{config_file} not found; --model takes a model.zip written by `vpdrake train`")
+        cfg = load_experiment(str(config_file))
+        result, _ = evaluate(build_setup(cfg), Path(model), episodes)
+        part = Path(str(cfg.workpiece)).stem
+        out.setdefault(part, {})[cfg.name] = {
+            "algorithm": cfg.algorithm, "budget": cfg.budget, "agent": result["coverage"],
+            "greedy_same_budget": result["greedy_same_budget"]}
+    return out
+
+
+def _tree_rss_mb() -> float:
+    """Resident memory of this process and its children (the visibility workers), MB."""
+    import psutil
+
+    me = psutil.Process()
+    procs = [me] + me.children(recursive=True)
+    total = 0
+    for p in procs:
+        try:
+            total += p.memory_info().rss
+        except psutil.Error:
+            pass
+    return total / 2**20
+
+
+def _scaling_case(triangles: int, candidates: int, workers: int) -> dict:
+    """One visibility build (sensor alone) on the default part subdivided to ~`triangles`; peak RSS of the tree."""
+    import threading
 
     import trimesh
 
@@ -153,6 +200,15 @@ def _scaling_case(triangles: int, candidates: int) -> dict:
     from vpdrake.planning.pipeline import make_candidates
     from vpdrake.sensor import load_sensor_spec
 
+    peak = [0.0]
+    stop = threading.Event()
+
+    def sample() -> None:
+        while not stop.wait(0.2):
+            peak[0] = max(peak[0], _tree_rss_mb())
+
+    watcher = threading.Thread(target=sample, daemon=True)
+    watcher.start()
     wp = load_workpiece(None)
     mesh = wp.mesh
     while len(mesh.faces) * 4 <= triangles * 1.5:
@@ -164,24 +220,70 @@ def _scaling_case(triangles: int, candidates: int) -> dict:
     poses = make_candidates("surface", engine).poses
     poses = poses[np.resize(np.arange(len(poses)), candidates)]
     t0 = time.perf_counter()
-    build_visibility_matrix(engine, poses, None, workers=1, use_cache=False)
-    return {"triangles": int(len(mesh.faces)), "candidates": candidates, "seconds": time.perf_counter() - t0,
-            "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+    M = build_visibility_matrix(engine, poses, None, workers=workers, use_cache=False).matrix
+    seconds = time.perf_counter() - t0
+    stop.set()
+    watcher.join()
+    return {"triangles": int(len(mesh.faces)), "candidates": candidates, "samples": len(engine.samples),
+            "workers": workers, "seconds": seconds, "ms_per_view": 1000 * seconds / candidates,
+            "matrix_mb": (M.data.nbytes + M.indices.nbytes + M.indptr.nbytes) / 2**20,
+            "peak_rss_mb": max(peak[0], _peak_bound_mb(workers))}
 
 
-def scaling_figures(cases: list[tuple[int, int]]) -> list[dict]:
-    """Each case in its own process, so its peak memory is its own."""
+def _peak_bound_mb(workers: int) -> float:
+    """This process's peak plus `workers` times the largest finished child's: an upper bound of the tree's peak."""
+    import resource
+
+    me = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    return me + (workers * child if workers > 1 else 0.0)
+
+
+def scaling_figures(cases: list[tuple[int, int, int]]) -> dict:
+    """Each case in its own process, so its peak memory is its own; growth exponents between cases."""
     out = []
-    for tri, cand in cases:
-        r = subprocess.run([sys.executable, "-m", "vpdrake.benchmarks.suite", "--case", str(tri), str(cand)],
-                           capture_output=True, text=True, timeout=7200)
+    for tri, cand, workers in cases:
+        r = subprocess.run([sys.executable, "-m", "vpdrake.benchmarks.suite", "--case", str(tri), str(cand),
+                            str(workers)], capture_output=True, text=True, timeout=7200)
         if r.returncode != 0:
             raise RuntimeError(f"scaling case {tri} x {cand} failed: {r.stderr.strip().splitlines()[-1:]}")
         out.append(json.loads(r.stdout.strip().splitlines()[-1]))
-    return out
+    return {"cases": out, "growth": _growth(out)}
 
 
-def run(quick: bool = False, progress: Callable[[str], None] | None = None) -> dict:
+def _growth(cases: list[dict]) -> dict:
+    """Log-log slopes of time per view against triangles (100 views) and of total time against candidates."""
+    def slope(rows: list[dict], x: str, y: str) -> float | None:
+        if len(rows) < 2:
+            return None
+        xs, ys = np.log([r[x] for r in rows]), np.log([r[y] for r in rows])
+        return float(np.polyfit(xs, ys, 1)[0])
+
+    base_cand = min(r["candidates"] for r in cases)
+    by_tri = [r for r in cases if r["candidates"] == base_cand]
+    small_tri = min(r["triangles"] for r in cases)
+    by_cand = [r for r in cases if r["triangles"] == small_tri and r["workers"] == 1]
+    out = {"seconds_per_view_vs_triangles_exponent": slope(by_tri, "triangles", "ms_per_view"),
+           "seconds_vs_candidates_exponent": slope(by_cand, "candidates", "seconds"),
+           "peak_rss_vs_triangles_exponent": slope(by_tri, "triangles", "peak_rss_mb")}
+    return {k: v for k, v in out.items() if v is not None}
+
+
+def _parts(quick: bool) -> list[tuple[str, tuple | None]]:
+    """The bundled parts, and the seed's two meshes at its poses where they are present."""
+    from vpdrake.paths import SEED_MESHES_DIR
+
+    if quick:
+        return [("flange", None)]
+    parts: list[tuple[str, tuple | None]] = [("bracket", None), ("ribbed_housing", None), ("welded_frame", None),
+                                             ("flange", None)]
+    for stem, pose in (("workpiece_1", (1.29, -1.03, 1.06, 0, 0, 0)), ("abc_mesh_1_scale_4", (1.3, -1.1, 1.13, 0, 0, 0))):
+        if (SEED_MESHES_DIR / f"{stem}.STL").is_file():
+            parts.append((str(SEED_MESHES_DIR / f"{stem}.STL"), pose))
+    return parts
+
+
+def run(quick: bool = False, progress: Callable[[str], None] | None = None, models: list[Path] | None = None) -> dict:
     """All benchmark figures as a dict (the `vpdrake bench --json` document)."""
     from vpdrake.benchmarks import coverage as coverage_bench
 
@@ -199,16 +301,22 @@ def run(quick: bool = False, progress: Callable[[str], None] | None = None) -> d
     say("plan, default part, cold cache")
     res.update(plan_figure())
     say("plan quality")
-    parts = [("flange", None)] if quick else [
-        ("bracket", None), ("ribbed_housing", None), ("welded_frame", None), ("flange", None)]
-    res["quality"] = quality_figures(parts, (3, 5) if quick else (3, 5, 10, 20, 30), 2.0 if quick else 20.0)
+    res["quality"] = quality_figures(_parts(quick), (3, 5) if quick else (3, 5, 10, 20, 30), 2.0 if quick else 20.0)
+    if models:
+        say("trained models")
+        for part, rows in rl_figures(models).items():
+            res["quality"].setdefault(part, {})["rl"] = rows
+    say("DQN training run")
+    res.update(dqn_figure(2_000 if quick else 20_000))
     say("scaling")
-    cases = [(10_000, 100)] if quick else [(10_000, 100), (100_000, 100), (1_000_000, 100), (10_000, 1000),
-                                          (10_000, 10_000), (1_000_000, 10_000)]
+    # The largest case runs on every core (one process would take about an hour here).
+    cores = os.cpu_count() or 1
+    cases = [(10_000, 100, 1)] if quick else [(10_000, 100, 1), (100_000, 100, 1), (1_000_000, 100, 1),
+                                             (10_000, 1000, 1), (10_000, 10_000, 1), (1_000_000, 10_000, cores)]
     res["scaling"] = scaling_figures(cases)
     return res
 
 
 if __name__ == "__main__":
-    if len(sys.argv) == 4 and sys.argv[1] == "--case":
-        print(json.dumps(_scaling_case(int(sys.argv[2]), int(sys.argv[3]))))
+    if len(sys.argv) == 5 and sys.argv[1] == "--case":
+        print(json.dumps(_scaling_case(int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]))))

@@ -9,6 +9,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="measure speed, scale and plan quality (README figures)")
     p.add_argument("--quick", action="store_true", help="a smoke run of about two minutes")
     p.add_argument("--json", default=None, metavar="OUT")
+    p.add_argument("--model", action="append", default=[], metavar="runs/NAME/model.zip",
+                   help="add a trained model's coverage to the quality table (repeatable)")
     p.set_defaults(func=run)
 
 
@@ -29,7 +31,10 @@ def run(args: argparse.Namespace) -> int:
     from vpdrake.atomic import write_json_atomic
     from vpdrake.benchmarks.suite import run as run_bench
 
-    res = run_bench(args.quick, progress=lambda stage: print(f"... {stage}", file=sys.stderr, flush=True))
+    from pathlib import Path
+
+    res = run_bench(args.quick, progress=lambda stage: print(f"... {stage}", file=sys.stderr, flush=True),
+                    models=[Path(m) for m in args.model])
     rows: list = []
     _flat("", res, rows)
     for k, v in rows:
