@@ -173,22 +173,17 @@ def test_empty_binary_stl(tmp_path):
     one_line_error(exc, "zero.stl", "no triangles")
 
 
-def test_nan_vertex(tmp_path, box):
+@pytest.mark.parametrize("name, writer, index, value, words", [
+    ("nan.stl", write_ascii_stl, (3, 1), np.nan, "NaN"),
+    ("inf.obj", write_obj, (0, 0), np.inf, "infinite"),
+])
+def test_non_finite_vertex(tmp_path, box, name, writer, index, value, words):
     v, f = box
     v = v.copy()
-    v[3, 1] = np.nan
+    v[index] = value
     with pytest.raises(VpdrakeError) as exc:
-        load_mesh(write_ascii_stl(tmp_path / "nan.stl", v, f))
-    one_line_error(exc, "nan.stl", "NaN")
-
-
-def test_inf_vertex_obj(tmp_path, box):
-    v, f = box
-    v = v.copy()
-    v[0, 0] = np.inf
-    with pytest.raises(VpdrakeError) as exc:
-        load_mesh(write_obj(tmp_path / "inf.obj", v, f))
-    one_line_error(exc, "inf.obj", "infinite")
+        load_mesh(writer(tmp_path / name, v, f))
+    one_line_error(exc, name, words)
 
 
 def test_all_faces_degenerate(tmp_path):

@@ -128,3 +128,32 @@ def test_a_part_out_of_reach_is_refused_with_how_much_is_reachable(tmp_path):
     assert "reaches 0.0 % of the inspectable surface" in r.stderr
     assert "Traceback" not in r.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_a_trained_policy_becomes_a_verified_program(tmp_path):
+    """`vpdrake plan --planner model.zip`: the policy's views, ordered and verified, same coverage as evaluate."""
+    import yaml
+
+    cfg = tmp_path / "policy.yaml"
+    cfg.write_text(yaml.safe_dump({
+        "name": "policy", "algorithm": "qlearning", "workpiece": "flange", "budget": 3, "episodes": 40,
+        "candidates": {"set": "seed-square", "step_x": 0.15, "step_y": 0.15, "z_offsets": [0.42],
+                       "yaws_deg": [45.0, 225.0]}, "hyperparameters": {"epsilon_decay": 0.95}}))
+    run = tmp_path / "run"
+    assert vpdrake("train", str(cfg), "--out", str(run)).returncode == 0
+    ev = tmp_path / "eval.json"
+    r = vpdrake("evaluate", str(run / "model.zip"), "--episodes", "1", "--json", str(ev))
+    assert r.returncode == 0, r.stderr
+    rollout = json.loads((run / "plan.json").read_text())
+    assert rollout["planner"]["name"] == "policy" and len(rollout["views"]) == 3
+    assert all(v["joints"] is not None for v in rollout["views"])  # masked: only reachable views
+    out = tmp_path / "program"
+    r = vpdrake("plan", "flange", "--planner", str(run / "model.zip"), "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    doc = json.loads((out / "plan.json").read_text())
+    assert doc["verified"] == {"reachable": True, "collision_free": True}
+    assert doc["candidates"]["set"] == "policy:policy" and 1 <= len(doc["views"]) <= 3
+    # The program's replayed coverage is the policy's rollout coverage (same views, same robot).
+    assert doc["coverage"]["inspectable"] == pytest.approx(rollout["coverage"]["inspectable"], abs=5e-3)
+    r = vpdrake("plan", "flange", "--planner", str(tmp_path / "missing" / "model.zip"))
+    assert r.returncode == 2 and "config.yaml" in r.stderr and "Traceback" not in r.stderr

@@ -90,3 +90,73 @@ def test_ppo_on_the_continuous_environment(tmp_path):
     assert 0 < c["inspectable"]["mean"] <= 1 and c["total_area"]["mean"] < c["inspectable"]["mean"]
     assert res["greedy_same_budget"]["inspectable"] > 0
     assert len(res["best_rollout"]) == 3 and all(len(a) == 2 for a in res["best_rollout"])
+
+
+def test_a_resumed_qlearning_run_equals_the_uninterrupted_one(tmp_path):
+    """Checkpoints hold the table, exploration rate and random state: 30 + 30 steps == 60 steps exactly."""
+    import numpy as np
+
+    cfg = _config(tmp_path, "qlearning", {"epsilon_decay": 0.95}, name="small-resume")
+    whole, split = tmp_path / "whole", tmp_path / "split"
+    assert vpdrake("train", str(cfg), "--steps", "60", "--checkpoint-every", "30", "--out", str(whole)).returncode == 0
+    assert vpdrake("train", str(cfg), "--steps", "30", "--checkpoint-every", "30", "--out", str(split)).returncode == 0
+    r = vpdrake("train", str(cfg), "--steps", "60", "--checkpoint-every", "30", "--out", str(split), "--resume")
+    assert r.returncode == 0, r.stderr
+    assert json.loads((split / "train.json").read_text())["resumed_from"] == 30
+    a, b = np.load(whole / "model.zip"), np.load(split / "model.zip")
+    assert np.abs(a["q"]).sum() > 0 and np.array_equal(a["q"], b["q"])
+    assert np.array_equal(a["history"], b["history"]) and len(a["history"]) == 20
+
+
+def test_vectorised_dqn_checkpoints_and_resumes(tmp_path):
+    """Two subprocess environments; checkpoints every 100 steps; --resume extends the run to more steps."""
+    cfg = _config(tmp_path, "dqn", {"learning_rate": 0.001, "net_arch": [16, 16]}, name="small-vec")
+    out = tmp_path / "run"
+    r = vpdrake("train", str(cfg), "--steps", "200", "--envs", "2", "--checkpoint-every", "100", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert json.loads((out / "train.json").read_text())["n_envs"] == 2
+    assert {p.name for p in (out / "checkpoints").glob("model_*_steps.zip")} == {"model_100_steps.zip",
+                                                                                 "model_200_steps.zip"}
+    assert any((out / "tb").rglob("events.out.tfevents.*"))
+    r = vpdrake("train", str(cfg), "--steps", "300", "--envs", "2", "--checkpoint-every", "100", "--out", str(out),
+                "--resume")
+    assert r.returncode == 0, r.stderr
+    info = json.loads((out / "train.json").read_text())
+    assert info["resumed_from"] == 200 and (out / "checkpoints" / "model_300_steps.zip").is_file()
+    from stable_baselines3 import DQN
+
+    assert DQN.load(out / "model.zip", device="cpu").num_timesteps == 300
+    # A changed config cannot resume that run.
+    doc = yaml.safe_load(cfg.read_text())
+    doc["budget"] = 4
+    cfg.write_text(yaml.safe_dump(doc))
+    r = vpdrake("train", str(cfg), "--steps", "400", "--out", str(out), "--resume")
+    assert r.returncode == 2 and "config differs" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_ours_configs_extend_a_seed_run():
+    """`extends:` keeps the seed run's mesh, pose, actions and budget and changes only the agent."""
+    for name in bundled_configs():
+        cfg = load_experiment(name)
+        if not name.startswith("ours-run"):
+            continue
+        seed = load_experiment("seed-run" + name.split("-")[1][3:])
+        assert (cfg.workpiece, cfg.pose_xyzrpy, cfg.candidates, cfg.budget, cfg.env, cfg.free, cfg.fixed) == \
+            (seed.workpiece, seed.pose_xyzrpy, seed.candidates, seed.budget, seed.env, seed.free, seed.fixed), name
+        assert cfg.seed_result is None
+
+
+def test_rl_table_rows_respect_the_proven_bound(tmp_path):
+    """The README table's command: a row per config; no agent or greedy beats HiGHS's proven upper bound."""
+    cfg = _config(tmp_path, "qlearning", {"epsilon_decay": 0.95}, name="small-table")
+    j = tmp_path / "rows.json"
+    r = subprocess.run([sys.executable, "-m", "vpdrake.benchmarks.rl_table", str(cfg), "--runs", str(tmp_path / "runs"),
+                        "--json", str(j)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    (row,) = json.loads(j.read_text())
+    assert "| small-table | qlearning |" in r.stdout
+    # The config's reward is the inspectable area (the flange rests on the table): compare in that measure.
+    assert row["bound_normalisation"] == "inspectable"
+    assert 0 < row["agent_inspectable"] <= row["ilp_bound"] + 1e-9
+    assert 0 < row["greedy_inspectable"] <= row["ilp_bound"] + 1e-9
+    assert row["steps"] == row["seed_steps"] == 60 * 3

@@ -1,15 +1,17 @@
-"""Experiments as files: a config names the mesh, action space, budget and algorithm; train and evaluate it.
+"""Experiments as files: a config names the mesh, action space, budget and algorithm; train it.
 
 Bundled configs live in vpdrake/configs/ (`seed-run01` ... after the seed paper's run numbers, and
-`ours-...`); a config file path works too. Each run folder gets the resolved config beside the model.
+`ours-...`, which may `extends:` a seed run and change only the agent); a config file path works too.
+A run folder holds the resolved config, the model, TensorBoard logs and periodic checkpoints
+(`checkpoints/`), from which `resume` continues. Evaluation lives in vpdrake.evaluation.
 """
 
 from __future__ import annotations
 
 import json
+import re
 import sys
 import time
-import zipfile
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -43,6 +45,9 @@ class ExperimentConfig:
     env: str = "discrete"                 # or "continuous" (the seed's A4 box, rendered each step)
     free: list[str] = field(default_factory=lambda: ["x", "y"])   # continuous: the components the agent sets
     fixed: dict[str, float] = field(default_factory=dict)         # continuous: values of the others (deg for angles)
+    occlusion_width: int | None = None    # continuous: occlusion image width (the seed's ray caster: 256)
+    n_envs: int = 1                       # vectorised environments (subprocesses when > 1)
+    checkpoint_every: int = 10_000        # environment steps between checkpoints
 
 
 def bundled_configs() -> list[str]:
@@ -58,6 +63,16 @@ def load_experiment(name_or_path: str) -> ExperimentConfig:
     if not path.is_file():
         raise VpdrakeError(f"no config {name_or_path!r}; use a file or one of: {', '.join(bundled_configs())}")
     raw = yaml.safe_load(path.read_text()) or {}
+    if not isinstance(raw, dict):
+        raise VpdrakeError(f"config {path}: expected a mapping of keys, got {type(raw).__name__}")
+    if "extends" in raw:
+        # Same mesh, pose, action space and budget as the parent; the keys given here override.
+        parent = raw.pop("extends")
+        if Path(str(parent)).stem == path.stem:
+            raise VpdrakeError(f"config {path} extends itself")
+        base = asdict(load_experiment(str(parent)))
+        base.pop("seed_result", None)
+        raw = {**base, **raw}
     known = {f.name for f in fields(ExperimentConfig)}
     if set(raw) - known:
         raise VpdrakeError(f"config {path}: unknown keys {sorted(set(raw) - known)}; known: {sorted(known)}")
@@ -97,15 +112,20 @@ def candidate_set(spec: dict[str, Any], bounds_W: np.ndarray, seed: int = 0) -> 
 
 @dataclass
 class ExperimentSetup:
+    """A config made concrete: one environment, a picklable factory of more, and (discrete) the prepared matrix."""
+
     config: ExperimentConfig
     env: Any
     prepared: Any
+    make_env: Callable[[], Any]
 
 
 def build_setup(cfg: ExperimentConfig, workpiece_override: str | None = None) -> ExperimentSetup:
     """The environment of an experiment: its cell, mesh, candidate set and cached visibility matrix."""
+    import functools
+
     from vpdrake.cell_config import CellConfig
-    from vpdrake.envs.factory import discrete_env_from_prepared
+    from vpdrake.envs.factory import discrete_env_factory
     from vpdrake.mesh.workpieces import load_workpiece
     from vpdrake.planning.pipeline import prepare_candidates
     from vpdrake.sensor import load_sensor_spec
@@ -114,40 +134,159 @@ def build_setup(cfg: ExperimentConfig, workpiece_override: str | None = None) ->
     wp = load_workpiece(_workpiece_path(cfg, workpiece_override), pose=cfg.pose_xyzrpy, table_z=config.table.top_z)
     spec = load_sensor_spec()
     if cfg.env == "continuous":
+        from vpdrake.coverage.engine import DEFAULT_OCCLUSION_WIDTH
         from vpdrake.envs.continuous import ContinuousViewEnv
 
         if cfg.algorithm != "ppo":
             raise VpdrakeError(f"config {cfg.name}: the continuous environment trains with ppo, not {cfg.algorithm}")
-        env = ContinuousViewEnv(config, wp, spec, free=tuple(cfg.free), fixed=cfg.fixed, budget=cfg.budget)
-        return ExperimentSetup(cfg, env, None)
+        make = functools.partial(ContinuousViewEnv, config, wp, spec, free=tuple(cfg.free), fixed=cfg.fixed,
+                                 budget=cfg.budget, occlusion_width=cfg.occlusion_width or DEFAULT_OCCLUSION_WIDTH)
+        return ExperimentSetup(cfg, make(), None, make)
     if cfg.algorithm == "ppo":
         raise VpdrakeError(f"config {cfg.name}: ppo needs env: continuous; use maskable_ppo for discrete actions")
     cands = candidate_set(cfg.candidates, wp.mesh_in_world().bounds, cfg.seed)
     prep = prepare_candidates(config, wp, spec, cands)
-    env = discrete_env_from_prepared(prep, budget=cfg.budget, normalisation=cfg.reward)
-    return ExperimentSetup(cfg, env, prep)
+    make = discrete_env_factory(prep, budget=cfg.budget, normalisation=cfg.reward)
+    return ExperimentSetup(cfg, make(), prep, make)
+
+
+CHECKPOINT = re.compile(r"model_(\d+)_steps\.(zip|npz)$")
+
+
+def latest_checkpoint(out: Path) -> tuple[Path, int] | None:
+    """The newest checkpoint of a run folder and its step count, or None."""
+    found = [(int(m.group(1)), p) for p in (out / "checkpoints").glob("model_*_steps.*")
+             if (m := CHECKPOINT.search(p.name))]
+    if not found:
+        return None
+    steps, path = max(found)
+    return path, steps
+
+
+def _check_resumable(cfg: ExperimentConfig, out: Path) -> None:
+    saved = out / "config.yaml"
+    if not saved.is_file():
+        raise VpdrakeError(f"--resume: {saved} not found; there is no run to resume in {out}")
+    if yaml.safe_load(saved.read_text()) != yaml.safe_load(yaml.safe_dump(asdict(cfg), sort_keys=False)):
+        raise VpdrakeError(f"--resume: the config differs from the one {out} was trained with ({saved}); "
+                           "resume with that config or train into a new --out folder")
 
 
 def train(setup: ExperimentSetup, out: Path, steps: int | None = None,
-          progress: Callable[[int, int], None] | None = None) -> dict:
-    """Train the config's agent; writes out/model.zip, out/config.yaml, out/train.json."""
-    cfg, env = setup.config, setup.env
+          progress: Callable[[int, int], None] | None = None, *, n_envs: int | None = None,
+          resume: bool = False, checkpoint_every: int | None = None) -> dict:
+    """Train the config's agent; writes out/model.zip, out/config.yaml, out/train.json, out/checkpoints/.
+
+    `resume` continues from the newest checkpoint in `out` to the same total of steps. Ctrl-C writes a
+    checkpoint and says how to resume.
+    """
+    cfg = setup.config
     out.mkdir(parents=True, exist_ok=True)
     total = steps if steps is not None else cfg.episodes * cfg.budget
+    n_envs = int(n_envs or cfg.n_envs)
+    every = int(checkpoint_every or cfg.checkpoint_every)
+    if n_envs < 1 or every < 1:
+        raise VpdrakeError("the number of environments and the checkpoint interval must be positive")
+    start = None
+    if resume:
+        _check_resumable(cfg, out)
+        start = latest_checkpoint(out)
+        if start is None:
+            raise VpdrakeError(f"--resume: no checkpoint in {out / 'checkpoints'}; train without --resume")
+    (out / "config.yaml").write_text(yaml.safe_dump(asdict(cfg), sort_keys=False))
     t0 = time.perf_counter()
-    hp = dict(cfg.hyperparameters)
     if cfg.algorithm == "qlearning":
-        from vpdrake.agents.qlearning import QLearningAgent, QLearningParams
-
-        agent = QLearningAgent(env.action_space.n, QLearningParams(**hp), seed=cfg.seed)
-        episodes = max(1, total // cfg.budget)
-        curve = agent.train(env, episodes, progress=(lambda k, n: progress(k * cfg.budget, n * cfg.budget))
-                            if progress else None)
-        with open(out / "model.zip", "wb") as f:
-            np.savez(f, q=agent.q, kind=np.array("qlearning"), num_actions=np.array(env.action_space.n))
-        history = curve.tolist()
+        history = _train_qlearning(setup, out, total, every, start, progress)
     else:
-        from stable_baselines3.common.callbacks import BaseCallback
+        history = _train_sb3(setup, out, total, n_envs, every, start, progress)
+    discrete = cfg.env == "discrete"
+    env = setup.env
+    info = {"config": cfg.name, "algorithm": cfg.algorithm, "steps": total, "seconds": time.perf_counter() - t0,
+            "resumed_from": start[1] if start else 0, "n_envs": 1 if cfg.algorithm == "qlearning" else n_envs,
+            "num_actions": int(env.action_space.n) if discrete else None,
+            "reachable_actions": int(env.reachable.sum()) if discrete else None,
+            "episode_coverage": history, "command": " ".join(sys.argv)}
+    (out / "train.json").write_text(json.dumps(info, indent=2) + "\n")
+    return info
+
+
+def _interrupted(out: Path, done: int, total: int) -> VpdrakeError:
+    return VpdrakeError(f"interrupted; the checkpoint at {done} of {total} steps is in {out / 'checkpoints'}; "
+                        f"continue with `vpdrake train CONFIG --out {out} --resume`")
+
+
+def _train_qlearning(setup: ExperimentSetup, out: Path, total: int, every: int, start, progress) -> list[float]:
+    from vpdrake.agents.qlearning import QLearningAgent, QLearningParams
+
+    cfg, env = setup.config, setup.env
+    agent = QLearningAgent(env.action_space.n, QLearningParams(**cfg.hyperparameters), seed=cfg.seed)
+    history = agent.load(start[0]) if start else []
+    episodes = max(1, total // cfg.budget)
+    ckpt = out / "checkpoints"
+    ckpt.mkdir(exist_ok=True)
+
+    def save_checkpoint(h: list[float]) -> None:
+        agent.save(ckpt / f"model_{len(h) * cfg.budget}_steps.npz", h)
+
+    try:
+        curve = agent.train(env, episodes, history=history, checkpoint=save_checkpoint,
+                            checkpoint_every=max(1, every // cfg.budget),
+                            progress=(lambda k, n: progress(k * cfg.budget, n * cfg.budget)) if progress else None)
+    except KeyboardInterrupt:
+        # Mid-episode the table is half updated: resume from the last whole checkpoint instead.
+        last = latest_checkpoint(out)
+        raise _interrupted(out, last[1] if last else 0, total) from None
+    agent.save(out / "model.zip", curve.tolist())
+    return curve.tolist()
+
+
+def _algorithm_class(algorithm: str):
+    if algorithm == "ppo":
+        from stable_baselines3 import PPO
+
+        return PPO
+    if algorithm == "dqn":
+        from vpdrake.agents.masked_dqn import MaskedDQN
+
+        return MaskedDQN
+    from sb3_contrib import MaskablePPO
+
+    return MaskablePPO
+
+
+def make_vec_env(setup: ExperimentSetup, n_envs: int):
+    """`n_envs` copies of the environment: in this process for one, else one subprocess each; episode stats logged."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
+
+    if n_envs == 1:
+        return VecMonitor(DummyVecEnv([lambda: setup.env]))
+    # forkserver: children start clean instead of inheriting this process's Drake and VTK state.
+    return VecMonitor(SubprocVecEnv([setup.make_env] * n_envs, start_method="forkserver"))
+
+
+def _train_sb3(setup: ExperimentSetup, out: Path, total: int, n_envs: int, every: int, start, progress) -> list:
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
+
+    cfg = setup.config
+    cls = _algorithm_class(cfg.algorithm)
+    vec = make_vec_env(setup, n_envs)
+    ckpt = out / "checkpoints"
+    dqn = cfg.algorithm == "dqn"
+    try:
+        if start:
+            model = cls.load(start[0], env=vec, device="cpu", tensorboard_log=str(out / "tb"))
+            buffer = ckpt / f"model_replay_buffer_{start[1]}_steps.pkl"
+            if dqn and buffer.is_file():
+                model.load_replay_buffer(buffer)
+        else:
+            hp = dict(cfg.hyperparameters)
+            net = hp.pop("net_arch", [64, 64])
+            if dqn:
+                hp.setdefault("learning_starts", min(1000, total // 10))
+                # A buffer as long as the run: SB3's default million rows would make each checkpoint ~0.2 GB.
+                hp.setdefault("buffer_size", max(1000, min(total, 100_000)))
+            model = cls("MlpPolicy", vec, policy_kwargs={"net_arch": net}, seed=cfg.seed, verbose=0, device="cpu",
+                        tensorboard_log=str(out / "tb"), **hp)
 
         class _Progress(BaseCallback):
             def _on_step(self) -> bool:
@@ -155,160 +294,23 @@ def train(setup: ExperimentSetup, out: Path, steps: int | None = None,
                     progress(self.num_timesteps, total)
                 return True
 
-        net = hp.pop("net_arch", [64, 64])
-        if cfg.algorithm == "ppo":
-            from stable_baselines3 import PPO
-
-            model = PPO("MlpPolicy", env, policy_kwargs={"net_arch": net}, seed=cfg.seed, verbose=0,
-                        tensorboard_log=str(out / "tb"), **hp)
-        elif cfg.algorithm == "dqn":
-            from vpdrake.agents.masked_dqn import MaskedDQN
-
-            model = MaskedDQN("MlpPolicy", env, policy_kwargs={"net_arch": net}, seed=cfg.seed, verbose=0,
-                              learning_starts=min(1000, total // 10), tensorboard_log=str(out / "tb"), **hp)
-        else:
-            from sb3_contrib import MaskablePPO
-
-            model = MaskablePPO("MlpPolicy", env, policy_kwargs={"net_arch": net}, seed=cfg.seed, verbose=0,
-                                tensorboard_log=str(out / "tb"), **hp)
-        model.learn(total_timesteps=total, callback=_Progress())
-        model.save(out / "model.zip")
-        history = []
-    discrete = cfg.env == "discrete"
-    info = {"config": cfg.name, "algorithm": cfg.algorithm, "steps": total, "seconds": time.perf_counter() - t0,
-            "num_actions": int(env.action_space.n) if discrete else None,
-            "reachable_actions": int(env.reachable.sum()) if discrete else None,
-            "episode_coverage": history, "command": " ".join(sys.argv)}
-    (out / "config.yaml").write_text(yaml.safe_dump(asdict(cfg), sort_keys=False))
-    (out / "train.json").write_text(json.dumps(info, indent=2) + "\n")
-    return info
-
-
-def load_policy(model_path: Path, env) -> Callable[[np.ndarray, np.ndarray, int], int]:
-    """A deterministic policy (obs, mask, last action) -> action from a model.zip; clear errors otherwise."""
-    model_path = Path(model_path)
-    if not model_path.is_file():
-        raise VpdrakeError(f"model {model_path} not found; train one with `vpdrake train CONFIG`")
-    try:
-        with zipfile.ZipFile(model_path) as z:
-            names = set(z.namelist())
-            meta = json.loads(z.read("data")) if "data" in names else {}
-    except zipfile.BadZipFile:
-        raise VpdrakeError(f"{model_path} is not a vpdrake/SB3 model (not a zip file); re-train it") from None
-    if isinstance(env.action_space, __import__("gymnasium").spaces.Box):
-        from stable_baselines3 import PPO
-
+        saver = CheckpointCallback(save_freq=max(1, every // n_envs), save_path=str(ckpt), name_prefix="model",
+                                   save_replay_buffer=dqn)
+        remaining = total - model.num_timesteps
         try:
-            model = PPO.load(model_path, device="cpu")
-        except Exception as e:  # SB3 raises many types for a corrupt or foreign archive
-            raise VpdrakeError(f"{model_path} could not be loaded as a PPO model ({type(e).__name__}); re-train it") from None
-        if model.action_space.shape != env.action_space.shape or model.observation_space.shape != env.observation_space.shape:
-            raise VpdrakeError(f"{model_path} expects actions {model.action_space.shape} and observations "
-                               f"{model.observation_space.shape}; this environment has {env.action_space.shape} and "
-                               f"{env.observation_space.shape} (use the config it was trained with)")
-        return lambda obs, mask, last: model.predict(obs, deterministic=True)[0]
-    n = env.action_space.n
-    if "q.npy" in names:
-        data = np.load(model_path)
-        q = data["q"]
-        if q.shape != (n + 1, n):
-            raise VpdrakeError(f"{model_path} is a Q-table for {q.shape[1]} actions; this environment has {n} "
-                               f"(use the config it was trained with)")
-        return lambda obs, mask, last: int(np.flatnonzero(mask)[np.argmax(q[last + 1, mask])])
-    if "data" not in names:
-        raise VpdrakeError(f"{model_path} is neither an SB3 model nor a vpdrake Q-table; re-train it")
-    algo = "dqn" if "exploration_rate" in meta else "maskable_ppo"
-    try:
-        if algo == "dqn":
-            from vpdrake.agents.masked_dqn import MaskedDQN
-
-            model = MaskedDQN.load(model_path, device="cpu")
-        else:
-            from sb3_contrib import MaskablePPO
-
-            model = MaskablePPO.load(model_path, device="cpu")
-    except Exception as e:  # SB3 raises many types for a corrupt archive
-        raise VpdrakeError(f"{model_path} could not be loaded ({type(e).__name__}); re-train it") from None
-    if getattr(model.action_space, "n", None) != n or model.observation_space.shape != env.observation_space.shape:
-        raise VpdrakeError(f"{model_path} expects {getattr(model.action_space, 'n', '?')} actions and observations of "
-                           f"shape {model.observation_space.shape}; this environment has {n} and "
-                           f"{env.observation_space.shape} (use the config it was trained with)")
-    return lambda obs, mask, last: int(model.predict(obs, deterministic=True, action_masks=mask)[0])
-
-
-def rollout(env, policy, seed: int) -> tuple[list, float]:
-    """One deterministic episode: the actions taken and the env's final coverage."""
-    obs, _ = env.reset(seed=seed)
-    actions, done, last, info = [], False, -1, {"coverage": 0.0}
-    masks = getattr(env, "action_masks", lambda: None)
-    while not done:
-        a = policy(obs, masks(), last)
-        obs, _, term, trunc, info = env.step(a)
-        actions.append(a)
-        last, done = a, term or trunc
-    return actions, float(info["coverage"])
-
-
-def coverage_of(prep, actions: list[int]) -> dict[str, float]:
-    """Inspectable and whole-mesh coverage of a set of candidate indices (from the cached matrix)."""
-    s = prep.engine.samples
-    pos = {int(c): j for j, c in enumerate(prep.pool_index)}
-    covered = np.zeros(len(s), dtype=bool)
-    M = prep.pool_matrix
-    for a in actions:
-        if a in pos:
-            j = pos[a]
-            covered[M.indices[M.indptr[j]:M.indptr[j + 1]]] = True
-    return {"inspectable": float(s.areas[covered & s.inspectable].sum() / s.inspectable_area),
-            "total_area": float(s.areas[covered].sum() / s.total_area)}
-
-
-def evaluate(setup: ExperimentSetup, model_path: Path, episodes: int = 10) -> tuple[dict, list[int]]:
-    """Coverage statistics of deterministic rollouts, the greedy planner at the same budget, the best rollout."""
-    from vpdrake.planning.set_cover import greedy_max_coverage
-
-    policy = load_policy(model_path, setup.env)
-    rolled = [rollout(setup.env, policy, seed=k) for k in range(episodes)]
-    runs = [r for r, _ in rolled]
-    if setup.prepared is None:
-        return _evaluate_continuous(setup, runs, [c for _, c in rolled])
-    covs = [coverage_of(setup.prepared, r) for r in runs]
-    stats = {key: {"mean": float(np.mean([c[key] for c in covs])), "std": float(np.std([c[key] for c in covs])),
-                   "max": float(np.max([c[key] for c in covs]))} for key in ("inspectable", "total_area")}
-    s = setup.prepared.engine.samples
-    weights = s.areas * (s.inspectable if setup.config.reward == "inspectable" else np.ones(len(s), bool))
-    g = greedy_max_coverage(setup.prepared.pool_matrix, weights, k=setup.config.budget)
-    greedy = coverage_of(setup.prepared, [int(setup.prepared.pool_index[j]) for j in g.views])
-    best = runs[int(np.argmax([c["inspectable"] for c in covs]))]
-    return {"episodes": episodes, "coverage": stats, "greedy_same_budget": greedy,
-            "seed_result": setup.config.seed_result}, best
-
-
-def _evaluate_continuous(setup: ExperimentSetup, runs: list, inspectable: list[float], grid: int = 8) -> tuple[dict, list]:
-    """Continuous runs: rollout statistics, and greedy at the same budget over a grid of the free components."""
-    import itertools
-
-    from vpdrake.coverage.matrix import build_visibility_matrix
-    from vpdrake.planning.set_cover import greedy_max_coverage
-
-    env = setup.env
-    s = env.engine.samples
-    to_total = s.inspectable_area / s.total_area
-    covs = [{"inspectable": c, "total_area": c * to_total} for c in inspectable]
-    stats = {key: {"mean": float(np.mean([c[key] for c in covs])), "std": float(np.std([c[key] for c in covs])),
-                   "max": float(np.max([c[key] for c in covs]))} for key in ("inspectable", "total_area")}
-    k = env.action_space.shape[0]
-    axis = np.linspace(-1, 1, grid)
-    actions = [np.array(a) for a in itertools.product(axis, repeat=k)] if k <= 3 else []
-    reach = [(a, env.checker.check(env.pose_of(a))) for a in actions]
-    ok = [(a, r) for a, r in reach if r.reachable]
-    greedy = {"inspectable": 0.0, "total_area": 0.0}
-    if ok:
-        M = build_visibility_matrix(env.engine, np.array([env.pose_of(a) for a, _ in ok]),
-                                    np.array([r.q for _, r in ok]), workers=1).matrix
-        g = greedy_max_coverage(M, s.areas * s.inspectable, k=setup.config.budget)
-        greedy = {"inspectable": g.covered_area / s.inspectable_area, "total_area": g.covered_area / s.total_area}
-    best = runs[int(np.argmax(inspectable))]
-    return {"episodes": len(runs), "coverage": stats, "greedy_same_budget": greedy,
-            "greedy_grid": f"{grid}^{k} actions", "seed_result": setup.config.seed_result}, \
-        [np.asarray(a).tolist() for a in best]
+            if remaining > 0:
+                model.learn(total_timesteps=remaining, callback=CallbackList([saver, _Progress()]),
+                            reset_num_timesteps=start is None, tb_log_name=cfg.algorithm)
+        except KeyboardInterrupt:
+            model.save(ckpt / f"model_{model.num_timesteps}_steps.zip")
+            if dqn:
+                model.save_replay_buffer(ckpt / f"model_replay_buffer_{model.num_timesteps}_steps.pkl")
+            raise _interrupted(out, model.num_timesteps, total) from None
+        model.save(out / "model.zip")
+        # The finished model is a checkpoint too: --resume with more --steps extends the run.
+        model.save(ckpt / f"model_{model.num_timesteps}_steps.zip")
+        if dqn:
+            model.save_replay_buffer(ckpt / f"model_replay_buffer_{model.num_timesteps}_steps.pkl")
+    finally:
+        vec.close()
+    return []

@@ -5,7 +5,9 @@ The seed's state is the sensor pose, i.e. the last view taken; the table is Q[la
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -61,12 +63,35 @@ class QLearningAgent:
             self.epsilon = max(self.params.epsilon_min, self.epsilon * self.params.epsilon_decay)
         return coverage
 
-    def train(self, env, episodes: int | None = None, progress=None) -> np.ndarray:
-        """Train for `episodes` (default the params'); returns each episode's coverage."""
+    def train(self, env, episodes: int | None = None, progress=None, history: list[float] | None = None,
+              checkpoint=None, checkpoint_every: int = 0) -> np.ndarray:
+        """Train until `episodes` (default the params') have run, continuing `history` (a resumed run).
+
+        Returns every episode's coverage; `checkpoint(history)` is called every `checkpoint_every` episodes.
+        """
         n = episodes or self.params.episodes
-        out = np.zeros(n)
-        for k in range(n):
-            out[k] = self.run_episode(env, learn=True, seed=None)
+        out = list(history or [])
+        for k in range(len(out), n):
+            out.append(self.run_episode(env, learn=True, seed=None))
             if progress:
                 progress(k + 1, n)
-        return out
+            if checkpoint and checkpoint_every and ((k + 1) % checkpoint_every == 0 or k + 1 == n):
+                checkpoint(out)
+        return np.asarray(out)
+
+    def save(self, path: Path, history: list[float] | None = None) -> None:
+        """Q-table, exploration rate, random state and the episode history (a resumable .npz archive)."""
+        with open(path, "wb") as f:
+            np.savez(f, q=self.q, kind=np.array("qlearning"), num_actions=np.array(self.q.shape[1]),
+                     epsilon=np.array(self.epsilon), history=np.asarray(history or [], dtype=float),
+                     rng=np.array(json.dumps(self.rng.bit_generator.state)))
+
+    def load(self, path: Path) -> list[float]:
+        """Restore what `save` wrote; returns the episode history."""
+        data = np.load(path)
+        if data["q"].shape != self.q.shape:
+            raise ValueError(f"{path} holds a Q-table of shape {data['q'].shape}, expected {self.q.shape}")
+        self.q = data["q"].copy()
+        self.epsilon = float(data["epsilon"])
+        self.rng.bit_generator.state = json.loads(str(data["rng"]))
+        return data["history"].tolist()

@@ -156,7 +156,8 @@ def dqn_figure(steps: int) -> dict:
 def rl_figures(models: list[Path], episodes: int = 10) -> dict:
     """Per trained model: its deterministic rollouts' coverage beside greedy on the same actions and budget."""
     from vpdrake.errors import VpdrakeError
-    from vpdrake.training import build_setup, evaluate, load_experiment
+    from vpdrake.evaluation import evaluate
+    from vpdrake.training import build_setup, load_experiment
 
     out: dict = {}
     for model in models:

@@ -19,7 +19,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--views", type=int, default=None, metavar="K", help="most coverage with K views")
     g.add_argument("--coverage", type=float, default=None, metavar="C",
                    help="fewest views covering C of the reachable area (default 0.95)")
-    p.add_argument("--planner", default="ilp", help="greedy or ilp (HiGHS from the greedy start; default)")
+    p.add_argument("--planner", default="ilp", metavar="greedy|ilp|MODEL",
+                   help="greedy, ilp (HiGHS from the greedy start; default), or a trained runs/NAME/model.zip "
+                        "whose views become the program")
     p.add_argument("--candidates", choices=CANDIDATE_SETS, default="surface", help="candidate view set")
     p.add_argument("--time-limit", type=float, default=10.0, metavar="S", help="planner time limit (s)")
     p.add_argument("--out", default=None, metavar="DIR", help="output folder (default programs/<workpiece>)")
@@ -34,21 +36,30 @@ def run(args: argparse.Namespace) -> int:
     from vpdrake.exports.urscript import sanitize_name
     from vpdrake.paths import PROGRAMS_DIR
     from vpdrake.planning.pipeline import plan_inspection
-    from vpdrake.planning.verification import view_points
+    from vpdrake.systems.view_clouds import simulated_view_clouds
 
+    policy = None
     if args.planner not in ("greedy", "ilp"):
-        raise VpdrakeError(f"--planner {args.planner!r}: use greedy or ilp (policies from `vpdrake train` "
-                           "are not supported yet)")
+        if not args.planner.endswith(".zip") and not Path(args.planner).exists():
+            raise VpdrakeError(f"--planner {args.planner!r}: use greedy, ilp or a trained runs/NAME/model.zip")
+        if args.views or args.coverage is not None:
+            raise VpdrakeError("--views and --coverage do not apply to a policy: it plans its own budget of views")
+        policy = _policy_views(args)
     coverage = args.coverage if args.coverage is not None else (None if args.views else 0.95)
     if coverage is not None and not 0 < coverage <= 1:
         raise VpdrakeError(f"--coverage {coverage} must lie in (0, 1]")
     config, workpiece, spec = load_setup(args)
     progress, close = stage_progress()
     try:
-        plan = plan_inspection(config, workpiece, spec, views=args.views, coverage=coverage, planner=args.planner,
-                               candidates=args.candidates, time_limit=args.time_limit, progress=progress)
+        plan = plan_inspection(config, workpiece, spec, views=args.views, coverage=coverage,
+                               planner="given" if policy else args.planner,
+                               candidates=policy or args.candidates, time_limit=args.time_limit, progress=progress)
     finally:
         close()
+    if policy:
+        dropped = len(policy) - len(plan.views)
+        print(f"policy {args.planner}: {len(policy)} views; {len(plan.views)} reachable and adding coverage"
+              + (f", {dropped} dropped (unreachable or seeing nothing new)" if dropped else ""))
     if not all(plan.verified.values()):
         failed = [k for k, v in plan.verified.items() if not v]
         raise VpdrakeError(f"the plan failed verification ({', '.join(failed)}); no program written. "
@@ -58,9 +69,9 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     seed_voxel = seed_voxel_coverage(plan.prepared.engine, np.array(poses))
-    points = view_points(config, workpiece, spec, np.array(joints))
+    points = simulated_view_clouds(config, workpiece, spec, np.array(joints))
     out = Path(args.out) if args.out else PROGRAMS_DIR / sanitize_name(workpiece.name)
-    files = write_plan_outputs(out, plan, workpiece, spec, config, candidates=args.candidates,
+    files = write_plan_outputs(out, plan, workpiece, spec, config, candidates=policy.name if policy else args.candidates,
                                planner=args.planner, seed_voxel=seed_voxel, view_points=points)
     if args.meshcat:
         _show(config, workpiece, spec, joints)
@@ -70,9 +81,10 @@ def run(args: argparse.Namespace) -> int:
           f"measurable {a['measurable']:.4f}, reachable {a['reachable']:.4f} "
           f"({a['reachable'] / a['inspectable']:.1%} of the inspectable surface is reachable at all)")
     r = plan.prepared.candidate_reasons
-    print(f"candidates ({args.candidates}): {len(plan.prepared.candidates)}, reachable {r['ok']}, "
+    print(f"candidates ({policy.name if policy else args.candidates}): {len(plan.prepared.candidates)}, reachable {r['ok']}, "
           f"out of reach {r['out_of_reach']}, joint limits {r['joint_limits']}, collision {r['collision']}")
-    gap = f"proven gap {plan.cover.gap:.2%}" if not plan.cover.optimal else "proven optimal"
+    gap = ("the policy's views" if policy else
+           f"proven gap {plan.cover.gap:.2%}" if not plan.cover.optimal else "proven optimal")
     print(f"views: {len(plan.views)} ({args.planner}, {gap}); coverage {c['reachable']:.4f} of reachable, "
           f"{c['inspectable']:.4f} of inspectable, {c['total_area']:.4f} of the whole mesh (seed's normalisation), "
           f"seed voxel method {seed_voxel:.4f}")
@@ -81,6 +93,27 @@ def run(args: argparse.Namespace) -> int:
     for f in files:
         print(f"wrote {f}")
     return 0
+
+
+def _policy_views(args: argparse.Namespace):
+    """The best deterministic rollout of a trained model, on the workpiece and pose its config names."""
+    from vpdrake.evaluation import load_policy, rollout, rollout_views
+    from vpdrake.training import _workpiece_path, build_setup, load_experiment
+
+    model = Path(args.planner)
+    config_file = model.with_name("config.yaml")
+    if not model.is_file() or not config_file.is_file():
+        raise VpdrakeError(f"--planner {model}: needs a model.zip and the config.yaml `vpdrake train` wrote beside it")
+    cfg = load_experiment(str(config_file))
+    if args.pose is not None:
+        raise VpdrakeError(f"--pose does not apply to a policy: {cfg.name} was trained with the part at "
+                           f"{cfg.pose_xyzrpy or 'its stored pose'}")
+    setup = build_setup(cfg, args.workpiece)
+    best, _ = rollout(setup.env, load_policy(model, setup.env), seed=0)
+    # Plan on the same part at the same pose the policy saw.
+    args.workpiece = _workpiece_path(cfg, args.workpiece)
+    args.pose = list(cfg.pose_xyzrpy) if cfg.pose_xyzrpy is not None else None
+    return rollout_views(setup, best)
 
 
 def _show(config, workpiece, spec, joints) -> None:

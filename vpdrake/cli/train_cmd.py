@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 
 
@@ -12,12 +13,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workpiece", default=None, metavar="FILE", help="mesh file instead of the config's")
     p.add_argument("--steps", type=int, default=None, metavar="N", help="environment steps (default: the config's)")
     p.add_argument("--out", default=None, metavar="DIR", help="run folder (default runs/<config name>)")
+    p.add_argument("--envs", type=int, default=None, metavar="N",
+                   help="vectorised environments, one subprocess each (default: the config's; 0 = one per core)")
+    p.add_argument("--checkpoint-every", type=int, default=None, metavar="STEPS",
+                   help="steps between checkpoints in DIR/checkpoints (default: the config's)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out from its newest checkpoint")
     p.set_defaults(func=run_train)
     e = sub.add_parser("evaluate", help="deterministic rollouts of a trained model; coverage statistics")
     e.add_argument("model", metavar="runs/NAME/model.zip")
     e.add_argument("--episodes", type=int, default=10)
     e.add_argument("--workpiece", default=None, metavar="FILE", help="mesh file instead of the config's")
     e.add_argument("--json", default=None, metavar="OUT")
+    e.add_argument("--plan", default=None, metavar="FILE",
+                   help="where the best rollout's views go (default: plan.json beside the model)")
     e.set_defaults(func=run_evaluate)
 
 
@@ -30,6 +38,11 @@ def run_train(args: argparse.Namespace) -> int:
     cfg = load_experiment(args.config)
     if args.steps is not None and args.steps < 1:
         raise VpdrakeError("--steps must be positive")
+    if args.envs is not None and args.envs < 0:
+        raise VpdrakeError("--envs must be 0 (one per core) or more")
+    if args.checkpoint_every is not None and args.checkpoint_every < 1:
+        raise VpdrakeError("--checkpoint-every must be positive")
+    n_envs = (os.cpu_count() or 1) if args.envs == 0 else args.envs
     setup = build_setup(cfg, args.workpiece)
     out = Path(args.out) if args.out else Path("runs") / cfg.name
     bar = tqdm(total=args.steps or cfg.episodes * cfg.budget, desc="train", unit="step")
@@ -39,12 +52,15 @@ def run_train(args: argparse.Namespace) -> int:
         bar.refresh()
 
     try:
-        info = train(setup, out, args.steps, progress)
+        info = train(setup, out, args.steps, progress, n_envs=n_envs, resume=args.resume,
+                     checkpoint_every=args.checkpoint_every)
     finally:
         bar.close()
     actions = (f"{info['reachable_actions']} of {info['num_actions']} actions reachable" if info["num_actions"]
                else "continuous actions")
-    print(f"{cfg.name}: {cfg.algorithm}, {info['steps']} steps in {info['seconds']:.1f} s, {actions}; "
+    resumed = f", resumed at {info['resumed_from']}" if info["resumed_from"] else ""
+    print(f"{cfg.name}: {cfg.algorithm}, {info['steps']} steps{resumed} in {info['seconds']:.1f} s "
+          f"({info['n_envs']} env{'s' if info['n_envs'] > 1 else ''}), {actions}; "
           f"wrote {out / 'model.zip'}")
     return 0
 
@@ -52,7 +68,8 @@ def run_train(args: argparse.Namespace) -> int:
 def run_evaluate(args: argparse.Namespace) -> int:
     from vpdrake.atomic import write_json_atomic
     from vpdrake.errors import VpdrakeError
-    from vpdrake.training import build_setup, evaluate, load_experiment
+    from vpdrake.evaluation import evaluate, rollout_document
+    from vpdrake.training import build_setup, load_experiment
 
     model = Path(args.model)
     config_file = model.with_name("config.yaml")
@@ -66,7 +83,14 @@ def run_evaluate(args: argparse.Namespace) -> int:
     print(f"coverage of inspectable {c['inspectable']['mean']:.4f} +- {c['inspectable']['std']:.4f} "
           f"(max {c['inspectable']['max']:.4f}); of the whole mesh {c['total_area']['mean']:.4f}; "
           f"greedy at the same budget {g['inspectable']:.4f} / {g['total_area']:.4f}")
+    i = result.get("ilp_same_budget")
+    if i:
+        print(f"ILP at the same budget {i['inspectable']:.4f} / {i['total_area']:.4f} "
+              f"(no {cfg.budget} of these views can exceed {i['upper_bound']:.4f} of the {i['normalisation']} area)")
     result["best_rollout"] = best
+    plan = Path(args.plan) if args.plan else model.with_name("plan.json")
+    write_json_atomic(plan, rollout_document(setup, model, best, result))
+    print(f"wrote {plan} (the best rollout's views)")
     if args.json:
         write_json_atomic(args.json, result)
     return 0

@@ -21,6 +21,7 @@ candidates: {}
 budget: 3
 episodes: 33243
 reward: total_area
+occlusion_width: 256
 hyperparameters:
   learning_rate: 0.0001
   batch_size: 4

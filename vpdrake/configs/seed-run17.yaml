@@ -21,6 +21,7 @@ candidates: {}
 budget: 20
 episodes: 13033
 reward: total_area
+occlusion_width: 256
 hyperparameters:
   learning_rate: 0.0001
   batch_size: 4

@@ -1,6 +1,11 @@
-"""Environments for a real cell and workpiece: the cached visibility matrix of a candidate set."""
+"""Environments for a real cell and workpiece: the cached visibility matrix of a candidate set.
+
+A factory holds only arrays, so it pickles: subprocess vector environments build their own copies.
+"""
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
@@ -8,8 +13,27 @@ import scipy.sparse as sp
 from vpdrake.envs.discrete import DiscreteViewEnv
 
 
-def discrete_env_from_prepared(prep, budget: int, normalisation: str = "inspectable") -> DiscreteViewEnv:
-    """A DiscreteViewEnv over every candidate of `prep` (a planning.pipeline.Prepared); unreachable ones masked.
+@dataclass
+class DiscreteEnvFactory:
+    """The arguments of a DiscreteViewEnv; calling it builds one (a Drake diagram per call)."""
+
+    matrix: sp.csc_matrix
+    sample_area: float
+    count_mask: np.ndarray
+    region: np.ndarray
+    num_regions: int
+    poses: np.ndarray
+    bounds_W: np.ndarray
+    reachable: np.ndarray
+    budget: int
+
+    def __call__(self) -> DiscreteViewEnv:
+        return DiscreteViewEnv(self.matrix, self.sample_area, self.count_mask, self.region, self.num_regions,
+                               self.poses, self.bounds_W, reachable=self.reachable, budget=self.budget)
+
+
+def discrete_env_factory(prep, budget: int, normalisation: str = "inspectable") -> DiscreteEnvFactory:
+    """A factory of DiscreteViewEnvs over every candidate of `prep` (planning.pipeline); unreachable ones masked.
 
     normalisation "inspectable" (ours) or "total_area" (the seed's reward: the whole mesh area).
     """
@@ -30,5 +54,10 @@ def discrete_env_from_prepared(prep, budget: int, normalisation: str = "inspecta
         raise ValueError(f"normalisation must be 'inspectable' or 'total_area', not {normalisation!r}")
     reachable = np.zeros(m, dtype=bool)
     reachable[prep.pool_index] = True
-    return DiscreteViewEnv(full, float(s.areas[0]), mask, s.region, s.num_regions, prep.candidates.poses,
-                           prep.engine.workpiece.mesh_in_world().bounds, reachable=reachable, budget=budget)
+    return DiscreteEnvFactory(full, float(s.areas[0]), mask, s.region, s.num_regions, prep.candidates.poses,
+                              prep.engine.workpiece.mesh_in_world().bounds, reachable, int(budget))
+
+
+def discrete_env_from_prepared(prep, budget: int, normalisation: str = "inspectable") -> DiscreteViewEnv:
+    """A DiscreteViewEnv over every candidate of `prep`; unreachable ones masked."""
+    return discrete_env_factory(prep, budget, normalisation)()

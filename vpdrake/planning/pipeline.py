@@ -59,9 +59,9 @@ class Prepared:
     timings: dict[str, float] = field(default_factory=dict)
 
 
-def prepare(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, candidates: str = "surface",
+def prepare(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, candidates: str | CandidateSet = "surface",
             progress: Progress | None = None) -> Prepared:
-    """Samples, candidates, reachability, one visibility build, and the area basis.
+    """Samples, candidates (a set's name or the views themselves), reachability, one visibility build, the area basis.
 
     The basis is the same whatever candidate set plans: measurable = the reference views with the
     sensor alone; reachable = the reachable reference and surface-candidate views with the robot.
@@ -71,7 +71,10 @@ def prepare(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, candidat
     checker = ReachabilityChecker(config, workpiece, spec)
     ref = reference_views(engine)
     surface = make_candidates("surface", engine)
-    cand = surface if candidates == "surface" else make_candidates(candidates, engine)
+    if isinstance(candidates, CandidateSet):
+        cand = candidates
+    else:
+        cand = surface if candidates == "surface" else make_candidates(candidates, engine)
     ref_reach = checker.check_many(ref.poses)
     surf_reach = checker.check_many(surface.poses)
     cand_reach = surf_reach if cand is surface else checker.check_many(cand.poses)
@@ -166,9 +169,13 @@ def replay_views(engine: CoverageEngine, basis: AreaBasis, joints: np.ndarray) -
 
 
 def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, *, views: int | None = None,
-                    coverage: float | None = 0.95, planner: str = "ilp", candidates: str = "surface",
+                    coverage: float | None = 0.95, planner: str = "ilp", candidates: str | CandidateSet = "surface",
                     time_limit: float = 15.0, progress: Progress | None = None) -> InspectionPlan:
-    """Plan, order, connect and verify the views for a workpiece (K views, or coverage C of the reachable area)."""
+    """Plan, order, connect and verify the views for a workpiece (K views, or coverage C of the reachable area).
+
+    planner "given": `candidates` are the views to take (a policy's); the reachable ones that add coverage
+    are kept, and only ordering, paths and verification run.
+    """
     t0 = time.perf_counter()
     prep = prepare(config, workpiece, spec, candidates, progress)
     basis, s = prep.basis, prep.engine.samples
@@ -180,7 +187,12 @@ def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, 
                            "move the part closer to the robot (--pose) or check its units (--units mm)")
     weights = s.areas * basis.reachable
     t1 = time.perf_counter()
-    if views is not None:
+    if planner == "given":
+        from vpdrake.planning.set_cover import greedy_max_coverage
+
+        # Every given view that adds area, largest gain first (the order only matters for the curve).
+        cover = greedy_max_coverage(prep.pool_matrix, weights, k=prep.pool_matrix.shape[1])
+    elif views is not None:
         if views < 1:
             raise VpdrakeError("--views must be at least 1")
         cover = plan_views(prep.pool_matrix, weights, k=min(views, prep.pool_matrix.shape[1]),

@@ -31,22 +31,6 @@ class Verification:
                 "joint_limit_margin_rad": self.joint_limit_margin_rad, "ok": self.ok, "problems": self.problems}
 
 
-def view_points(config, workpiece, spec, joints: np.ndarray, width: int = 320) -> list[np.ndarray]:
-    """The simulated (noisy) point cloud of each view with the robot at its joints, world frame."""
-    from vpdrake.measurement import measured_points
-    from vpdrake.systems.cell import Cell
-
-    small = spec.scaled(width)
-    cell = Cell(config, workpiece, small, mode="robot", noise=True)
-    context = cell.new_context()
-    out = []
-    for k, q in enumerate(joints):
-        cell.set_joints(context, q)
-        cell.set_noise_seed(context, config.noise_seed + k)
-        out.append(measured_points(cell.depth_images(context), [cell.X_WC(i) for i in range(cell.num_cameras)], small))
-    return out
-
-
 def verify_program(program: str | Path, progress=None) -> tuple[Verification, dict]:
     """Re-run a program written by `vpdrake plan` (plan.json beside it) in the cell; also returns plan.json."""
     program = Path(program)

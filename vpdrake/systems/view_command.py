@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, Context, LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
 
 from vpdrake.candidates import pose_from_seed_action
 from vpdrake.reachability import REASONS, ReachabilityChecker
@@ -25,11 +26,14 @@ class ViewCommand(LeafSystem):
         self._low, self._high = np.asarray(low, float), np.asarray(high, float)
         self._free = np.asarray(free, dtype=bool)
         self._fixed = np.asarray(fixed, float)
-        self.DeclareVectorInputPort("actions", int(self._free.sum()))
-        self._memo: tuple[bytes, tuple] | None = None
-        self.DeclareVectorOutputPort("joint_positions", 6, self._CalcQ)
-        self.DeclareVectorOutputPort("valid", 1, lambda c, o: o.SetAtIndex(0, float(self._reach(c)[1])))
-        self.DeclareVectorOutputPort("reason", 1, lambda c, o: o.SetAtIndex(0, float(REASONS.index(self._reach(c)[2]))))
+        port = self.DeclareVectorInputPort("actions", int(self._free.sum()))
+        # IK + collision checks run once per action: a cache entry that depends on the input only.
+        self._reach = self.DeclareCacheEntry(
+            description="q (6), valid, reason index", prerequisites_of_calc={self.input_port_ticket(port.get_index())},
+            value_producer=ValueProducer(allocate=AbstractValue.Make(BasicVector(8)).Clone, calc=self._CalcReach))
+        self.DeclareVectorOutputPort("joint_positions", 6, lambda c, o: o.SetFromVector(self._reached(c)[:6]))
+        self.DeclareVectorOutputPort("valid", 1, lambda c, o: o.SetAtIndex(0, self._reached(c)[6]))
+        self.DeclareVectorOutputPort("reason", 1, lambda c, o: o.SetAtIndex(0, self._reached(c)[7]))
 
     def pose_of(self, action: np.ndarray) -> np.ndarray:
         """X_WS (4x4) of a normalised action."""
@@ -38,16 +42,11 @@ class ViewCommand(LeafSystem):
         v[self._free] = self._low[self._free] + (np.clip(a, -1, 1) + 1) / 2 * (self._high - self._low)[self._free]
         return pose_from_seed_action(v)
 
-    def _reach(self, context: Context) -> tuple:
-        """(q or None, reachable, reason) of the current action; a pure function, memoised on the action."""
-        a = np.asarray(self.get_input_port(0).Eval(context), dtype=float)
-        key = a.tobytes()
-        if self._memo is None or self._memo[0] != key:
-            r = self._checker.check(self.pose_of(a))
-            self._memo = (key, (r.q if r.reachable else None, r.reachable, r.reason))
-        return self._memo[1]
+    def _reached(self, context: Context) -> np.ndarray:
+        return self._reach.Eval(context).get_value()
 
-    def _CalcQ(self, context: Context, output: BasicVector) -> None:
-        q, ok, _ = self._reach(context)
+    def _CalcReach(self, context: Context, value: AbstractValue) -> None:
+        r = self._checker.check(self.pose_of(self.get_input_port(0).Eval(context)))
         # An unreachable command is not measured (valid = 0); the robot is drawn at home meanwhile.
-        output.SetFromVector(q if ok else Q_HOME)
+        q = r.q if r.reachable else Q_HOME
+        value.get_mutable_value().SetFromVector(np.concatenate([q, [float(r.reachable), REASONS.index(r.reason)]]))

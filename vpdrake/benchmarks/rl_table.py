@@ -1,0 +1,101 @@
+"""The README's reinforcement-learning table: train and evaluate configs, print a Markdown table and JSON.
+
+    python -m vpdrake.benchmarks.rl_table [CONFIG ...] [--steps-cap N] [--envs N] [--reuse] [--json OUT]
+
+Each config trains into runs/<name> (`--reuse` evaluates an existing model instead), then 10
+deterministic rollouts are compared with greedy and HiGHS on the same action set and budget.
+Coverage is of the whole mesh (the seed's normalisation) measured by vpdrake's engine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+DEFAULT_CONFIGS = (
+    "seed-run01", "seed-run03", "seed-run04", "seed-run05", "seed-run06",
+    "seed-run10", "ours-run10-maskableppo", "seed-run11", "ours-run11-maskableppo",
+    "seed-run12", "ours-run12-maskableppo", "seed-run16", "ours-run16-dqn", "ours-run16-maskableppo",
+    "seed-run14", "ours-run14-ppo", "seed-run15", "seed-run17", "seed-run18",
+)
+
+
+def row(name: str, steps_cap: int | None, n_envs: int | None, reuse: bool, runs: Path) -> dict:
+    """Train (or reuse) and evaluate one config; the table row as a dict."""
+    from vpdrake.evaluation import evaluate
+    from vpdrake.training import build_setup, load_experiment, train
+
+    cfg = load_experiment(name)
+    setup = build_setup(cfg)
+    out = runs / cfg.name
+    full = cfg.episodes * cfg.budget
+    steps = min(full, steps_cap) if steps_cap else full
+    if reuse and (out / "model.zip").is_file():
+        info = json.loads((out / "train.json").read_text())
+    else:
+        info = train(setup, out, steps, n_envs=n_envs)
+    result, _ = evaluate(setup, out / "model.zip", episodes=10)
+    discrete = setup.prepared is not None
+    return {"config": cfg.name, "algorithm": cfg.algorithm,
+            "actions": f"{info['num_actions']} ({info['reachable_actions']} reachable)" if discrete
+            else f"continuous {'-'.join(cfg.free)}",
+            "views": cfg.budget, "steps": info["steps"], "seed_steps": full, "train_s": info["seconds"],
+            "n_envs": info.get("n_envs", 1), "agent": result["coverage"]["total_area"]["mean"],
+            "agent_inspectable": result["coverage"]["inspectable"]["mean"],
+            "greedy": result["greedy_same_budget"]["total_area"],
+            "greedy_inspectable": result["greedy_same_budget"]["inspectable"],
+            "bound_normalisation": cfg.reward,
+            "ilp": (result.get("ilp_same_budget") or {}).get("total_area"),
+            "ilp_bound": (result.get("ilp_same_budget") or {}).get("upper_bound"),
+            "seed_final_mean": (cfg.seed_result or {}).get("final_mean_coverage"),
+            "greedy_note": result.get("greedy_grid", "")}
+
+
+def markdown(rows: list[dict]) -> str:
+    """The rows as the README's Markdown table."""
+    def f(v, digits=3):
+        return "" if v is None else f"{v:.{digits}f}"
+
+    lines = ["| config | agent | actions | views | steps (seed's) | train time | agent | greedy | ILP (bound) "
+             "| agent / greedy | seed's final mean |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        steps = f"{r['steps']:,}" + (f" ({r['seed_steps']:,})" if r["steps"] != r["seed_steps"] else "")
+        ilp = f"{f(r['ilp'])} ({f(r['ilp_bound'])})" if r["ilp"] is not None else f"grid {r['greedy_note']}"
+        ratio = f"{100 * r['agent'] / r['greedy']:.0f} %" if r["greedy"] else ""
+        lines.append(f"| {r['config']} | {r['algorithm']} | {r['actions']} | {r['views']} | {steps} | "
+                     f"{r['train_s']:.0f} s | {f(r['agent'])} | {f(r['greedy'])} | {ilp} | {ratio} | "
+                     f"{f(r['seed_final_mean'])} |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m vpdrake.benchmarks.rl_table", description=__doc__.splitlines()[0])
+    p.add_argument("configs", nargs="*", default=list(DEFAULT_CONFIGS))
+    p.add_argument("--steps-cap", type=int, default=None, metavar="N", help="train at most N steps per config")
+    p.add_argument("--envs", type=int, default=None, metavar="N", help="vectorised environments (default: config's)")
+    p.add_argument("--reuse", action="store_true", help="evaluate runs/<name>/model.zip where it exists")
+    p.add_argument("--runs", default="runs", metavar="DIR")
+    p.add_argument("--json", default=None, metavar="OUT")
+    args = p.parse_args(argv)
+    rows = []
+    for name in args.configs:
+        print(f"... {name}", file=sys.stderr, flush=True)
+        rows.append(row(name, args.steps_cap, args.envs, args.reuse, Path(args.runs)))
+        if args.json:
+            from vpdrake.atomic import write_json_atomic
+
+            write_json_atomic(args.json, rows)
+    print(markdown(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    from vpdrake.errors import VpdrakeError
+
+    try:
+        sys.exit(main())
+    except VpdrakeError as e:
+        print(f"vpdrake: error: {e}", file=sys.stderr)
+        sys.exit(2)

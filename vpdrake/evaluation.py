@@ -1,0 +1,197 @@
+"""Trained policies: load a model, roll it out deterministically, compare with the planners, export its views.
+
+Loading a model unpickles code (SB3 archives): load only models you trust.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import json
+import zipfile
+from collections.abc import Callable
+from pathlib import Path
+
+import gymnasium
+import numpy as np
+
+from vpdrake.candidates import CandidateSet
+from vpdrake.errors import VpdrakeError
+from vpdrake.training import ExperimentSetup
+
+
+def load_policy(model_path: Path, env) -> Callable[[np.ndarray, np.ndarray, int], int]:
+    """A deterministic policy (obs, mask, last action) -> action from a model.zip; clear errors otherwise."""
+    model_path = Path(model_path)
+    if not model_path.is_file():
+        raise VpdrakeError(f"model {model_path} not found; train one with `vpdrake train CONFIG`")
+    try:
+        with zipfile.ZipFile(model_path) as z:
+            names = set(z.namelist())
+            meta = json.loads(z.read("data")) if "data" in names else {}
+    except zipfile.BadZipFile:
+        raise VpdrakeError(f"{model_path} is not a vpdrake/SB3 model (not a zip file); re-train it") from None
+    if isinstance(env.action_space, gymnasium.spaces.Box):
+        from stable_baselines3 import PPO
+
+        try:
+            model = PPO.load(model_path, device="cpu")
+        except Exception as e:  # SB3 raises many types for a corrupt or foreign archive
+            raise VpdrakeError(f"{model_path} could not be loaded as a PPO model ({type(e).__name__}); re-train it") from None
+        if model.action_space.shape != env.action_space.shape or model.observation_space.shape != env.observation_space.shape:
+            raise VpdrakeError(f"{model_path} expects actions {model.action_space.shape} and observations "
+                               f"{model.observation_space.shape}; this environment has {env.action_space.shape} and "
+                               f"{env.observation_space.shape} (use the config it was trained with)")
+        return lambda obs, mask, last: model.predict(obs, deterministic=True)[0]
+    n = env.action_space.n
+    if "q.npy" in names:
+        data = np.load(model_path)
+        q = data["q"]
+        if q.shape != (n + 1, n):
+            raise VpdrakeError(f"{model_path} is a Q-table for {q.shape[1]} actions; this environment has {n} "
+                               f"(use the config it was trained with)")
+        return lambda obs, mask, last: int(np.flatnonzero(mask)[np.argmax(q[last + 1, mask])])
+    if "data" not in names:
+        raise VpdrakeError(f"{model_path} is neither an SB3 model nor a vpdrake Q-table; re-train it")
+    algo = "dqn" if "exploration_rate" in meta else "maskable_ppo"
+    try:
+        if algo == "dqn":
+            from vpdrake.agents.masked_dqn import MaskedDQN
+
+            model = MaskedDQN.load(model_path, device="cpu")
+        else:
+            from sb3_contrib import MaskablePPO
+
+            model = MaskablePPO.load(model_path, device="cpu")
+    except Exception as e:  # SB3 raises many types for a corrupt archive
+        raise VpdrakeError(f"{model_path} could not be loaded ({type(e).__name__}); re-train it") from None
+    if getattr(model.action_space, "n", None) != n or model.observation_space.shape != env.observation_space.shape:
+        raise VpdrakeError(f"{model_path} expects {getattr(model.action_space, 'n', '?')} actions and observations of "
+                           f"shape {model.observation_space.shape}; this environment has {n} and "
+                           f"{env.observation_space.shape} (use the config it was trained with)")
+    return lambda obs, mask, last: int(model.predict(obs, deterministic=True, action_masks=mask)[0])
+
+
+def rollout(env, policy, seed: int) -> tuple[list, float]:
+    """One deterministic episode: the actions taken and the env's final coverage."""
+    obs, _ = env.reset(seed=seed)
+    actions, done, last, info = [], False, -1, {"coverage": 0.0}
+    masks = getattr(env, "action_masks", lambda: None)
+    while not done:
+        a = policy(obs, masks(), last)
+        obs, _, term, trunc, info = env.step(a)
+        actions.append(a)
+        last, done = a, term or trunc
+    return actions, float(info["coverage"])
+
+
+def coverage_of(prep, actions: list[int]) -> dict[str, float]:
+    """Inspectable and whole-mesh coverage of a set of candidate indices (from the cached matrix)."""
+    s = prep.engine.samples
+    pos = {int(c): j for j, c in enumerate(prep.pool_index)}
+    covered = np.zeros(len(s), dtype=bool)
+    M = prep.pool_matrix
+    for a in actions:
+        if a in pos:
+            j = pos[a]
+            covered[M.indices[M.indptr[j]:M.indptr[j + 1]]] = True
+    return {"inspectable": float(s.areas[covered & s.inspectable].sum() / s.inspectable_area),
+            "total_area": float(s.areas[covered].sum() / s.total_area)}
+
+
+def evaluate(setup: ExperimentSetup, model_path: Path, episodes: int = 10,
+             ilp_time_limit: float = 10.0) -> tuple[dict, list]:
+    """Coverage statistics of deterministic rollouts, greedy and ILP at the same budget, and the best rollout."""
+    from vpdrake.planning.set_cover import greedy_max_coverage, plan_views
+
+    policy = load_policy(model_path, setup.env)
+    rolled = [rollout(setup.env, policy, seed=k) for k in range(episodes)]
+    runs = [r for r, _ in rolled]
+    if setup.prepared is None:
+        return _evaluate_continuous(setup, runs, [c for _, c in rolled])
+    covs = [coverage_of(setup.prepared, r) for r in runs]
+    stats = {key: {"mean": float(np.mean([c[key] for c in covs])), "std": float(np.std([c[key] for c in covs])),
+                   "max": float(np.max([c[key] for c in covs]))} for key in ("inspectable", "total_area")}
+    s = setup.prepared.engine.samples
+    weights = s.areas * (s.inspectable if setup.config.reward == "inspectable" else np.ones(len(s), bool))
+    A, k = setup.prepared.pool_matrix, setup.config.budget
+    g = greedy_max_coverage(A, weights, k=k)
+    greedy = coverage_of(setup.prepared, [int(setup.prepared.pool_index[j]) for j in g.views])
+    # HiGHS at the same budget: the best any k of these views can do, with its proven upper bound.
+    ilp = plan_views(A, weights, k=min(k, A.shape[1]), planner="ilp", time_limit=ilp_time_limit) if A.shape[1] else None
+    norm = float(weights.sum()) or 1.0
+    best = runs[int(np.argmax([c["inspectable"] for c in covs]))]
+    result = {"episodes": episodes, "coverage": stats, "greedy_same_budget": greedy,
+              "ilp_same_budget": {**coverage_of(setup.prepared, [int(setup.prepared.pool_index[j]) for j in ilp.views]),
+                                  "upper_bound": ilp.bound / norm, "normalisation": setup.config.reward,
+                                  "optimal": bool(ilp.optimal)} if ilp else None,
+              "best_coverage": covs[int(np.argmax([c["inspectable"] for c in covs]))],
+              "seed_result": setup.config.seed_result}
+    return result, best
+
+
+def _evaluate_continuous(setup: ExperimentSetup, runs: list, inspectable: list[float], grid: int = 8) -> tuple[dict, list]:
+    """Continuous runs: rollout statistics, and greedy at the same budget over a grid of the free components."""
+    import itertools
+
+    from vpdrake.coverage.matrix import build_visibility_matrix
+    from vpdrake.planning.set_cover import greedy_max_coverage
+
+    env = setup.env
+    s = env.engine.samples
+    to_total = s.inspectable_area / s.total_area
+    covs = [{"inspectable": c, "total_area": c * to_total} for c in inspectable]
+    stats = {key: {"mean": float(np.mean([c[key] for c in covs])), "std": float(np.std([c[key] for c in covs])),
+                   "max": float(np.max([c[key] for c in covs]))} for key in ("inspectable", "total_area")}
+    k = env.action_space.shape[0]
+    axis = np.linspace(-1, 1, grid)
+    actions = [np.array(a) for a in itertools.product(axis, repeat=k)] if k <= 3 else []
+    reach = [(a, env.checker.check(env.pose_of(a))) for a in actions]
+    ok = [(a, r) for a, r in reach if r.reachable]
+    greedy = {"inspectable": 0.0, "total_area": 0.0}
+    if ok:
+        M = build_visibility_matrix(env.engine, np.array([env.pose_of(a) for a, _ in ok]),
+                                    np.array([r.q for _, r in ok]), workers=1).matrix
+        g = greedy_max_coverage(M, s.areas * s.inspectable, k=setup.config.budget)
+        greedy = {"inspectable": g.covered_area / s.inspectable_area, "total_area": g.covered_area / s.total_area}
+    best = runs[int(np.argmax(inspectable))]
+    return {"episodes": len(runs), "coverage": stats, "greedy_same_budget": greedy,
+            "greedy_grid": f"{grid}^{k} actions", "best_coverage": covs[int(np.argmax(inspectable))],
+            "seed_result": setup.config.seed_result}, [np.asarray(a).tolist() for a in best]
+
+
+def rollout_views(setup: ExperimentSetup, actions: list) -> CandidateSet:
+    """The sensor poses a rollout's actions command, in the order taken (repeats dropped)."""
+    if setup.prepared is None:
+        poses = [setup.env.pose_of(np.asarray(a, dtype=float)) for a in actions]
+    else:
+        poses = [setup.prepared.candidates.poses[int(a)] for a in dict.fromkeys(int(a) for a in actions)]
+    return CandidateSet(f"policy:{setup.config.name}", np.array(poses).reshape(-1, 4, 4))
+
+
+def rollout_document(setup: ExperimentSetup, model_path: Path, actions: list, result: dict) -> dict:
+    """plan.json of a policy's best rollout: its views (pose, joints, or null where unreachable) and coverage.
+
+    `vpdrake plan NAME --planner MODEL` turns the same views into an ordered, verified program.
+    """
+    from scipy.spatial.transform import Rotation
+
+    from vpdrake import __version__
+
+    cfg = setup.config
+    views = rollout_views(setup, actions)
+    checker = setup.env.checker if setup.prepared is None else setup.prepared.checker
+    out = []
+    for i, X in enumerate(views.poses):
+        r = checker.check(X)
+        out.append({"index": i, "position": X[:3, 3].tolist(),
+                    "quaternion_wxyz": np.roll(Rotation.from_matrix(X[:3, :3]).as_quat(), 1).tolist(),
+                    "joints": r.q.tolist() if r.reachable else None, "reachability": r.reason})
+    wp = (setup.env.engine if setup.prepared is None else setup.prepared.engine).workpiece
+    return {"vpdrake_version": __version__,
+            "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+            "workpiece": {"name": wp.name, "source": str(wp.source), "pose_xyzrpy": list(wp.pose_xyzrpy)},
+            "planner": {"name": "policy", "model": str(model_path), "config": cfg.name, "algorithm": cfg.algorithm,
+                        "budget": cfg.budget},
+            "actions": [np.asarray(a).tolist() for a in actions],
+            "views": out, "coverage": result["best_coverage"],
+            "note": "unordered views as the policy took them; `vpdrake plan --planner MODEL` orders and verifies them"}
