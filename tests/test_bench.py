@@ -32,7 +32,7 @@ def test_bench_quick(tmp_path):
         assert key in res, key
     assert res["quality"] and res["scaling"]
     values = []
-    _numbers("", {k: v for k, v in res.items() if k not in ("machine", "quick")}, values)
+    _numbers("", {k: v for k, v in res.items() if k not in ("machine", "quick", "stages")}, values)
     for name, v in values:
         if name.endswith((".workpiece", ".dqn_config")):
             assert isinstance(v, str)

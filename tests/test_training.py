@@ -125,7 +125,8 @@ def test_vectorised_dqn_checkpoints_and_resumes(tmp_path):
     assert info["resumed_from"] == 200 and (out / "checkpoints" / "model_300_steps.zip").is_file()
     from stable_baselines3 import DQN
 
-    assert DQN.load(out / "model.zip", device="cpu").num_timesteps == 300
+    # Off-policy collection advances in train_freq x n_envs chunks, so the run may end a few steps past 300.
+    assert 300 <= DQN.load(out / "model.zip", device="cpu").num_timesteps < 300 + 4 * 2
     # A changed config cannot resume that run.
     doc = yaml.safe_load(cfg.read_text())
     doc["budget"] = 4

@@ -267,7 +267,11 @@ def make_vec_env(setup: ExperimentSetup, n_envs: int):
 def _train_sb3(setup: ExperimentSetup, out: Path, total: int, n_envs: int, every: int, start, progress) -> list:
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
 
+    import torch
+
     cfg = setup.config
+    # The policies are small MLPs: one intra-op thread is faster than several fighting the envs for cores.
+    torch.set_num_threads(1)
     cls = _algorithm_class(cfg.algorithm)
     vec = make_vec_env(setup, n_envs)
     ckpt = out / "checkpoints"

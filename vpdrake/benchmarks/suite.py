@@ -173,25 +173,46 @@ def rl_figures(models: list[Path], episodes: int = 10) -> dict:
     return out
 
 
-def _tree_rss_mb() -> float:
-    """Resident memory of this process and its children (the visibility workers), MB."""
-    import psutil
+def _hwm_mb(pid: int | str = "self") -> float:
+    """Peak resident memory of a process since it started its program (VmHWM; unlike ru_maxrss, not
+    inherited from the parent across fork + exec), MB; 0 if it is gone."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return 0.0
 
-    me = psutil.Process()
-    procs = [me] + me.children(recursive=True)
-    total = 0
-    for p in procs:
-        try:
-            total += p.memory_info().rss
-        except psutil.Error:
-            pass
-    return total / 2**20
+
+class _PeakWatch:
+    """Samples the peak memory of this process and of each of its children (the visibility workers)."""
+
+    def __init__(self, period_s: float = 0.2) -> None:
+        import threading
+
+        self.children: dict[int, float] = {}
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, args=(period_s,), daemon=True)
+        self._thread.start()
+
+    def _run(self, period_s: float) -> None:
+        import psutil
+
+        me = psutil.Process()
+        while not self._stop.wait(period_s):
+            for child in me.children(recursive=True):
+                self.children[child.pid] = max(self.children.get(child.pid, 0.0), _hwm_mb(child.pid))
+
+    def stop(self) -> float:
+        """An upper bound of the tree's peak: this process's peak plus every worker's own peak, MB."""
+        self._stop.set()
+        self._thread.join()
+        return _hwm_mb() + sum(self.children.values())
 
 
 def _scaling_case(triangles: int, candidates: int, workers: int) -> dict:
     """One visibility build (sensor alone) on the default part subdivided to ~`triangles`; peak RSS of the tree."""
-    import threading
-
     import trimesh
 
     from vpdrake.cell_config import CellConfig
@@ -201,15 +222,7 @@ def _scaling_case(triangles: int, candidates: int, workers: int) -> dict:
     from vpdrake.planning.pipeline import make_candidates
     from vpdrake.sensor import load_sensor_spec
 
-    peak = [0.0]
-    stop = threading.Event()
-
-    def sample() -> None:
-        while not stop.wait(0.2):
-            peak[0] = max(peak[0], _tree_rss_mb())
-
-    watcher = threading.Thread(target=sample, daemon=True)
-    watcher.start()
+    watch = _PeakWatch()
     wp = load_workpiece(None)
     mesh = wp.mesh
     while len(mesh.faces) * 4 <= triangles * 1.5:
@@ -223,21 +236,11 @@ def _scaling_case(triangles: int, candidates: int, workers: int) -> dict:
     t0 = time.perf_counter()
     M = build_visibility_matrix(engine, poses, None, workers=workers, use_cache=False).matrix
     seconds = time.perf_counter() - t0
-    stop.set()
-    watcher.join()
+    peak = watch.stop()
     return {"triangles": int(len(mesh.faces)), "candidates": candidates, "samples": len(engine.samples),
             "workers": workers, "seconds": seconds, "ms_per_view": 1000 * seconds / candidates,
             "matrix_mb": (M.data.nbytes + M.indices.nbytes + M.indptr.nbytes) / 2**20,
-            "peak_rss_mb": max(peak[0], _peak_bound_mb(workers))}
-
-
-def _peak_bound_mb(workers: int) -> float:
-    """This process's peak plus `workers` times the largest finished child's: an upper bound of the tree's peak."""
-    import resource
-
-    me = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
-    return me + (workers * child if workers > 1 else 0.0)
+            "peak_rss_mb": peak}
 
 
 def scaling_figures(cases: list[tuple[int, int, int]]) -> dict:
@@ -284,37 +287,50 @@ def _parts(quick: bool) -> list[tuple[str, tuple | None]]:
     return parts
 
 
-def run(quick: bool = False, progress: Callable[[str], None] | None = None, models: list[Path] | None = None) -> dict:
-    """All benchmark figures as a dict (the `vpdrake bench --json` document)."""
+STAGES = ("env", "coverage", "visibility", "plan", "quality", "dqn", "scaling")
+
+
+def run(quick: bool = False, progress: Callable[[str], None] | None = None, models: list[Path] | None = None,
+        only: tuple[str, ...] = STAGES) -> dict:
+    """The benchmark figures of the chosen stages as a dict (the `vpdrake bench --json` document)."""
     from vpdrake.benchmarks import coverage as coverage_bench
 
     say = progress or (lambda _: None)
-    res: dict = {"machine": coverage_bench.machine(), "quick": quick}
-    say("environments")
-    res.update(env_figures(2.0 if quick else 10.0))
-    say("coverage update vs the seed's voxel method")
-    cov = coverage_bench.run(repeats=3 if quick else 10)
-    res["coverage_update_speedup_vs_seed_method"] = cov["coverage_update_speedup_vs_seed_method"]
-    cov.pop("machine")
-    res["coverage_engine"] = cov
-    say("visibility matrix")
-    res.update(visibility_figures(60 if quick else 600))
-    say("plan, default part, cold cache")
-    res.update(plan_figure())
-    say("plan quality")
-    res["quality"] = quality_figures(_parts(quick), (3, 5) if quick else (3, 5, 10, 20, 30), 2.0 if quick else 20.0)
+    res: dict = {"machine": coverage_bench.machine(), "quick": quick, "stages": list(only)}
+    if "env" in only:
+        say("environments")
+        res.update(env_figures(2.0 if quick else 10.0))
+    if "coverage" in only:
+        say("coverage update vs the seed's voxel method")
+        cov = coverage_bench.run(repeats=3 if quick else 10)
+        res["coverage_update_speedup_vs_seed_method"] = cov["coverage_update_speedup_vs_seed_method"]
+        cov.pop("machine")
+        res["coverage_engine"] = cov
+    if "visibility" in only:
+        say("visibility matrix")
+        res.update(visibility_figures(60 if quick else 600))
+    if "plan" in only:
+        say("plan, default part, cold cache")
+        res.update(plan_figure())
+    if "quality" in only:
+        say("plan quality")
+        res["quality"] = quality_figures(_parts(quick), (3, 5) if quick else (3, 5, 10, 20, 30),
+                                         2.0 if quick else 20.0)
     if models:
         say("trained models")
         for part, rows in rl_figures(models).items():
-            res["quality"].setdefault(part, {})["rl"] = rows
-    say("DQN training run")
-    res.update(dqn_figure(2_000 if quick else 20_000))
-    say("scaling")
-    # The largest case runs on every core (one process would take about an hour here).
-    cores = os.cpu_count() or 1
-    cases = [(10_000, 100, 1)] if quick else [(10_000, 100, 1), (100_000, 100, 1), (1_000_000, 100, 1),
-                                             (10_000, 1000, 1), (10_000, 10_000, 1), (1_000_000, 10_000, cores)]
-    res["scaling"] = scaling_figures(cases)
+            res.setdefault("quality", {}).setdefault(part, {})["rl"] = rows
+    if "dqn" in only:
+        say("DQN training run")
+        res.update(dqn_figure(2_000 if quick else 20_000))
+    if "scaling" in only:
+        say("scaling")
+        # The largest case runs on every core (one process would take about an hour here).
+        cores = os.cpu_count() or 1
+        cases = [(10_000, 100, 1)] if quick else [(10_000, 100, 1), (100_000, 100, 1), (1_000_000, 100, 1),
+                                                 (10_000, 1000, 1), (10_000, 10_000, 1),
+                                                 (1_000_000, 10_000, cores)]
+        res["scaling"] = scaling_figures(cases)
     return res
 
 

@@ -9,6 +9,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="measure speed, scale and plan quality (README figures)")
     p.add_argument("--quick", action="store_true", help="a smoke run of about two minutes")
     p.add_argument("--json", default=None, metavar="OUT")
+    p.add_argument("--only", default=None, metavar="STAGE,...",
+                   help="run only these stages of env, coverage, visibility, plan, quality, dqn, scaling")
     p.add_argument("--model", action="append", default=[], metavar="runs/NAME/model.zip",
                    help="add a trained model's coverage to the quality table (repeatable)")
     p.set_defaults(func=run)
@@ -27,14 +29,18 @@ def _flat(prefix: str, value, rows: list) -> None:
 
 def run(args: argparse.Namespace) -> int:
     import sys
-
-    from vpdrake.atomic import write_json_atomic
-    from vpdrake.benchmarks.suite import run as run_bench
-
     from pathlib import Path
 
+    from vpdrake.atomic import write_json_atomic
+    from vpdrake.benchmarks.suite import STAGES
+    from vpdrake.benchmarks.suite import run as run_bench
+    from vpdrake.errors import VpdrakeError
+
+    only = tuple(s.strip() for s in args.only.split(",") if s.strip()) if args.only else STAGES
+    if not only or set(only) - set(STAGES):
+        raise VpdrakeError(f"--only {args.only!r}: choose stages among {', '.join(STAGES)}")
     res = run_bench(args.quick, progress=lambda stage: print(f"... {stage}", file=sys.stderr, flush=True),
-                    models=[Path(m) for m in args.model])
+                    models=[Path(m) for m in args.model], only=only)
     rows: list = []
     _flat("", res, rows)
     for k, v in rows:

@@ -168,6 +168,12 @@ def replay_views(engine: CoverageEngine, basis: AreaBasis, joints: np.ndarray) -
     return out, covered, masks
 
 
+def _lost_fraction(M, j: int, measured: np.ndarray) -> float:
+    """Fraction of column j's samples (rendered at the checker's branch) that a replay did not measure."""
+    col = M.indices[M.indptr[j]:M.indptr[j + 1]]
+    return float(np.count_nonzero(~measured[col]) / len(col)) if len(col) else 0.0
+
+
 def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, *, views: int | None = None,
                     coverage: float | None = 0.95, planner: str = "ilp", candidates: str | CandidateSet = "surface",
                     time_limit: float = 15.0, progress: Progress | None = None) -> InspectionPlan:
@@ -213,11 +219,18 @@ def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, 
     chosen = [int(j) for j in cover.views]
     branches = [prep.pool_reach[j].branches for j in chosen]
     seq = order_views(Q_HOME, branches, np.asarray(UR10E.v_max), time_limit=min(5.0, time_limit))
+    # Verification: the ordered joints re-rendered in the cell, the path's collisions and the joint limits.
+    replay, covered, masks = replay_views(prep.engine, basis, seq.joints)
+    # The matrix was rendered with the checker's branch; another branch, picked for a shorter order,
+    # may put the arm into the view. Such views keep the rendered branch, and the order is redone.
+    lost = [j for m, j in zip(masks, seq.order) if _lost_fraction(prep.pool_matrix, chosen[j], m) > 0.01]
+    if lost:
+        for j in lost:
+            branches[j] = prep.pool_reach[chosen[j]].q[None, :]
+        seq = order_views(Q_HOME, branches, np.asarray(UR10E.v_max), time_limit=min(5.0, time_limit))
+        replay, covered, masks = replay_views(prep.engine, basis, seq.joints)
     path = plan_joint_path(prep.checker, Q_HOME, seq.joints, np.asarray(UR10E.v_max))
     t3 = time.perf_counter()
-    # Verification: the ordered joints re-rendered in the cell (the robot may occlude differently in
-    # the branch chosen for the order), the path's collisions and the joint limits.
-    replay, covered, masks = replay_views(prep.engine, basis, seq.joints)
     first_view = np.full(len(s), -1, dtype=np.int64)
     for i in range(len(masks) - 1, -1, -1):
         first_view[masks[i]] = i
