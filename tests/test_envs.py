@@ -106,3 +106,25 @@ def test_q_learning_beats_random(prepared):
     learned = agent.run_episode(env, learn=False)
     assert learned > np.mean(random_cov) + 2 * np.std(random_cov) / np.sqrt(len(random_cov))
     assert learned >= np.percentile(random_cov, 75)
+
+
+def test_a_coverage_target_terminates_and_the_budget_truncates(prepared):
+    """With coverage_target the episode terminates on reaching it; short of it, the budget truncates."""
+    from vpdrake.envs.factory import discrete_env_factory
+
+    free = discrete_env_from_prepared(prepared, budget=8)
+    free.reset(seed=0)
+    order = [int(np.flatnonzero(free.action_masks())[k]) for k in range(8)]
+    curve = [free.step(a)[4]["coverage"] for a in order]
+    target = (curve[2] + curve[3]) / 2  # reached at the 4th of these views, not before
+    assert curve[2] < target <= curve[3]
+    env = discrete_env_factory(prepared, budget=8, coverage_target=target)()
+    env.reset(seed=0)
+    ends = [env.step(a)[2:4] for a in order[:4]]
+    assert ends == [(False, False)] * 3 + [(True, False)]
+    env = discrete_env_factory(prepared, budget=3, coverage_target=1.0)()
+    env.reset(seed=0)
+    assert [env.step(a)[2:4] for a in order[:3]] == [(False, False), (False, False), (False, True)]
+    check_env(env, skip_render_check=True)
+    with pytest.raises(ValueError, match="coverage_target"):
+        discrete_env_factory(prepared, budget=3, coverage_target=1.5)()

@@ -161,3 +161,28 @@ def test_rl_table_rows_respect_the_proven_bound(tmp_path):
     assert 0 < row["agent_inspectable"] <= row["ilp_bound"] + 1e-9
     assert 0 < row["greedy_inspectable"] <= row["ilp_bound"] + 1e-9
     assert row["steps"] == row["seed_steps"] == 60 * 3
+    assert 0 < row["sensor_alone_bound"] <= 1
+
+
+def test_the_seed_setting_masks_nothing_and_bounds_the_robot_setting(tmp_path):
+    """setting: seed puts the sensor alone at every pose (one viewpoint, 256 px): nothing is masked for
+    reachability, and sensor_alone_bound is HiGHS's bound on that setting's own matrix."""
+    import numpy as np
+
+    from vpdrake.evaluation import sensor_alone_bound
+    from vpdrake.planning.set_cover import plan_views
+    from vpdrake.training import build_setup
+
+    doc = yaml.safe_load(_config(tmp_path, "qlearning", {}, name="small-seed").read_text())
+    robot = build_setup(load_experiment(str(_config(tmp_path, "qlearning", {}, name="small-robot"))))
+    path = tmp_path / "seed.yaml"
+    path.write_text(yaml.safe_dump({**doc, "setting": "seed"}))
+    seed = build_setup(load_experiment(str(path)))
+    assert seed.env.reachable.all() and seed.env.action_masks().all()
+    assert not robot.env.reachable.all()  # this grid has views the robot cannot take
+    s = seed.prepared.engine.samples
+    w = s.areas * s.inspectable
+    best = plan_views(seed.prepared.pool_matrix, w, k=3, planner="ilp", time_limit=10)
+    bound = sensor_alone_bound(seed)
+    assert bound["upper_bound"] == pytest.approx(best.bound / w.sum(), rel=1e-6)
+    assert np.isclose(seed.prepared.engine.samples.areas.sum(), robot.prepared.engine.samples.areas.sum())

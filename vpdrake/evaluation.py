@@ -195,3 +195,27 @@ def rollout_document(setup: ExperimentSetup, model_path: Path, actions: list, re
             "actions": [np.asarray(a).tolist() for a in actions],
             "views": out, "coverage": result["best_coverage"],
             "note": "unordered views as the policy took them; `vpdrake plan --planner MODEL` orders and verifies them"}
+
+
+def sensor_alone_bound(setup: ExperimentSetup, time_limit: float = 10.0) -> dict | None:
+    """The seed's setting (the sensor put straight at each pose, no robot, one viewpoint, 256 px rays):
+    the most any `budget` views of the action set cover, with HiGHS's proven upper bound, in the
+    config's normalisation."""
+    from vpdrake.coverage.engine import CoverageEngine
+    from vpdrake.coverage.matrix import build_visibility_matrix
+    from vpdrake.coverage.scoring import SEED_RAYCAST_WIDTH
+    from vpdrake.planning.set_cover import plan_views
+
+    if setup.prepared is None:
+        return None
+    prep, cfg = setup.prepared, setup.config
+    e = prep.engine
+    engine = CoverageEngine(e.config, e.workpiece, e.spec, samples=e.samples, occlusion_width=SEED_RAYCAST_WIDTH,
+                            camera_model="single")
+    s = engine.samples
+    M = build_visibility_matrix(engine, prep.candidates.poses, None).matrix
+    weights = s.areas * (s.inspectable if cfg.reward == "inspectable" else np.ones(len(s), dtype=bool))
+    norm = float(weights.sum()) or 1.0
+    plan = plan_views(M, weights, k=min(cfg.budget, M.shape[1]), planner="ilp", time_limit=time_limit)
+    return {"covered": plan.covered_area / norm, "upper_bound": plan.bound / norm, "optimal": bool(plan.optimal),
+            "normalisation": cfg.reward, "camera": "single", "occlusion_width": SEED_RAYCAST_WIDTH}

@@ -26,6 +26,9 @@ from vpdrake.paths import REPO_ROOT
 
 CONFIG_DIR = Path(__file__).parent / "configs"
 ALGORITHMS = ("qlearning", "dqn", "maskable_ppo", "ppo")
+# "robot": the robot is rendered and unreachable views are masked (what the cell can execute);
+# "seed": the seed paper's training setting, the sensor put straight at each pose, one viewpoint, 256 px.
+SETTINGS = ("robot", "seed")
 
 
 @dataclass
@@ -47,6 +50,8 @@ class ExperimentConfig:
     fixed: dict[str, float] = field(default_factory=dict)         # continuous: values of the others (deg for angles)
     occlusion_width: int | None = None    # continuous: occlusion image width (the seed's ray caster: 256)
     n_envs: int = 1                       # vectorised environments (subprocesses when > 1)
+    coverage_target: float | None = None  # end an episode once coverage reaches it (budget = truncation)
+    setting: str = "robot"                # discrete: "robot" (rendered, unreachable masked) or "seed" (sensor alone)
     checkpoint_every: int = 10_000        # environment steps between checkpoints
 
 
@@ -80,6 +85,8 @@ def load_experiment(name_or_path: str) -> ExperimentConfig:
         cfg = ExperimentConfig(**raw)
     except TypeError as e:
         raise VpdrakeError(f"config {path}: {e}") from None
+    if cfg.setting not in SETTINGS:
+        raise VpdrakeError(f"config {path}: setting {cfg.setting!r} is not one of {', '.join(SETTINGS)}")
     if cfg.algorithm not in ALGORITHMS:
         raise VpdrakeError(f"config {path}: algorithm {cfg.algorithm!r} is not one of {', '.join(ALGORITHMS)}")
     return cfg
@@ -127,7 +134,7 @@ def build_setup(cfg: ExperimentConfig, workpiece_override: str | None = None) ->
     from vpdrake.cell_config import CellConfig
     from vpdrake.envs.factory import discrete_env_factory
     from vpdrake.mesh.workpieces import load_workpiece
-    from vpdrake.planning.pipeline import prepare_candidates
+    from vpdrake.planning.pipeline import prepare_candidates, prepare_seed_setting
     from vpdrake.sensor import load_sensor_spec
 
     config = CellConfig(noise=False)
@@ -139,14 +146,17 @@ def build_setup(cfg: ExperimentConfig, workpiece_override: str | None = None) ->
 
         if cfg.algorithm != "ppo":
             raise VpdrakeError(f"config {cfg.name}: the continuous environment trains with ppo, not {cfg.algorithm}")
+        if cfg.setting != "robot":
+            raise VpdrakeError(f"config {cfg.name}: the continuous environment renders the robot; use setting: robot")
         make = functools.partial(ContinuousViewEnv, config, wp, spec, free=tuple(cfg.free), fixed=cfg.fixed,
-                                 budget=cfg.budget, occlusion_width=cfg.occlusion_width or DEFAULT_OCCLUSION_WIDTH)
+                                 budget=cfg.budget, occlusion_width=cfg.occlusion_width or DEFAULT_OCCLUSION_WIDTH,
+                                 coverage_target=cfg.coverage_target)
         return ExperimentSetup(cfg, make(), None, make)
     if cfg.algorithm == "ppo":
         raise VpdrakeError(f"config {cfg.name}: ppo needs env: continuous; use maskable_ppo for discrete actions")
     cands = candidate_set(cfg.candidates, wp.mesh_in_world().bounds, cfg.seed)
-    prep = prepare_candidates(config, wp, spec, cands)
-    make = discrete_env_factory(prep, budget=cfg.budget, normalisation=cfg.reward)
+    prep = (prepare_seed_setting if cfg.setting == "seed" else prepare_candidates)(config, wp, spec, cands)
+    make = discrete_env_factory(prep, budget=cfg.budget, normalisation=cfg.reward, coverage_target=cfg.coverage_target)
     return ExperimentSetup(cfg, make(), prep, make)
 
 

@@ -22,12 +22,17 @@ DEFAULT_CONFIGS = (
 )
 
 
-def row(name: str, steps_cap: int | None, n_envs: int | None, reuse: bool, runs: Path) -> dict:
-    """Train (or reuse) and evaluate one config; the table row as a dict."""
-    from vpdrake.evaluation import evaluate
+def row(name: str, steps_cap: int | None, n_envs: int | None, reuse: bool, runs: Path,
+        setting: str | None = None) -> dict:
+    """Train (or reuse) and evaluate one config (in another `setting` if given); the table row as a dict."""
+    from dataclasses import replace
+
+    from vpdrake.evaluation import evaluate, sensor_alone_bound
     from vpdrake.training import build_setup, load_experiment, train
 
     cfg = load_experiment(name)
+    if setting and setting != cfg.setting:
+        cfg = replace(cfg, name=f"{cfg.name}-{setting}-setting", setting=setting)
     setup = build_setup(cfg)
     out = runs / cfg.name
     full = cfg.episodes * cfg.budget
@@ -38,7 +43,8 @@ def row(name: str, steps_cap: int | None, n_envs: int | None, reuse: bool, runs:
         info = train(setup, out, steps, n_envs=n_envs)
     result, _ = evaluate(setup, out / "model.zip", episodes=10)
     discrete = setup.prepared is not None
-    return {"config": cfg.name, "algorithm": cfg.algorithm,
+    alone = sensor_alone_bound(setup)
+    return {"config": cfg.name, "algorithm": cfg.algorithm, "setting": cfg.setting,
             "actions": f"{info['num_actions']} ({info['reachable_actions']} reachable)" if discrete
             else f"continuous {'-'.join(cfg.free)}",
             "views": cfg.budget, "steps": info["steps"], "seed_steps": full, "train_s": info["seconds"],
@@ -49,6 +55,7 @@ def row(name: str, steps_cap: int | None, n_envs: int | None, reuse: bool, runs:
             "bound_normalisation": cfg.reward,
             "ilp": (result.get("ilp_same_budget") or {}).get("total_area"),
             "ilp_bound": (result.get("ilp_same_budget") or {}).get("upper_bound"),
+            "sensor_alone_bound": alone["upper_bound"] if alone else None,
             "seed_final_mean": (cfg.seed_result or {}).get("final_mean_coverage"),
             "greedy_note": result.get("greedy_grid", "")}
 
@@ -59,14 +66,14 @@ def markdown(rows: list[dict]) -> str:
         return "" if v is None else f"{v:.{digits}f}"
 
     lines = ["| config | agent | actions | views | steps (seed's) | train time | agent | greedy | ILP (bound) "
-             "| agent / greedy | seed's final mean |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| agent / greedy | bound, sensor alone | seed's final mean |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         steps = f"{r['steps']:,}" + (f" ({r['seed_steps']:,})" if r["steps"] != r["seed_steps"] else "")
         ilp = f"{f(r['ilp'])} ({f(r['ilp_bound'])})" if r["ilp"] is not None else f"grid {r['greedy_note']}"
         ratio = f"{100 * r['agent'] / r['greedy']:.0f} %" if r["greedy"] else ""
         lines.append(f"| {r['config']} | {r['algorithm']} | {r['actions']} | {r['views']} | {steps} | "
                      f"{r['train_s']:.0f} s | {f(r['agent'])} | {f(r['greedy'])} | {ilp} | {ratio} | "
-                     f"{f(r['seed_final_mean'])} |")
+                     f"{f(r.get('sensor_alone_bound'))} | {f(r['seed_final_mean'])} |")
     return "\n".join(lines)
 
 
@@ -75,6 +82,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("configs", nargs="*", default=list(DEFAULT_CONFIGS))
     p.add_argument("--steps-cap", type=int, default=None, metavar="N", help="train at most N steps per config")
     p.add_argument("--envs", type=int, default=None, metavar="N", help="vectorised environments (default: config's)")
+    p.add_argument("--setting", choices=("robot", "seed"), default=None,
+                   help="train every discrete config in this setting (seed: the sensor alone, as the seed trained)")
     p.add_argument("--reuse", action="store_true", help="evaluate runs/<name>/model.zip where it exists")
     p.add_argument("--runs", default="runs", metavar="DIR")
     p.add_argument("--json", default=None, metavar="OUT")
@@ -82,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for name in args.configs:
         print(f"... {name}", file=sys.stderr, flush=True)
-        rows.append(row(name, args.steps_cap, args.envs, args.reuse, Path(args.runs)))
+        rows.append(row(name, args.steps_cap, args.envs, args.reuse, Path(args.runs), args.setting))
         if args.json:
             from vpdrake.atomic import write_json_atomic
 

@@ -14,6 +14,7 @@ from vpdrake.candidates import SeedGridParams, seed_continuous_bounds
 from vpdrake.cell_config import CellConfig
 from vpdrake.coverage.engine import DEFAULT_OCCLUSION_WIDTH, CoverageEngine
 from vpdrake.coverage.metrics import AreaBasis
+from vpdrake.envs.discrete import _check_target, episode_end
 from vpdrake.mesh.workpieces import Workpiece
 from vpdrake.reachability import REASONS, ReachabilityChecker
 from vpdrake.sensor import SensorSpec
@@ -50,7 +51,8 @@ class ContinuousViewEnv(gymnasium.Env):
 
     `free` names the pose components the agent sets (the seed's x-y runs: ("x", "y")); the others
     stay at `fixed` (defaults: the box centre, looking straight down). A view the robot cannot reach
-    earns no gain, `-penalty`, and `info["reason"]`; it never crashes.
+    earns no gain, `-penalty`, and `info["reason"]`; it never crashes. Episodes end as in
+    DiscreteViewEnv (`budget` views, or `coverage_target` of the inspectable area within them).
     """
 
     metadata = {"render_modes": []}
@@ -58,8 +60,9 @@ class ContinuousViewEnv(gymnasium.Env):
     def __init__(self, config: CellConfig, workpiece: Workpiece, spec: SensorSpec, *, free=("x", "y"),
                  fixed: dict[str, float] | None = None, budget: int = 3, penalty: float = 0.01,
                  z_dist: tuple[float, float] = (0.312, 0.464), occlusion_width: int = DEFAULT_OCCLUSION_WIDTH,
-                 camera_model: str | None = None) -> None:
+                 camera_model: str | None = None, coverage_target: float | None = None) -> None:
         super().__init__()
+        self.coverage_target = _check_target(coverage_target)
         bad = set(free) - set(COMPONENTS)
         if bad or not free:
             raise ValueError(f"free components {sorted(bad) or '(none)'} not among {COMPONENTS}")
@@ -140,4 +143,5 @@ class ContinuousViewEnv(gymnasium.Env):
         coverage = float(self.coverage_system.GetOutputPort("coverage").Eval(
             self.coverage_system.GetMyContextFromRoot(context))[2])
         info = {"coverage": coverage, "reachable": reason == "ok", "reason": reason}
-        return np.asarray(obs, dtype=np.float64), float(reward), bool(terminated), bool(truncated), info
+        terminated, truncated = episode_end(coverage, self.coverage_target, bool(terminated or truncated))
+        return np.asarray(obs, dtype=np.float64), float(reward), terminated, truncated, info

@@ -20,8 +20,24 @@ def view_features(poses: np.ndarray, bounds_W: np.ndarray) -> np.ndarray:
     return np.concatenate([np.clip(p, -5, 5) / 5, poses[:, :3, 2], poses[:, :3, 0]], axis=1)
 
 
+def _check_target(target: float | None) -> float | None:
+    if target is not None and not 0 < float(target) <= 1:
+        raise ValueError(f"coverage_target {target} must lie in (0, 1]")
+    return None if target is None else float(target)
+
+
+def episode_end(coverage: float, target: float | None, budget_used: bool) -> tuple[bool, bool]:
+    """(terminated, truncated): a fixed budget ends the episode; with a target, reaching it terminates
+    and running out of views before it truncates."""
+    if target is None:
+        return budget_used, False
+    reached = coverage >= target
+    return reached, budget_used and not reached
+
+
 class DiscreteViewEnv(gymnasium.Env):
-    """One step = one view from a fixed candidate set; the episode ends after `budget` views.
+    """One step = one view from a fixed candidate set; the episode ends after `budget` views, or, with
+    `coverage_target`, once coverage reaches it (terminated) or the budget runs out first (truncated).
 
     Reward: the view's gain of coverage (newly covered area / the normalising area, by default the
     inspectable area). Observation: the last view's pose features, last gain, cumulative coverage,
@@ -34,8 +50,9 @@ class DiscreteViewEnv(gymnasium.Env):
 
     def __init__(self, matrix: sp.csc_matrix, sample_area: float, count_mask: np.ndarray, region: np.ndarray,
                  num_regions: int, poses: np.ndarray, bounds_W: np.ndarray, reachable: np.ndarray | None = None,
-                 budget: int = 5) -> None:
+                 budget: int = 5, coverage_target: float | None = None) -> None:
         super().__init__()
+        self.coverage_target = _check_target(coverage_target)
         self.poses = np.asarray(poses, dtype=float)
         m = matrix.shape[1]
         self.reachable = np.ones(m, dtype=bool) if reachable is None else np.asarray(reachable, dtype=bool)
@@ -91,4 +108,5 @@ class DiscreteViewEnv(gymnasium.Env):
         context = self._drake.simulator.get_context()
         coverage = float(self._drake.simulator.get_system().GetOutputPort("coverage").Eval(context)[0])
         info = {"coverage": coverage, "gain": float(reward), "view": a, "reachable": bool(self.reachable[a])}
-        return np.asarray(obs, dtype=np.float64), float(reward), bool(terminated), bool(truncated), info
+        terminated, truncated = episode_end(coverage, self.coverage_target, bool(terminated or truncated))
+        return np.asarray(obs, dtype=np.float64), float(reward), terminated, truncated, info

@@ -26,13 +26,16 @@ class DiscreteEnvFactory:
     bounds_W: np.ndarray
     reachable: np.ndarray
     budget: int
+    coverage_target: float | None = None
 
     def __call__(self) -> DiscreteViewEnv:
         return DiscreteViewEnv(self.matrix, self.sample_area, self.count_mask, self.region, self.num_regions,
-                               self.poses, self.bounds_W, reachable=self.reachable, budget=self.budget)
+                               self.poses, self.bounds_W, reachable=self.reachable, budget=self.budget,
+                               coverage_target=self.coverage_target)
 
 
-def discrete_env_factory(prep, budget: int, normalisation: str = "inspectable") -> DiscreteEnvFactory:
+def discrete_env_factory(prep, budget: int, normalisation: str = "inspectable",
+                         coverage_target: float | None = None) -> DiscreteEnvFactory:
     """A factory of DiscreteViewEnvs over every candidate of `prep` (planning.pipeline); unreachable ones masked.
 
     normalisation "inspectable" (ours) or "total_area" (the seed's reward: the whole mesh area).
@@ -55,7 +58,7 @@ def discrete_env_factory(prep, budget: int, normalisation: str = "inspectable") 
     reachable = np.zeros(m, dtype=bool)
     reachable[prep.pool_index] = True
     return DiscreteEnvFactory(full, float(s.areas[0]), mask, s.region, s.num_regions, prep.candidates.poses,
-                              prep.engine.workpiece.mesh_in_world().bounds, reachable, int(budget))
+                              prep.engine.workpiece.mesh_in_world().bounds, reachable, int(budget), coverage_target)
 
 
 def discrete_env_from_prepared(prep, budget: int, normalisation: str = "inspectable") -> DiscreteViewEnv:

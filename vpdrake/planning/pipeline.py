@@ -121,6 +121,24 @@ def prepare_candidates(config: CellConfig, workpiece: Workpiece, spec: SensorSpe
                                  candidate_reasons=count_reasons(reaches))
 
 
+def prepare_seed_setting(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, cand: CandidateSet,
+                         progress: Progress | None = None):
+    """The seed's training setting over a candidate set: the sensor put straight at every pose (no robot,
+    nothing masked for reachability), one viewpoint, 256 x 205 rays. Reachability is still reported."""
+    import types
+
+    from vpdrake.coverage.scoring import SEED_RAYCAST_WIDTH
+
+    engine = CoverageEngine(replace(config, noise=False), workpiece, spec, occlusion_width=SEED_RAYCAST_WIDTH,
+                            camera_model="single")
+    checker = ReachabilityChecker(config, workpiece, spec)
+    reaches = checker.check_many(cand.poses)
+    cb = (lambda d, n: progress("visibility", d, n)) if progress else None
+    M = build_visibility_matrix(engine, cand.poses, None, progress=cb).matrix
+    return types.SimpleNamespace(engine=engine, checker=checker, candidates=cand, pool_index=np.arange(len(cand)),
+                                 pool_reach=reaches, pool_matrix=M.tocsc(), candidate_reasons=count_reasons(reaches))
+
+
 @dataclass
 class PlannedView:
     """One view of the sequence, in execution order."""
