@@ -8,7 +8,6 @@ A run folder holds the resolved config, the model, TensorBoard logs and periodic
 
 from __future__ import annotations
 
-import json
 import re
 import sys
 import time
@@ -20,6 +19,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from vpdrake.atomic import atomic_path, write_json_atomic, write_text_atomic
 from vpdrake.candidates import CandidateSet, SeedGridParams, seed_grid, seed_random
 from vpdrake.errors import VpdrakeError
 from vpdrake.paths import REPO_ROOT
@@ -177,7 +177,8 @@ def _check_resumable(cfg: ExperimentConfig, out: Path) -> None:
     saved = out / "config.yaml"
     if not saved.is_file():
         raise VpdrakeError(f"--resume: {saved} not found; there is no run to resume in {out}")
-    if yaml.safe_load(saved.read_text()) != yaml.safe_load(yaml.safe_dump(asdict(cfg), sort_keys=False)):
+    # Through the loader, so keys added to configs since that run compare at their defaults.
+    if asdict(load_experiment(str(saved))) != asdict(cfg):
         raise VpdrakeError(f"--resume: the config differs from the one {out} was trained with ({saved}); "
                            "resume with that config or train into a new --out folder")
 
@@ -203,7 +204,7 @@ def train(setup: ExperimentSetup, out: Path, steps: int | None = None,
         start = latest_checkpoint(out)
         if start is None:
             raise VpdrakeError(f"--resume: no checkpoint in {out / 'checkpoints'}; train without --resume")
-    (out / "config.yaml").write_text(yaml.safe_dump(asdict(cfg), sort_keys=False))
+    write_text_atomic(out / "config.yaml", yaml.safe_dump(asdict(cfg), sort_keys=False))
     t0 = time.perf_counter()
     if cfg.algorithm == "qlearning":
         history = _train_qlearning(setup, out, total, every, start, progress)
@@ -216,7 +217,7 @@ def train(setup: ExperimentSetup, out: Path, steps: int | None = None,
             "num_actions": int(env.action_space.n) if discrete else None,
             "reachable_actions": int(env.reachable.sum()) if discrete else None,
             "episode_coverage": history, "command": " ".join(sys.argv)}
-    (out / "train.json").write_text(json.dumps(info, indent=2) + "\n")
+    write_json_atomic(out / "train.json", info)
     return info
 
 
@@ -246,7 +247,8 @@ def _train_qlearning(setup: ExperimentSetup, out: Path, total: int, every: int, 
         # Mid-episode the table is half updated: resume from the last whole checkpoint instead.
         last = latest_checkpoint(out)
         raise _interrupted(out, last[1] if last else 0, total) from None
-    agent.save(out / "model.zip", curve.tolist())
+    with atomic_path(out / "model.zip") as tmp:
+        agent.save(tmp, curve.tolist())
     return curve.tolist()
 
 
@@ -320,7 +322,8 @@ def _train_sb3(setup: ExperimentSetup, out: Path, total: int, n_envs: int, every
             if dqn:
                 model.save_replay_buffer(ckpt / f"model_replay_buffer_{model.num_timesteps}_steps.pkl")
             raise _interrupted(out, model.num_timesteps, total) from None
-        model.save(out / "model.zip")
+        with atomic_path(out / "model.zip") as tmp:
+            model.save(tmp)
         # The finished model is a checkpoint too: --resume with more --steps extends the run.
         model.save(ckpt / f"model_{model.num_timesteps}_steps.zip")
         if dqn:
