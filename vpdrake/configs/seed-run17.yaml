@@ -7,8 +7,12 @@ env: continuous
 free:
 - x
 - y
+# The seed gives only the 60 deg tilt. At the box's default height (part centre + 0.388 m) the tilted
+# N35's 0.312-0.464 m range ends above the part and nothing is seen; z puts the part's top face at
+# mid-range along the tilted axis (1.119 + 0.388 cos 60 deg).
 fixed:
   pitch: 210.0
+  z: 1.31
 workpiece: ../shared/reference/workpieces/workpiece_1.STL
 pose_xyzrpy:
 - 1.9
