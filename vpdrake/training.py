@@ -177,8 +177,11 @@ def _check_resumable(cfg: ExperimentConfig, out: Path) -> None:
     saved = out / "config.yaml"
     if not saved.is_file():
         raise VpdrakeError(f"--resume: {saved} not found; there is no run to resume in {out}")
-    # Through the loader, so keys added to configs since that run compare at their defaults.
-    if asdict(load_experiment(str(saved))) != asdict(cfg):
+    # Through the loader, so keys added to configs since that run compare at their defaults; the
+    # description does not change what is trained.
+    ignore = {"description"}
+    before, now = asdict(load_experiment(str(saved))), asdict(cfg)
+    if {k: v for k, v in before.items() if k not in ignore} != {k: v for k, v in now.items() if k not in ignore}:
         raise VpdrakeError(f"--resume: the config differs from the one {out} was trained with ({saved}); "
                            "resume with that config or train into a new --out folder")
 
