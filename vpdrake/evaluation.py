@@ -98,6 +98,12 @@ def coverage_of(prep, actions: list[int]) -> dict[str, float]:
             "total_area": float(s.areas[covered].sum() / s.total_area)}
 
 
+def _stats(covs: list[dict[str, float]]) -> dict:
+    """Mean, std and max over rollouts of each normalisation's coverage."""
+    return {key: {"mean": float(np.mean([c[key] for c in covs])), "std": float(np.std([c[key] for c in covs])),
+                  "max": float(np.max([c[key] for c in covs]))} for key in ("inspectable", "total_area")}
+
+
 def evaluate(setup: ExperimentSetup, model_path: Path, episodes: int = 10,
              ilp_time_limit: float = 10.0) -> tuple[dict, list]:
     """Coverage statistics of deterministic rollouts, greedy and ILP at the same budget, and the best rollout."""
@@ -109,8 +115,7 @@ def evaluate(setup: ExperimentSetup, model_path: Path, episodes: int = 10,
     if setup.prepared is None:
         return _evaluate_continuous(setup, runs, [c for _, c in rolled])
     covs = [coverage_of(setup.prepared, r) for r in runs]
-    stats = {key: {"mean": float(np.mean([c[key] for c in covs])), "std": float(np.std([c[key] for c in covs])),
-                   "max": float(np.max([c[key] for c in covs]))} for key in ("inspectable", "total_area")}
+    stats = _stats(covs)
     s = setup.prepared.engine.samples
     weights = s.areas * (s.inspectable if setup.config.reward == "inspectable" else np.ones(len(s), bool))
     A, k = setup.prepared.pool_matrix, setup.config.budget
@@ -140,8 +145,7 @@ def _evaluate_continuous(setup: ExperimentSetup, runs: list, inspectable: list[f
     s = env.engine.samples
     to_total = s.inspectable_area / s.total_area
     covs = [{"inspectable": c, "total_area": c * to_total} for c in inspectable]
-    stats = {key: {"mean": float(np.mean([c[key] for c in covs])), "std": float(np.std([c[key] for c in covs])),
-                   "max": float(np.max([c[key] for c in covs]))} for key in ("inspectable", "total_area")}
+    stats = _stats(covs)
     k = env.action_space.shape[0]
     axis = np.linspace(-1, 1, grid)
     actions = [np.array(a) for a in itertools.product(axis, repeat=k)] if k <= 3 else []
@@ -201,19 +205,21 @@ def sensor_alone_bound(setup: ExperimentSetup, time_limit: float = 10.0) -> dict
     """The seed's setting (the sensor put straight at each pose, no robot, one viewpoint, 256 px rays):
     the most any `budget` views of the action set cover, with HiGHS's proven upper bound, in the
     config's normalisation."""
-    from vpdrake.coverage.engine import CoverageEngine
     from vpdrake.coverage.matrix import build_visibility_matrix
     from vpdrake.coverage.scoring import SEED_RAYCAST_WIDTH
+    from vpdrake.planning.pipeline import seed_setting_engine
     from vpdrake.planning.set_cover import plan_views
 
     if setup.prepared is None:
         return None
     prep, cfg = setup.prepared, setup.config
-    e = prep.engine
-    engine = CoverageEngine(e.config, e.workpiece, e.spec, samples=e.samples, occlusion_width=SEED_RAYCAST_WIDTH,
-                            camera_model="single")
-    s = engine.samples
-    M = build_visibility_matrix(engine, prep.candidates.poses, None).matrix
+    if cfg.setting == "seed":
+        # The environment's own matrix is already the seed's setting.
+        s, M = prep.engine.samples, prep.pool_matrix
+    else:
+        engine = seed_setting_engine(prep.engine.config, prep.engine.workpiece, prep.engine.spec,
+                                     samples=prep.engine.samples)
+        s, M = engine.samples, build_visibility_matrix(engine, prep.candidates.poses, None).matrix
     weights = s.areas * (s.inspectable if cfg.reward == "inspectable" else np.ones(len(s), dtype=bool))
     norm = float(weights.sum()) or 1.0
     plan = plan_views(M, weights, k=min(cfg.budget, M.shape[1]), planner="ilp", time_limit=time_limit)

@@ -92,7 +92,8 @@ def load_experiment(name_or_path: str) -> ExperimentConfig:
     return cfg
 
 
-def _workpiece_path(cfg: ExperimentConfig, override: str | None) -> str:
+def workpiece_path(cfg: ExperimentConfig, override: str | None) -> str:
+    """The mesh a config names (a bundled name, or a path relative to the repository root), or the override."""
     if override:
         return override
     p = Path(cfg.workpiece)
@@ -138,7 +139,7 @@ def build_setup(cfg: ExperimentConfig, workpiece_override: str | None = None) ->
     from vpdrake.sensor import load_sensor_spec
 
     config = CellConfig(noise=False)
-    wp = load_workpiece(_workpiece_path(cfg, workpiece_override), pose=cfg.pose_xyzrpy, table_z=config.table.top_z)
+    wp = load_workpiece(workpiece_path(cfg, workpiece_override), pose=cfg.pose_xyzrpy, table_z=config.table.top_z)
     spec = load_sensor_spec()
     if cfg.env == "continuous":
         from vpdrake.coverage.engine import DEFAULT_OCCLUSION_WIDTH

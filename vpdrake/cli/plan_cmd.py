@@ -98,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
 def _policy_views(args: argparse.Namespace):
     """The best deterministic rollout of a trained model, on the workpiece and pose its config names."""
     from vpdrake.evaluation import load_policy, rollout, rollout_views
-    from vpdrake.training import _workpiece_path, build_setup, load_experiment
+    from vpdrake.training import workpiece_path, build_setup, load_experiment
 
     model = Path(args.planner)
     config_file = model.with_name("config.yaml")
@@ -111,7 +111,7 @@ def _policy_views(args: argparse.Namespace):
     setup = build_setup(cfg, args.workpiece)
     best, _ = rollout(setup.env, load_policy(model, setup.env), seed=0)
     # Plan on the same part at the same pose the policy saw.
-    args.workpiece = _workpiece_path(cfg, args.workpiece)
+    args.workpiece = workpiece_path(cfg, args.workpiece)
     args.pose = list(cfg.pose_xyzrpy) if cfg.pose_xyzrpy is not None else None
     return rollout_views(setup, best)
 

@@ -121,16 +121,21 @@ def prepare_candidates(config: CellConfig, workpiece: Workpiece, spec: SensorSpe
                                  candidate_reasons=count_reasons(reaches))
 
 
+def seed_setting_engine(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, samples=None) -> CoverageEngine:
+    """The seed's simulated sensor: no noise, one viewpoint, its ray caster's 256 x 205 rays."""
+    from vpdrake.coverage.scoring import SEED_RAYCAST_WIDTH
+
+    return CoverageEngine(replace(config, noise=False), workpiece, spec, samples=samples,
+                          occlusion_width=SEED_RAYCAST_WIDTH, camera_model="single")
+
+
 def prepare_seed_setting(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, cand: CandidateSet,
                          progress: Progress | None = None):
     """The seed's training setting over a candidate set: the sensor put straight at every pose (no robot,
     nothing masked for reachability), one viewpoint, 256 x 205 rays. Reachability is still reported."""
     import types
 
-    from vpdrake.coverage.scoring import SEED_RAYCAST_WIDTH
-
-    engine = CoverageEngine(replace(config, noise=False), workpiece, spec, occlusion_width=SEED_RAYCAST_WIDTH,
-                            camera_model="single")
+    engine = seed_setting_engine(config, workpiece, spec)
     checker = ReachabilityChecker(config, workpiece, spec)
     reaches = checker.check_many(cand.poses)
     cb = (lambda d, n: progress("visibility", d, n)) if progress else None
