@@ -74,18 +74,25 @@ def test_bad_and_mismatched_models_give_one_line(tmp_path):
     assert r.returncode == 2 and "actions" in r.stderr and "Traceback" not in r.stderr
 
 
-def test_ppo_on_the_continuous_environment(tmp_path):
-    doc = {"name": "small-ppo", "algorithm": "ppo", "env": "continuous", "workpiece": "flange", "budget": 3,
-           "episodes": 20, "candidates": {}, "hyperparameters": {"n_steps": 32, "batch_size": 16, "net_arch": [32, 32]}}
-    cfg = tmp_path / "ppo.yaml"
+@pytest.mark.parametrize("algorithm, hp", [
+    ("ppo", {"n_steps": 32, "batch_size": 16, "net_arch": [32, 32]}),
+    ("sac", {"learning_starts": 16, "batch_size": 16, "ent_coef": "auto_0.01", "net_arch": [32, 32]})])
+def test_the_continuous_environment_trains_and_reloads(tmp_path, algorithm, hp):
+    doc = {"name": f"small-{algorithm}", "algorithm": algorithm, "env": "continuous", "workpiece": "flange",
+           "budget": 3, "episodes": 20, "candidates": {}, "hyperparameters": hp}
+    cfg = tmp_path / "c.yaml"
     cfg.write_text(yaml.safe_dump(doc))
     out = tmp_path / "run"
     r = vpdrake("train", str(cfg), "--steps", "64", "--out", str(out))
     assert r.returncode == 0, r.stderr
-    j = tmp_path / "e.json"
-    r = vpdrake("evaluate", str(out / "model.zip"), "--episodes", "2", "--json", str(j))
-    assert r.returncode == 0, r.stderr
-    res = json.loads(j.read_text())
+    results = []
+    for k in range(2):
+        j = tmp_path / f"e{k}.json"
+        r = vpdrake("evaluate", str(out / "model.zip"), "--episodes", "2", "--json", str(j))
+        assert r.returncode == 0, r.stderr
+        results.append(json.loads(j.read_text()))
+    res = results[0]
+    assert res["coverage"] == results[1]["coverage"] and res["best_rollout"] == results[1]["best_rollout"]
     c = res["coverage"]
     assert 0 < c["inspectable"]["mean"] <= 1 and c["total_area"]["mean"] < c["inspectable"]["mean"]
     assert res["greedy_same_budget"]["inspectable"] > 0
@@ -133,6 +140,12 @@ def test_vectorised_dqn_checkpoints_and_resumes(tmp_path):
     cfg.write_text(yaml.safe_dump(doc))
     r = vpdrake("train", str(cfg), "--steps", "400", "--out", str(out), "--resume")
     assert r.returncode == 2 and "config differs" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_an_algorithm_for_the_other_action_space_gives_one_line(tmp_path):
+    cfg = _config(tmp_path, "sac", {}, name="small-sac-discrete")
+    r = vpdrake("train", str(cfg), "--steps", "10", "--out", str(tmp_path / "run"))
+    assert r.returncode == 2 and "needs env: continuous" in r.stderr and "Traceback" not in r.stderr
 
 
 def test_ours_configs_extend_a_seed_run():

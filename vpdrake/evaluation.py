@@ -31,12 +31,15 @@ def load_policy(model_path: Path, env) -> Callable[[np.ndarray, np.ndarray, int]
     except zipfile.BadZipFile:
         raise VpdrakeError(f"{model_path} is not a vpdrake/SB3 model (not a zip file); re-train it") from None
     if isinstance(env.action_space, gymnasium.spaces.Box):
-        from stable_baselines3 import PPO
+        from stable_baselines3 import PPO, SAC
 
+        # SAC saves its entropy target; PPO has none.
+        cls = SAC if "target_entropy" in meta else PPO
         try:
-            model = PPO.load(model_path, device="cpu")
+            model = cls.load(model_path, device="cpu")
         except Exception as e:  # SB3 raises many types for a corrupt or foreign archive
-            raise VpdrakeError(f"{model_path} could not be loaded as a PPO model ({type(e).__name__}); re-train it") from None
+            raise VpdrakeError(f"{model_path} could not be loaded as a {cls.__name__} model ({type(e).__name__}); "
+                               "re-train it") from None
         if model.action_space.shape != env.action_space.shape or model.observation_space.shape != env.observation_space.shape:
             raise VpdrakeError(f"{model_path} expects actions {model.action_space.shape} and observations "
                                f"{model.observation_space.shape}; this environment has {env.action_space.shape} and "

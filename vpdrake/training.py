@@ -25,7 +25,11 @@ from vpdrake.errors import VpdrakeError
 from vpdrake.paths import REPO_ROOT
 
 CONFIG_DIR = Path(__file__).parent / "configs"
-ALGORITHMS = ("qlearning", "dqn", "maskable_ppo", "ppo")
+ALGORITHMS = ("qlearning", "dqn", "maskable_ppo", "ppo", "sac")
+# Algorithms for the continuous box (the others take a discrete candidate set).
+CONTINUOUS_ALGORITHMS = ("ppo", "sac")
+# Off-policy: their replay buffer is checkpointed with the model so a resumed run learns as before.
+OFF_POLICY = ("dqn", "sac")
 # "robot": the robot is rendered and unreachable views are masked (what the cell can execute);
 # "seed": the seed paper's training setting, the sensor put straight at each pose, one viewpoint, 256 px.
 SETTINGS = ("robot", "seed")
@@ -145,16 +149,18 @@ def build_setup(cfg: ExperimentConfig, workpiece_override: str | None = None) ->
         from vpdrake.coverage.engine import DEFAULT_OCCLUSION_WIDTH
         from vpdrake.envs.continuous import ContinuousViewEnv
 
-        if cfg.algorithm != "ppo":
-            raise VpdrakeError(f"config {cfg.name}: the continuous environment trains with ppo, not {cfg.algorithm}")
+        if cfg.algorithm not in CONTINUOUS_ALGORITHMS:
+            raise VpdrakeError(f"config {cfg.name}: the continuous environment trains with "
+                               f"{' or '.join(CONTINUOUS_ALGORITHMS)}, not {cfg.algorithm}")
         if cfg.setting != "robot":
             raise VpdrakeError(f"config {cfg.name}: the continuous environment renders the robot; use setting: robot")
         make = functools.partial(ContinuousViewEnv, config, wp, spec, free=tuple(cfg.free), fixed=cfg.fixed,
                                  budget=cfg.budget, occlusion_width=cfg.occlusion_width or DEFAULT_OCCLUSION_WIDTH,
                                  coverage_target=cfg.coverage_target)
         return ExperimentSetup(cfg, make(), None, make)
-    if cfg.algorithm == "ppo":
-        raise VpdrakeError(f"config {cfg.name}: ppo needs env: continuous; use maskable_ppo for discrete actions")
+    if cfg.algorithm in CONTINUOUS_ALGORITHMS:
+        raise VpdrakeError(f"config {cfg.name}: {cfg.algorithm} needs env: continuous; "
+                           "use maskable_ppo or dqn for discrete actions")
     cands = candidate_set(cfg.candidates, wp.mesh_in_world().bounds, cfg.seed)
     prep = (prepare_seed_setting if cfg.setting == "seed" else prepare_candidates)(config, wp, spec, cands)
     make = discrete_env_factory(prep, budget=cfg.budget, normalisation=cfg.reward, coverage_target=cfg.coverage_target)
@@ -261,6 +267,10 @@ def _algorithm_class(algorithm: str):
         from stable_baselines3 import PPO
 
         return PPO
+    if algorithm == "sac":
+        from stable_baselines3 import SAC
+
+        return SAC
     if algorithm == "dqn":
         from vpdrake.agents.masked_dqn import MaskedDQN
 
@@ -291,17 +301,17 @@ def _train_sb3(setup: ExperimentSetup, out: Path, total: int, n_envs: int, every
     cls = _algorithm_class(cfg.algorithm)
     vec = make_vec_env(setup, n_envs)
     ckpt = out / "checkpoints"
-    dqn = cfg.algorithm == "dqn"
+    off_policy = cfg.algorithm in OFF_POLICY
     try:
         if start:
             model = cls.load(start[0], env=vec, device="cpu", tensorboard_log=str(out / "tb"))
             buffer = ckpt / f"model_replay_buffer_{start[1]}_steps.pkl"
-            if dqn and buffer.is_file():
+            if off_policy and buffer.is_file():
                 model.load_replay_buffer(buffer)
         else:
             hp = dict(cfg.hyperparameters)
             net = hp.pop("net_arch", [64, 64])
-            if dqn:
+            if off_policy:
                 hp.setdefault("learning_starts", min(1000, total // 10))
                 # A buffer as long as the run: SB3's default million rows would make each checkpoint ~0.2 GB.
                 hp.setdefault("buffer_size", max(1000, min(total, 100_000)))
@@ -315,7 +325,7 @@ def _train_sb3(setup: ExperimentSetup, out: Path, total: int, n_envs: int, every
                 return True
 
         saver = CheckpointCallback(save_freq=max(1, every // n_envs), save_path=str(ckpt), name_prefix="model",
-                                   save_replay_buffer=dqn)
+                                   save_replay_buffer=off_policy)
         remaining = total - model.num_timesteps
         try:
             if remaining > 0:
@@ -323,14 +333,14 @@ def _train_sb3(setup: ExperimentSetup, out: Path, total: int, n_envs: int, every
                             reset_num_timesteps=start is None, tb_log_name=cfg.algorithm)
         except KeyboardInterrupt:
             model.save(ckpt / f"model_{model.num_timesteps}_steps.zip")
-            if dqn:
+            if off_policy:
                 model.save_replay_buffer(ckpt / f"model_replay_buffer_{model.num_timesteps}_steps.pkl")
             raise _interrupted(out, model.num_timesteps, total) from None
         with atomic_path(out / "model.zip") as tmp:
             model.save(tmp)
         # The finished model is a checkpoint too: --resume with more --steps extends the run.
         model.save(ckpt / f"model_{model.num_timesteps}_steps.zip")
-        if dqn:
+        if off_policy:
             model.save_replay_buffer(ckpt / f"model_replay_buffer_{model.num_timesteps}_steps.pkl")
     finally:
         vec.close()

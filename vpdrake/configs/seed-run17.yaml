@@ -7,11 +7,15 @@ env: continuous
 free:
 - x
 - y
-# The seed gives only the 60 deg tilt. At the box's default height (part centre + 0.388 m) the tilted
-# N35's 0.312-0.464 m range ends above the part and nothing is seen; z puts the part's top face at
-# mid-range along the tilted axis (1.119 + 0.388 cos 60 deg).
+# The seed gives only the 60 deg tilt, not its direction or the height. At the box's default height
+# (part centre + 0.388 m) the tilted N35's 0.312-0.464 m range ends above the part and nothing is seen;
+# z puts the part's top face at mid-range along the tilted axis (1.119 + 0.388 cos 60 deg). Pitch 330
+# points the optical axis 60 deg from vertical towards +x, away from the robot base (x 0.5), so the arm
+# stays on its side of what the sensor sees: of an 8 x 8 grid 45 views are reachable and 39 see the part
+# (greedy, 20 views: 0.230). Pitch 210 looks back towards the robot, where the reachable views look past
+# the part (4 of 64 see it, 0.058); yaw 90 or 270 lie between (0.05-0.16).
 fixed:
-  pitch: 210.0
+  pitch: 330.0
   z: 1.31
 workpiece: ../shared/reference/workpieces/workpiece_1.STL
 pose_xyzrpy:
