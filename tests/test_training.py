@@ -83,7 +83,7 @@ def test_the_continuous_environment_trains_and_reloads(tmp_path, algorithm, hp):
     cfg = tmp_path / "c.yaml"
     cfg.write_text(yaml.safe_dump(doc))
     out = tmp_path / "run"
-    r = vpdrake("train", str(cfg), "--steps", "64", "--out", str(out))
+    r = vpdrake("train", str(cfg), "--steps", "64", "--checkpoint-every", "32", "--out", str(out))
     assert r.returncode == 0, r.stderr
     results = []
     for k in range(2):
@@ -93,6 +93,13 @@ def test_the_continuous_environment_trains_and_reloads(tmp_path, algorithm, hp):
         results.append(json.loads(j.read_text()))
     res = results[0]
     assert res["coverage"] == results[1]["coverage"] and res["best_rollout"] == results[1]["best_rollout"]
+    # best_model.zip is the checkpoint scoring most, and evaluates to its recorded score.
+    best = json.loads((out / "train.json").read_text())["best_checkpoint"]
+    assert best["coverage"] == max(best["checkpoints"].values()) and (out / "best_model.zip").is_file()
+    assert set(best["checkpoints"]) == {"32", "64"}
+    j = tmp_path / "best.json"
+    assert vpdrake("evaluate", str(out / "best_model.zip"), "--episodes", "1", "--json", str(j)).returncode == 0
+    assert json.loads(j.read_text())["coverage"]["inspectable"]["mean"] == pytest.approx(best["coverage"], abs=1e-12)
     c = res["coverage"]
     assert 0 < c["inspectable"]["mean"] <= 1 and c["total_area"]["mean"] < c["inspectable"]["mean"]
     assert res["greedy_same_budget"]["inspectable"] > 0

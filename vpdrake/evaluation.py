@@ -137,7 +137,43 @@ def evaluate(setup: ExperimentSetup, model_path: Path, episodes: int = 10,
     return result, best
 
 
-def _evaluate_continuous(setup: ExperimentSetup, runs: list, inspectable: list[float], grid: int = 8) -> tuple[dict, list]:
+BEST_MODEL = "best_model.zip"
+
+
+def best_checkpoint(setup: ExperimentSetup, out: Path) -> dict | None:
+    """Copy the run's checkpoint whose deterministic rollout covers most (the earliest of ties) to best_model.zip.
+
+    Off-policy learners in particular oscillate late in a run (ours-run15-sac: 0.31 at 14,000 steps, 0.28
+    at 20,000); like RL Zoo's EvalCallback, the run keeps its best policy beside its last one. The
+    environments are deterministic, so one rollout scores a checkpoint.
+    """
+    import shutil
+
+    from vpdrake.atomic import atomic_path
+    from vpdrake.training import CHECKPOINT
+
+    found = sorted((int(m.group(1)), p) for p in (Path(out) / "checkpoints").glob("model_*_steps.*")
+                   if (m := CHECKPOINT.search(p.name)))
+    if not found:
+        return None
+    scored = [(rollout(setup.env, load_policy(p, setup.env), seed=0)[1], steps, p) for steps, p in found]
+    coverage, steps, path = max(scored, key=lambda t: (t[0], -t[1]))
+    with atomic_path(Path(out) / BEST_MODEL) as tmp:
+        shutil.copyfile(path, tmp)
+    return {"steps": steps, "coverage": float(coverage), "checkpoint": path.name,
+            "checkpoints": {str(st): float(c) for c, st, _ in scored}}
+
+
+def continuous_grid(k: int) -> int:
+    """Points per free component of the greedy reference grid: 16 x 16 views for the seed's x-y box.
+
+    An 8 x 8 grid was too coarse a reference: 30 random views of run 18's box cover more than greedy's
+    30 of its 64 views. Three free components get 8^3 views (rendering each costs ~40 ms).
+    """
+    return 16 if k <= 2 else 8
+
+
+def _evaluate_continuous(setup: ExperimentSetup, runs: list, inspectable: list[float]) -> tuple[dict, list]:
     """Continuous runs: rollout statistics, and greedy at the same budget over a grid of the free components."""
     import itertools
 
@@ -150,6 +186,7 @@ def _evaluate_continuous(setup: ExperimentSetup, runs: list, inspectable: list[f
     covs = [{"inspectable": c, "total_area": c * to_total} for c in inspectable]
     stats = _stats(covs)
     k = env.action_space.shape[0]
+    grid = continuous_grid(k)
     axis = np.linspace(-1, 1, grid)
     actions = [np.array(a) for a in itertools.product(axis, repeat=k)] if k <= 3 else []
     reach = [(a, env.checker.check(env.pose_of(a))) for a in actions]

@@ -196,7 +196,8 @@ def _check_resumable(cfg: ExperimentConfig, out: Path) -> None:
 def train(setup: ExperimentSetup, out: Path, steps: int | None = None,
           progress: Callable[[int, int], None] | None = None, *, n_envs: int | None = None,
           resume: bool = False, checkpoint_every: int | None = None) -> dict:
-    """Train the config's agent; writes out/model.zip, out/config.yaml, out/train.json, out/checkpoints/.
+    """Train the config's agent; writes out/model.zip, out/best_model.zip (the best checkpoint),
+    out/config.yaml, out/train.json, out/checkpoints/.
 
     `resume` continues from the newest checkpoint in `out` to the same total of steps. Ctrl-C writes a
     checkpoint and says how to resume.
@@ -220,13 +221,16 @@ def train(setup: ExperimentSetup, out: Path, steps: int | None = None,
         history = _train_qlearning(setup, out, total, every, start, progress)
     else:
         history = _train_sb3(setup, out, total, n_envs, every, start, progress)
+    from vpdrake.evaluation import best_checkpoint
+
     discrete = cfg.env == "discrete"
     env = setup.env
+    best = best_checkpoint(setup, out)
     info = {"config": cfg.name, "algorithm": cfg.algorithm, "steps": total, "seconds": time.perf_counter() - t0,
             "resumed_from": start[1] if start else 0, "n_envs": 1 if cfg.algorithm == "qlearning" else n_envs,
             "num_actions": int(env.action_space.n) if discrete else None,
             "reachable_actions": int(env.reachable.sum()) if discrete else None,
-            "episode_coverage": history, "command": " ".join(sys.argv)}
+            "episode_coverage": history, "best_checkpoint": best, "command": " ".join(sys.argv)}
     write_json_atomic(out / "train.json", info)
     return info
 
@@ -259,6 +263,8 @@ def _train_qlearning(setup: ExperimentSetup, out: Path, total: int, every: int, 
         raise _interrupted(out, last[1] if last else 0, total) from None
     with atomic_path(out / "model.zip") as tmp:
         agent.save(tmp, curve.tolist())
+    # The finished table is a checkpoint too (for --resume with more --steps and the best-model choice).
+    save_checkpoint(curve.tolist())
     return curve.tolist()
 
 

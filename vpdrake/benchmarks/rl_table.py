@@ -1,9 +1,10 @@
 """The README's reinforcement-learning table: train and evaluate configs, print a Markdown table and JSON.
 
-    python -m vpdrake.benchmarks.rl_table [CONFIG ...] [--steps-cap N] [--envs N] [--reuse] [--json OUT]
+    python -m vpdrake.benchmarks.rl_table [CONFIG ...] [--steps-cap N] [--envs N] [--reuse] [--best] [--json OUT]
 
 Each config trains into runs/<name> (`--reuse` evaluates an existing model instead), then 10
-deterministic rollouts are compared with greedy and HiGHS on the same action set and budget.
+deterministic rollouts of its last model (`--best`: of the best checkpoint, best_model.zip) are
+compared with greedy and HiGHS on the same action set and budget.
 Coverage is of the whole mesh (the seed's normalisation) measured by vpdrake's engine.
 """
 
@@ -18,16 +19,17 @@ DEFAULT_CONFIGS = (
     "seed-run01", "seed-run03", "seed-run04", "seed-run05", "seed-run06",
     "seed-run10", "ours-run10-maskableppo", "seed-run11", "ours-run11-maskableppo",
     "seed-run12", "ours-run12-maskableppo", "seed-run16", "ours-run16-dqn", "ours-run16-maskableppo",
-    "seed-run14", "ours-run14-ppo", "seed-run15", "seed-run17", "seed-run18",
+    "seed-run14", "ours-run14-ppo", "seed-run15", "ours-run15-ppo", "ours-run15-sac", "seed-run17",
+    "ours-run17-sac", "seed-run18", "ours-run18-sac",
 )
 
 
 def row(name: str, steps_cap: int | None, n_envs: int | None, reuse: bool, runs: Path,
-        setting: str | None = None) -> dict:
+        setting: str | None = None, best: bool = False) -> dict:
     """Train (or reuse) and evaluate one config (in another `setting` if given); the table row as a dict."""
     from dataclasses import replace
 
-    from vpdrake.evaluation import evaluate, sensor_alone_bound
+    from vpdrake.evaluation import BEST_MODEL, best_checkpoint, evaluate, sensor_alone_bound
     from vpdrake.training import build_setup, load_experiment, train
 
     cfg = load_experiment(name)
@@ -41,13 +43,16 @@ def row(name: str, steps_cap: int | None, n_envs: int | None, reuse: bool, runs:
         info = json.loads((out / "train.json").read_text())
     else:
         info = train(setup, out, steps, n_envs=n_envs)
-    result, _ = evaluate(setup, out / "model.zip", episodes=10)
+    chosen = info.get("best_checkpoint")
+    if best and (chosen is None or not (out / BEST_MODEL).is_file()):
+        chosen = best_checkpoint(setup, out)   # a run trained before best_model.zip was kept
+    result, _ = evaluate(setup, out / (BEST_MODEL if best else "model.zip"), episodes=10)
     discrete = setup.prepared is not None
     alone = sensor_alone_bound(setup)
     return {"config": cfg.name, "algorithm": cfg.algorithm, "setting": cfg.setting,
             "actions": f"{info['num_actions']} ({info['reachable_actions']} reachable)" if discrete
             else f"continuous {'-'.join(cfg.free)}",
-            "views": cfg.budget, "steps": info["steps"], "seed_steps": full, "train_s": info["seconds"],
+            "views": cfg.budget, "steps": info["steps"], "best_steps": chosen["steps"] if best else None, "seed_steps": full, "train_s": info["seconds"],
             "n_envs": info.get("n_envs", 1), "agent": result["coverage"]["total_area"]["mean"],
             "agent_inspectable": result["coverage"]["inspectable"]["mean"],
             "greedy": result["greedy_same_budget"]["total_area"],
@@ -69,6 +74,8 @@ def markdown(rows: list[dict]) -> str:
              "| agent / greedy | bound, sensor alone | seed's final mean |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         steps = f"{r['steps']:,}" + (f" ({r['seed_steps']:,})" if r["steps"] != r["seed_steps"] else "")
+        if r.get("best_steps") is not None:
+            steps += f", best at {r['best_steps']:,}"
         ilp = f"{f(r['ilp'])} ({f(r['ilp_bound'])})" if r["ilp"] is not None else f"grid {r['greedy_note']}"
         ratio = f"{100 * r['agent'] / r['greedy']:.0f} %" if r["greedy"] else ""
         lines.append(f"| {r['config']} | {r['algorithm']} | {r['actions']} | {r['views']} | {steps} | "
@@ -85,13 +92,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--setting", choices=("robot", "seed"), default=None,
                    help="train every discrete config in this setting (seed: the sensor alone, as the seed trained)")
     p.add_argument("--reuse", action="store_true", help="evaluate runs/<name>/model.zip where it exists")
+    p.add_argument("--best", action="store_true", help="evaluate each run's best checkpoint (best_model.zip)")
     p.add_argument("--runs", default="runs", metavar="DIR")
     p.add_argument("--json", default=None, metavar="OUT")
     args = p.parse_args(argv)
     rows = []
     for name in args.configs:
         print(f"... {name}", file=sys.stderr, flush=True)
-        rows.append(row(name, args.steps_cap, args.envs, args.reuse, Path(args.runs), args.setting))
+        rows.append(row(name, args.steps_cap, args.envs, args.reuse, Path(args.runs), args.setting, args.best))
         if args.json:
             from vpdrake.atomic import write_json_atomic
 

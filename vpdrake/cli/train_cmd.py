@@ -62,6 +62,10 @@ def run_train(args: argparse.Namespace) -> int:
     print(f"{cfg.name}: {cfg.algorithm}, {info['steps']} steps{resumed} in {info['seconds']:.1f} s "
           f"({info['n_envs']} env{'s' if info['n_envs'] > 1 else ''}), {actions}; "
           f"wrote {out / 'model.zip'}")
+    b = info.get("best_checkpoint")
+    if b:
+        print(f"best checkpoint: {b['steps']} steps, coverage {b['coverage']:.4f} of a deterministic rollout; "
+              f"wrote {out / 'best_model.zip'}")
     return 0
 
 

@@ -9,6 +9,7 @@ extends: seed-run15
 description: Run 15's continuous x-y box and budget with SAC, two environments
 algorithm: sac
 n_envs: 2
+checkpoint_every: 2000   # each checkpoint is a candidate for best_model.zip
 hyperparameters:
   learning_rate: 0.0003
   gamma: 1.0
