@@ -17,6 +17,13 @@ def vpdrake(*args: str) -> subprocess.CompletedProcess:
                           timeout=600)
 
 
+def evaluated(model, json_out, episodes: int) -> dict:
+    """`vpdrake evaluate MODEL --episodes N --json OUT`, checked to succeed; the JSON it wrote."""
+    r = vpdrake("evaluate", str(model), "--episodes", str(episodes), "--json", str(json_out))
+    assert r.returncode == 0, r.stderr
+    return json.loads(json_out.read_text())
+
+
 def _config(tmp_path, algorithm: str, hp: dict, budget: int = 3, name: str = "small"):
     doc = {"name": name, "algorithm": algorithm, "workpiece": "flange", "budget": budget, "episodes": 60,
            "candidates": {"set": "seed-square", "step_x": 0.15, "step_y": 0.15, "z_offsets": [0.42],
@@ -43,12 +50,7 @@ def test_train_evaluate_reload(tmp_path, algorithm, hp, steps):
     r = vpdrake("train", str(cfg), "--steps", steps, "--out", str(out))
     assert r.returncode == 0, r.stderr
     assert (out / "model.zip").is_file() and (out / "config.yaml").is_file()
-    results = []
-    for k in range(2):
-        j = tmp_path / f"eval{k}.json"
-        r = vpdrake("evaluate", str(out / "model.zip"), "--episodes", "3", "--json", str(j))
-        assert r.returncode == 0, r.stderr
-        results.append(json.loads(j.read_text()))
+    results = [evaluated(out / "model.zip", tmp_path / f"eval{k}.json", 3) for k in range(2)]
     assert results[0]["coverage"] == results[1]["coverage"]
     c = results[0]["coverage"]["inspectable"]
     assert 0 < c["mean"] <= c["max"] <= 1
@@ -85,21 +87,15 @@ def test_the_continuous_environment_trains_and_reloads(tmp_path, algorithm, hp):
     out = tmp_path / "run"
     r = vpdrake("train", str(cfg), "--steps", "64", "--checkpoint-every", "32", "--out", str(out))
     assert r.returncode == 0, r.stderr
-    results = []
-    for k in range(2):
-        j = tmp_path / f"e{k}.json"
-        r = vpdrake("evaluate", str(out / "model.zip"), "--episodes", "2", "--json", str(j))
-        assert r.returncode == 0, r.stderr
-        results.append(json.loads(j.read_text()))
+    results = [evaluated(out / "model.zip", tmp_path / f"e{k}.json", 2) for k in range(2)]
     res = results[0]
     assert res["coverage"] == results[1]["coverage"] and res["best_rollout"] == results[1]["best_rollout"]
     # best_model.zip is the checkpoint scoring most, and evaluates to its recorded score.
     best = json.loads((out / "train.json").read_text())["best_checkpoint"]
     assert best["coverage"] == max(best["checkpoints"].values()) and (out / "best_model.zip").is_file()
     assert set(best["checkpoints"]) == {"32", "64"}
-    j = tmp_path / "best.json"
-    assert vpdrake("evaluate", str(out / "best_model.zip"), "--episodes", "1", "--json", str(j)).returncode == 0
-    assert json.loads(j.read_text())["coverage"]["inspectable"]["mean"] == pytest.approx(best["coverage"], abs=1e-12)
+    again = evaluated(out / "best_model.zip", tmp_path / "best.json", 1)
+    assert again["coverage"]["inspectable"]["mean"] == pytest.approx(best["coverage"], abs=1e-12)
     c = res["coverage"]
     assert 0 < c["inspectable"]["mean"] <= 1 and c["total_area"]["mean"] < c["inspectable"]["mean"]
     assert res["greedy_same_budget"]["inspectable"] > 0

@@ -251,7 +251,7 @@ def sensor_alone_bound(setup: ExperimentSetup, time_limit: float = 10.0) -> dict
     from vpdrake.planning.set_cover import plan_views
 
     if setup.prepared is None:
-        return None
+        return _sensor_alone_grid(setup, time_limit)
     prep, cfg = setup.prepared, setup.config
     if cfg.setting == "seed":
         # The environment's own matrix is already the seed's setting.
@@ -265,3 +265,30 @@ def sensor_alone_bound(setup: ExperimentSetup, time_limit: float = 10.0) -> dict
     plan = plan_views(M, weights, k=min(cfg.budget, M.shape[1]), planner="ilp", time_limit=time_limit)
     return {"covered": plan.covered_area / norm, "upper_bound": plan.bound / norm, "optimal": bool(plan.optimal),
             "normalisation": cfg.reward, "camera": "single", "occlusion_width": SEED_RAYCAST_WIDTH}
+
+
+def _sensor_alone_grid(setup: ExperimentSetup, time_limit: float) -> dict:
+    """Continuous runs in the seed's setting over the greedy reference grid: the ILP at the budget (its
+    proven bound holds for the grid's views, not the whole box) and the union of every grid view,
+    about all the box can see at that height and orientation."""
+    import itertools
+
+    from vpdrake.coverage.matrix import build_visibility_matrix
+    from vpdrake.coverage.scoring import SEED_RAYCAST_WIDTH
+    from vpdrake.planning.pipeline import seed_setting_engine
+    from vpdrake.planning.set_cover import plan_views
+
+    env, cfg = setup.env, setup.config
+    k = env.action_space.shape[0]
+    g = continuous_grid(k)
+    poses = np.array([env.pose_of(np.array(a)) for a in itertools.product(np.linspace(-1, 1, g), repeat=k)])
+    engine = seed_setting_engine(env.engine.config, env.engine.workpiece, env.engine.spec, samples=env.engine.samples)
+    # In this process, as the greedy reference grid is built (workers would copy the engine over).
+    s, M = engine.samples, build_visibility_matrix(engine, poses, None, workers=1).matrix
+    weights = s.areas * (s.inspectable if cfg.reward == "inspectable" else np.ones(len(s), dtype=bool))
+    norm = float(weights.sum()) or 1.0
+    plan = plan_views(M, weights, k=min(cfg.budget, M.shape[1]), planner="ilp", time_limit=time_limit)
+    seen = np.asarray(M.sum(axis=1)).ravel() > 0
+    return {"covered": plan.covered_area / norm, "upper_bound": plan.bound / norm, "optimal": bool(plan.optimal),
+            "union": float(weights[seen].sum() / norm), "grid": f"{g}^{k}", "normalisation": cfg.reward,
+            "camera": "single", "occlusion_width": SEED_RAYCAST_WIDTH}

@@ -61,6 +61,7 @@ def row(name: str, steps_cap: int | None, n_envs: int | None, reuse: bool, runs:
             "ilp": (result.get("ilp_same_budget") or {}).get("total_area"),
             "ilp_bound": (result.get("ilp_same_budget") or {}).get("upper_bound"),
             "sensor_alone_bound": alone["upper_bound"] if alone else None,
+            "sensor_alone_union": (alone or {}).get("union"),
             "seed_final_mean": (cfg.seed_result or {}).get("final_mean_coverage"),
             "greedy_note": result.get("greedy_grid", "")}
 
