@@ -180,6 +180,24 @@ def test_rl_table_rows_respect_the_proven_bound(tmp_path):
     assert 0 < row["sensor_alone_bound"] <= 1
 
 
+def test_rl_table_continuous_row(tmp_path):
+    """A continuous row: greedy over the reference grid, random views, and the sensor-alone grid figures."""
+    doc = {"name": "small-c", "algorithm": "ppo", "env": "continuous", "workpiece": "flange", "budget": 2,
+           "episodes": 16, "candidates": {}, "hyperparameters": {"n_steps": 16, "batch_size": 16, "net_arch": [16]}}
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(yaml.safe_dump(doc))
+    j = tmp_path / "rows.json"
+    r = subprocess.run([sys.executable, "-m", "vpdrake.benchmarks.rl_table", str(cfg), "--best", "--runs",
+                        str(tmp_path / "runs"), "--json", str(j)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    (row,) = json.loads(j.read_text())
+    assert "| small-c | ppo | continuous x-y |" in r.stdout and "random views" in r.stdout
+    assert row["best_steps"] == 32 and row["greedy_note"] == "16^2 actions"
+    assert 0 < row["random"] and 0 < row["greedy"] <= 1
+    # Two views of the grid cannot cover more than everything the grid sees; the ILP's bound holds.
+    assert 0 < row["sensor_alone_bound"] <= row["sensor_alone_union"] <= 1
+
+
 def test_the_seed_setting_masks_nothing_and_bounds_the_robot_setting(tmp_path):
     """setting: seed puts the sensor alone at every pose (one viewpoint, 256 px): nothing is masked for
     reachability, and sensor_alone_bound is HiGHS's bound on that setting's own matrix."""

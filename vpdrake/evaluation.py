@@ -199,8 +199,23 @@ def _evaluate_continuous(setup: ExperimentSetup, runs: list, inspectable: list[f
         greedy = {"inspectable": g.covered_area / s.inspectable_area, "total_area": g.covered_area / s.total_area}
     best = runs[int(np.argmax(inspectable))]
     return {"episodes": len(runs), "coverage": stats, "greedy_same_budget": greedy,
-            "greedy_grid": f"{grid}^{k} actions", "best_coverage": covs[int(np.argmax(inspectable))],
+            "random_same_budget": _random_coverage(env, to_total), "greedy_grid": f"{grid}^{k} actions", "best_coverage": covs[int(np.argmax(inspectable))],
             "seed_result": setup.config.seed_result}, [np.asarray(a).tolist() for a in best]
+
+
+def _random_coverage(env, to_total: float, episodes: int = 5, seed: int = 0) -> dict:
+    """Mean coverage of episodes of uniformly random actions (seeded): what an untrained agent gets."""
+    rng = np.random.default_rng(seed)
+    covs = []
+    for ep in range(episodes):
+        env.reset(seed=seed + ep)
+        done, info = False, {"coverage": 0.0}
+        while not done:
+            _, _, terminated, truncated, info = env.step(rng.uniform(-1, 1, env.action_space.shape))
+            done = terminated or truncated
+        covs.append(info["coverage"])
+    return {"inspectable": float(np.mean(covs)), "total_area": float(np.mean(covs)) * to_total,
+            "episodes": episodes}
 
 
 def rollout_views(setup: ExperimentSetup, actions: list) -> CandidateSet:

@@ -63,21 +63,48 @@ def row(name: str, steps_cap: int | None, n_envs: int | None, reuse: bool, runs:
             "sensor_alone_bound": alone["upper_bound"] if alone else None,
             "sensor_alone_union": (alone or {}).get("union"),
             "seed_final_mean": (cfg.seed_result or {}).get("final_mean_coverage"),
+            "random": (result.get("random_same_budget") or {}).get("total_area"),
             "greedy_note": result.get("greedy_grid", "")}
 
 
-def markdown(rows: list[dict]) -> str:
-    """The rows as the README's Markdown table."""
-    def f(v, digits=3):
-        return "" if v is None else f"{v:.{digits}f}"
+def _f(v, digits=3) -> str:
+    return "" if v is None else f"{v:.{digits}f}"
 
+
+def _steps(r: dict) -> str:
+    steps = f"{r['steps']:,}" + (f" ({r['seed_steps']:,})" if r["steps"] != r["seed_steps"] else "")
+    return steps + (f", best at {r['best_steps']:,}" if r.get("best_steps") is not None else "")
+
+
+def markdown(rows: list[dict]) -> str:
+    """The rows as the README's Markdown tables: discrete rows, then continuous rows (their own columns)."""
+    discrete = [r for r in rows if not r["actions"].startswith("continuous")]
+    continuous = [r for r in rows if r["actions"].startswith("continuous")]
+    return "\n\n".join(t for t in (_discrete_table(discrete) if discrete else "",
+                                    _continuous_table(continuous) if continuous else "") if t)
+
+
+def _continuous_table(rows: list[dict]) -> str:
+    lines = ["| config | agent | actions | views | steps (seed's) | train time | agent | greedy (grid) | agent / greedy "
+             "| random views | sensor alone: grid ILP (all the grid sees) | seed's final mean |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        ratio = f"{100 * r['agent'] / r['greedy']:.0f} %" if r["greedy"] else ""
+        alone = f"{_f(r.get('sensor_alone_bound'))} ({_f(r.get('sensor_alone_union'))})" \
+            if r.get("sensor_alone_bound") is not None else ""
+        lines.append(f"| {r['config']} | {r['algorithm']} | {r['actions']} | {r['views']} | {_steps(r)} | "
+                     f"{r['train_s']:.0f} s | {_f(r['agent'])} | {_f(r['greedy'])} ({r['greedy_note']}) | {ratio} | "
+                     f"{_f(r.get('random'))} | {alone} | {_f(r['seed_final_mean'])} |")
+    return "\n".join(lines)
+
+
+def _discrete_table(rows: list[dict]) -> str:
+    f = _f
     lines = ["| config | agent | actions | views | steps (seed's) | train time | agent | greedy | ILP (bound) "
              "| agent / greedy | bound, sensor alone | seed's final mean |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        steps = f"{r['steps']:,}" + (f" ({r['seed_steps']:,})" if r["steps"] != r["seed_steps"] else "")
-        if r.get("best_steps") is not None:
-            steps += f", best at {r['best_steps']:,}"
-        ilp = f"{f(r['ilp'])} ({f(r['ilp_bound'])})" if r["ilp"] is not None else f"grid {r['greedy_note']}"
+        steps = _steps(r)
+        ilp = f"{f(r['ilp'])} ({f(r['ilp_bound'])})" if r["ilp"] is not None else ""
         ratio = f"{100 * r['agent'] / r['greedy']:.0f} %" if r["greedy"] else ""
         lines.append(f"| {r['config']} | {r['algorithm']} | {r['actions']} | {r['views']} | {steps} | "
                      f"{r['train_s']:.0f} s | {f(r['agent'])} | {f(r['greedy'])} | {ilp} | {ratio} | "
