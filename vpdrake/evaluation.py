@@ -150,10 +150,9 @@ def best_checkpoint(setup: ExperimentSetup, out: Path) -> dict | None:
     import shutil
 
     from vpdrake.atomic import atomic_path
-    from vpdrake.training import CHECKPOINT
+    from vpdrake.training import checkpoints
 
-    found = sorted((int(m.group(1)), p) for p in (Path(out) / "checkpoints").glob("model_*_steps.*")
-                   if (m := CHECKPOINT.search(p.name)))
+    found = checkpoints(out)
     if not found:
         return None
     scored = [(rollout(setup.env, load_policy(p, setup.env), seed=0)[1], steps, p) for steps, p in found]
@@ -164,19 +163,20 @@ def best_checkpoint(setup: ExperimentSetup, out: Path) -> dict | None:
             "checkpoints": {str(st): float(c) for c, st, _ in scored}}
 
 
-def continuous_grid(k: int) -> int:
-    """Points per free component of the greedy reference grid: 16 x 16 views for the seed's x-y box.
+def reference_grid(k: int) -> tuple[int, list[np.ndarray]]:
+    """Points per free component and the actions of the greedy reference grid: 16 x 16 for the seed's x-y box.
 
     An 8 x 8 grid was too coarse a reference: 30 random views of run 18's box cover more than greedy's
-    30 of its 64 views. Three free components get 8^3 views (rendering each costs ~40 ms).
+    30 of its 64 views. Three free components get 8^3 views (rendering each costs ~40 ms); more, none.
     """
-    return 16 if k <= 2 else 8
+    import itertools
+
+    g = 16 if k <= 2 else 8
+    return g, ([np.array(a) for a in itertools.product(np.linspace(-1, 1, g), repeat=k)] if k <= 3 else [])
 
 
 def _evaluate_continuous(setup: ExperimentSetup, runs: list, inspectable: list[float]) -> tuple[dict, list]:
     """Continuous runs: rollout statistics, and greedy at the same budget over a grid of the free components."""
-    import itertools
-
     from vpdrake.coverage.matrix import build_visibility_matrix
     from vpdrake.planning.set_cover import greedy_max_coverage
 
@@ -186,34 +186,27 @@ def _evaluate_continuous(setup: ExperimentSetup, runs: list, inspectable: list[f
     covs = [{"inspectable": c, "total_area": c * to_total} for c in inspectable]
     stats = _stats(covs)
     k = env.action_space.shape[0]
-    grid = continuous_grid(k)
-    axis = np.linspace(-1, 1, grid)
-    actions = [np.array(a) for a in itertools.product(axis, repeat=k)] if k <= 3 else []
-    reach = [(a, env.checker.check(env.pose_of(a))) for a in actions]
-    ok = [(a, r) for a, r in reach if r.reachable]
+    grid, actions = reference_grid(k)
+    poses = [env.pose_of(a) for a in actions]
+    ok = [(X, r) for X in poses if (r := env.checker.check(X)).reachable]
     greedy = {"inspectable": 0.0, "total_area": 0.0}
     if ok:
-        M = build_visibility_matrix(env.engine, np.array([env.pose_of(a) for a, _ in ok]),
+        M = build_visibility_matrix(env.engine, np.array([X for X, _ in ok]),
                                     np.array([r.q for _, r in ok]), workers=1).matrix
         g = greedy_max_coverage(M, s.areas * s.inspectable, k=setup.config.budget)
         greedy = {"inspectable": g.covered_area / s.inspectable_area, "total_area": g.covered_area / s.total_area}
     best = runs[int(np.argmax(inspectable))]
     return {"episodes": len(runs), "coverage": stats, "greedy_same_budget": greedy,
-            "random_same_budget": _random_coverage(env, to_total), "greedy_grid": f"{grid}^{k} actions", "best_coverage": covs[int(np.argmax(inspectable))],
+            "random_same_budget": _random_coverage(env, to_total), "greedy_grid": f"{grid}^{k} actions",
+            "best_coverage": covs[int(np.argmax(inspectable))],
             "seed_result": setup.config.seed_result}, [np.asarray(a).tolist() for a in best]
 
 
 def _random_coverage(env, to_total: float, episodes: int = 5, seed: int = 0) -> dict:
     """Mean coverage of episodes of uniformly random actions (seeded): what an untrained agent gets."""
     rng = np.random.default_rng(seed)
-    covs = []
-    for ep in range(episodes):
-        env.reset(seed=seed + ep)
-        done, info = False, {"coverage": 0.0}
-        while not done:
-            _, _, terminated, truncated, info = env.step(rng.uniform(-1, 1, env.action_space.shape))
-            done = terminated or truncated
-        covs.append(info["coverage"])
+    covs = [rollout(env, lambda obs, mask, last: rng.uniform(-1, 1, env.action_space.shape), seed + ep)[1]
+            for ep in range(episodes)]
     return {"inspectable": float(np.mean(covs)), "total_area": float(np.mean(covs)) * to_total,
             "episodes": episodes}
 
@@ -258,52 +251,36 @@ def rollout_document(setup: ExperimentSetup, model_path: Path, actions: list, re
 
 def sensor_alone_bound(setup: ExperimentSetup, time_limit: float = 10.0) -> dict | None:
     """The seed's setting (the sensor put straight at each pose, no robot, one viewpoint, 256 px rays):
-    the most any `budget` views of the action set cover, with HiGHS's proven upper bound, in the
-    config's normalisation."""
+    the most any `budget` views of the action set cover, with HiGHS's proven upper bound, and the union
+    of all its views, in the config's normalisation. Continuous runs use the greedy reference grid, so
+    their bound holds for the grid's views, not the whole box; the union is about all the box sees."""
     from vpdrake.coverage.matrix import build_visibility_matrix
     from vpdrake.coverage.scoring import SEED_RAYCAST_WIDTH
     from vpdrake.planning.pipeline import seed_setting_engine
     from vpdrake.planning.set_cover import plan_views
 
-    if setup.prepared is None:
-        return _sensor_alone_grid(setup, time_limit)
     prep, cfg = setup.prepared, setup.config
-    if cfg.setting == "seed":
+    grid = None
+    if prep is not None and cfg.setting == "seed":
         # The environment's own matrix is already the seed's setting.
         s, M = prep.engine.samples, prep.pool_matrix
     else:
-        engine = seed_setting_engine(prep.engine.config, prep.engine.workpiece, prep.engine.spec,
-                                     samples=prep.engine.samples)
-        s, M = engine.samples, build_visibility_matrix(engine, prep.candidates.poses, None).matrix
-    weights = s.areas * (s.inspectable if cfg.reward == "inspectable" else np.ones(len(s), dtype=bool))
-    norm = float(weights.sum()) or 1.0
-    plan = plan_views(M, weights, k=min(cfg.budget, M.shape[1]), planner="ilp", time_limit=time_limit)
-    return {"covered": plan.covered_area / norm, "upper_bound": plan.bound / norm, "optimal": bool(plan.optimal),
-            "normalisation": cfg.reward, "camera": "single", "occlusion_width": SEED_RAYCAST_WIDTH}
-
-
-def _sensor_alone_grid(setup: ExperimentSetup, time_limit: float) -> dict:
-    """Continuous runs in the seed's setting over the greedy reference grid: the ILP at the budget (its
-    proven bound holds for the grid's views, not the whole box) and the union of every grid view,
-    about all the box can see at that height and orientation."""
-    import itertools
-
-    from vpdrake.coverage.matrix import build_visibility_matrix
-    from vpdrake.coverage.scoring import SEED_RAYCAST_WIDTH
-    from vpdrake.planning.pipeline import seed_setting_engine
-    from vpdrake.planning.set_cover import plan_views
-
-    env, cfg = setup.env, setup.config
-    k = env.action_space.shape[0]
-    g = continuous_grid(k)
-    poses = np.array([env.pose_of(np.array(a)) for a in itertools.product(np.linspace(-1, 1, g), repeat=k)])
-    engine = seed_setting_engine(env.engine.config, env.engine.workpiece, env.engine.spec, samples=env.engine.samples)
-    # In this process, as the greedy reference grid is built (workers would copy the engine over).
-    s, M = engine.samples, build_visibility_matrix(engine, poses, None, workers=1).matrix
+        source = prep.engine if prep is not None else setup.env.engine
+        engine = seed_setting_engine(source.config, source.workpiece, source.spec, samples=source.samples)
+        if prep is not None:
+            poses = prep.candidates.poses
+        else:
+            k = setup.env.action_space.shape[0]
+            g, actions = reference_grid(k)
+            if not actions:
+                return None
+            poses, grid = np.array([setup.env.pose_of(a) for a in actions]), f"{g}^{k}"
+        # The grid is measured in this process, as greedy's is (workers would copy the env's engine over).
+        s, M = engine.samples, build_visibility_matrix(engine, poses, None, workers=1 if grid else None).matrix
     weights = s.areas * (s.inspectable if cfg.reward == "inspectable" else np.ones(len(s), dtype=bool))
     norm = float(weights.sum()) or 1.0
     plan = plan_views(M, weights, k=min(cfg.budget, M.shape[1]), planner="ilp", time_limit=time_limit)
     seen = np.asarray(M.sum(axis=1)).ravel() > 0
     return {"covered": plan.covered_area / norm, "upper_bound": plan.bound / norm, "optimal": bool(plan.optimal),
-            "union": float(weights[seen].sum() / norm), "grid": f"{g}^{k}", "normalisation": cfg.reward,
+            "union": float(weights[seen].sum() / norm), "grid": grid, "normalisation": cfg.reward,
             "camera": "single", "occlusion_width": SEED_RAYCAST_WIDTH}

@@ -170,13 +170,18 @@ def build_setup(cfg: ExperimentConfig, workpiece_override: str | None = None) ->
 CHECKPOINT = re.compile(r"model_(\d+)_steps\.(zip|npz)$")
 
 
+def checkpoints(out: Path) -> list[tuple[int, Path]]:
+    """A run folder's checkpoints as (steps, path), oldest first (replay buffers excluded)."""
+    return sorted((int(m.group(1)), p) for p in (Path(out) / "checkpoints").glob("model_*_steps.*")
+                  if (m := CHECKPOINT.search(p.name)))
+
+
 def latest_checkpoint(out: Path) -> tuple[Path, int] | None:
     """The newest checkpoint of a run folder and its step count, or None."""
-    found = [(int(m.group(1)), p) for p in (out / "checkpoints").glob("model_*_steps.*")
-             if (m := CHECKPOINT.search(p.name))]
+    found = checkpoints(out)
     if not found:
         return None
-    steps, path = max(found)
+    steps, path = found[-1]
     return path, steps
 
 

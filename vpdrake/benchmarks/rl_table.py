@@ -44,7 +44,7 @@ def row(name: str, steps_cap: int | None, n_envs: int | None, reuse: bool, runs:
     else:
         info = train(setup, out, steps, n_envs=n_envs)
     chosen = info.get("best_checkpoint")
-    if best and (chosen is None or not (out / BEST_MODEL).is_file()):
+    if best and not (chosen and (out / BEST_MODEL).is_file()):
         chosen = best_checkpoint(setup, out)   # a run trained before best_model.zip was kept
     result, _ = evaluate(setup, out / (BEST_MODEL if best else "model.zip"), episodes=10)
     discrete = setup.prepared is not None
@@ -52,7 +52,8 @@ def row(name: str, steps_cap: int | None, n_envs: int | None, reuse: bool, runs:
     return {"config": cfg.name, "algorithm": cfg.algorithm, "setting": cfg.setting,
             "actions": f"{info['num_actions']} ({info['reachable_actions']} reachable)" if discrete
             else f"continuous {'-'.join(cfg.free)}",
-            "views": cfg.budget, "steps": info["steps"], "best_steps": chosen["steps"] if best else None, "seed_steps": full, "train_s": info["seconds"],
+            "views": cfg.budget, "steps": info["steps"], "best_steps": chosen["steps"] if best else None,
+            "seed_steps": full, "train_s": info["seconds"],
             "n_envs": info.get("n_envs", 1), "agent": result["coverage"]["total_area"]["mean"],
             "agent_inspectable": result["coverage"]["inspectable"]["mean"],
             "greedy": result["greedy_same_budget"]["total_area"],

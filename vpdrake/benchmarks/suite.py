@@ -149,11 +149,10 @@ def dqn_figure(steps: int) -> dict:
     setup = build_setup(load_experiment(name))
     with tempfile.TemporaryDirectory() as out:
         info = train(setup, Path(out), steps=steps)
-    out = {"dqn_config": name, "dqn_steps": steps, "dqn_seconds": info["seconds"]}
     # Only a run of the target's length is the figure; a shorter one (--quick) says it is scaled.
     key = "dqn_seconds_per_20k_steps" if steps == 20_000 else "dqn_seconds_per_20k_steps_extrapolated"
-    out[key] = info["seconds"] * 20_000 / steps
-    return out
+    return {"dqn_config": name, "dqn_steps": steps, "dqn_seconds": info["seconds"],
+            key: info["seconds"] * 20_000 / steps}
 
 
 def rl_figures(models: list[Path], episodes: int = 10) -> dict:
