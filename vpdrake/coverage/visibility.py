@@ -19,22 +19,21 @@ def geometric_mask(points: np.ndarray, normals: np.ndarray, X_WC: np.ndarray, sp
                    margin_px: float = 0.0) -> np.ndarray:
     """Samples (n,) inside camera C's image and depth range and seen below the maximum incidence."""
     R, t = X_WC[:3, :3], X_WC[:3, 3]
-    p_C = (points - t) @ R
-    z = p_C[:, 2]
-    ok = (z >= spec.depth_min) & (z <= spec.depth_max)
-    idx = np.flatnonzero(ok)
-    pc = p_C[idx]
-    zi = pc[:, 2]
-    u = spec.fx * pc[:, 0] / zi + spec.cx
-    v = spec.fy * pc[:, 1] / zi + spec.cy
-    inside = (u >= -0.5 + margin_px) & (u < spec.width - 0.5 - margin_px) & \
-             (v >= -0.5 + margin_px) & (v < spec.height - 0.5 - margin_px)
+    x, y, z = (points @ R - t @ R).T
+    # The image bounds as u = fx x / z + cx in [lo, hi), multiplied out by z > 0: no division, and on
+    # a part larger than the view the incidence below is computed only for the few samples inside.
+    lo, hi_u, hi_v = -0.5 + margin_px, spec.width - 0.5 - margin_px, spec.height - 0.5 - margin_px
+    fx_x, fy_y = spec.fx * x, spec.fy * y
+    inside = (z >= spec.depth_min) & (z <= spec.depth_max) & \
+             (fx_x >= (lo - spec.cx) * z) & (fx_x < (hi_u - spec.cx) * z) & \
+             (fy_y >= (lo - spec.cy) * z) & (fy_y < (hi_v - spec.cy) * z)
+    idx = np.flatnonzero(inside)
     # cos(incidence) = n . (camera - p) / |camera - p|
-    to_cam = t - points[idx]
-    cos_inc = np.einsum("ij,ij->i", normals[idx], to_cam) / np.linalg.norm(to_cam, axis=1)
-    inside &= cos_inc >= np.cos(np.radians(spec.max_incidence_deg))
+    to_cam = t - np.take(points, idx, axis=0)
+    cos_inc = np.einsum("ij,ij->i", np.take(normals, idx, axis=0), to_cam) / \
+        np.sqrt(np.einsum("ij,ij->i", to_cam, to_cam))
     out = np.zeros(len(points), dtype=bool)
-    out[idx[inside]] = True
+    out[idx[cos_inc >= np.cos(np.radians(spec.max_incidence_deg))]] = True
     return out
 
 
@@ -56,16 +55,16 @@ def measured_mask(samples: SurfaceSamples, X_WCs: list[np.ndarray], depths: list
     depth range) when they differ from `spec`.
     """
     occ = occlusion_spec or spec
-    mask = np.ones(len(samples), dtype=bool)
+    cand = np.arange(len(samples))   # samples every camera so far measures
     for i, X_WC in enumerate(X_WCs):
-        cand = np.flatnonzero(mask)
-        g = geometric_mask(samples.points[cand], samples.normals[cand], X_WC, spec)
-        cand = cand[g]
+        # The first camera tests the arrays as they are: no copy of every sample.
+        pts, nrm = (samples.points, samples.normals) if i == 0 else \
+            (np.take(samples.points, cand, axis=0), np.take(samples.normals, cand, axis=0))
+        cand = cand[geometric_mask(pts, nrm, X_WC, spec)]
         if depths is not None:
-            cand = cand[visible_in_depth(samples.points[cand], depths[i], X_WC, _range_of(occ, spec))]
-        new = np.zeros(len(samples), dtype=bool)
-        new[cand] = True
-        mask = new
+            cand = cand[visible_in_depth(np.take(samples.points, cand, axis=0), depths[i], X_WC, _range_of(occ, spec))]
+    mask = np.zeros(len(samples), dtype=bool)
+    mask[cand] = True
     return mask
 
 
