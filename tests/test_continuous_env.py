@@ -54,3 +54,19 @@ def test_nan_actions_are_rejected(env):
     env.reset(seed=0)
     with pytest.raises(ValueError, match="finite"):
         env.step(np.array([np.nan, 0.0]))
+
+
+def test_a_finer_coverage_state_partitions_the_inspectable_coverage():
+    wp = load_workpiece("flange")
+    env = ContinuousViewEnv(CellConfig(), wp, load_sensor_spec(), budget=3, regions=6)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (2 + 3 + 6,) and env.observation_space.contains(obs)
+    for a in (np.array([-0.3, 0.2]), np.array([0.4, -0.1])):
+        obs, _, _, _, info = env.step(a)
+    # Observation: action (2), last gain, coverage, six regions, budget used. The regions split the
+    # inspectable samples: their area-weighted coverage is the whole's.
+    s = env.engine.samples
+    area = np.bincount(s.region[s.inspectable], weights=s.areas[s.inspectable], minlength=6)
+    assert s.num_regions == 6 and set(np.unique(s.region[s.inspectable])) == set(range(6))
+    assert obs[4:10] @ area / area.sum() == pytest.approx(info["coverage"], rel=1e-9)
+    assert info["coverage"] > 0

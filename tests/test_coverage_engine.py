@@ -142,3 +142,22 @@ def test_visibility_cache_is_identical_and_invalidated(tmp_path, spec):
              CoverageEngine(CellConfig(noise=False), wp, spec, spacing=0.008, camera_model="single")]
     keys = {cache_key(e, poses, None) for e in other} | {cache_key(engine, poses[:2], None)}
     assert a.key not in keys and len(keys) == 5
+
+
+def test_geometric_mask_matches_projecting_each_point(spec):
+    from vpdrake.coverage.visibility import geometric_mask
+    from vpdrake.measurement import project
+
+    rng = np.random.default_rng(3)
+    X = _down(1.5)
+    X[:3, :3] = X[:3, :3] @ trimesh.transformations.rotation_matrix(0.3, [1, 1, 0])[:3, :3]
+    points = np.column_stack([rng.uniform(0.8, 1.7, 4000), rng.uniform(-1.0, -0.2, 4000), rng.uniform(0.9, 1.3, 4000)])
+    normals = rng.normal(size=(4000, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    u, v, z = project(points, X, spec)
+    to_cam = X[:3, 3] - points
+    incidence = np.degrees(np.arccos(np.sum(normals * to_cam, axis=1) / np.linalg.norm(to_cam, axis=1)))
+    expected = (z >= spec.depth_min) & (z <= spec.depth_max) & (u >= -0.5) & (u < spec.width - 0.5) & \
+        (v >= -0.5) & (v < spec.height - 0.5) & (incidence <= spec.max_incidence_deg)
+    got = geometric_mask(points, normals, X, spec)
+    assert 100 < expected.sum() < 3900 and np.array_equal(got, expected)

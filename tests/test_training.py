@@ -151,6 +151,13 @@ def test_an_algorithm_for_the_other_action_space_gives_one_line(tmp_path):
     assert r.returncode == 2 and "needs env: continuous" in r.stderr and "Traceback" not in r.stderr
 
 
+def test_a_bad_region_count_gives_one_line(tmp_path):
+    cfg = tmp_path / "regions.yaml"
+    cfg.write_text(yaml.safe_dump({"extends": "seed-run14", "name": "regions", "algorithm": "sac", "regions": 0}))
+    r = vpdrake("train", str(cfg), "--steps", "10", "--out", str(tmp_path / "run"))
+    assert r.returncode == 2 and "regions 0 must be a positive whole number" in r.stderr and "Traceback" not in r.stderr
+
+
 def test_ours_configs_extend_a_seed_run():
     """`extends:` keeps the seed run's mesh, pose, actions and budget and changes only the agent."""
     for name in bundled_configs():

@@ -53,6 +53,7 @@ class ExperimentConfig:
     free: list[str] = field(default_factory=lambda: ["x", "y"])   # continuous: the components the agent sets
     fixed: dict[str, float] = field(default_factory=dict)         # continuous: values of the others (deg for angles)
     occlusion_width: int | None = None    # continuous: occlusion image width (the seed's ray caster: 256)
+    regions: int | None = None            # continuous: surface regions in the observed coverage state (default 16)
     n_envs: int = 1                       # vectorised environments (subprocesses when > 1)
     coverage_target: float | None = None  # end an episode once coverage reaches it (budget = truncation)
     setting: str = "robot"                # discrete: "robot" (rendered, unreachable masked) or "seed" (sensor alone)
@@ -91,6 +92,8 @@ def load_experiment(name_or_path: str) -> ExperimentConfig:
         raise VpdrakeError(f"config {path}: {e}") from None
     if cfg.setting not in SETTINGS:
         raise VpdrakeError(f"config {path}: setting {cfg.setting!r} is not one of {', '.join(SETTINGS)}")
+    if cfg.regions is not None and (not isinstance(cfg.regions, int) or cfg.regions < 1):
+        raise VpdrakeError(f"config {path}: regions {cfg.regions!r} must be a positive whole number")
     if cfg.algorithm not in ALGORITHMS:
         raise VpdrakeError(f"config {path}: algorithm {cfg.algorithm!r} is not one of {', '.join(ALGORITHMS)}")
     return cfg
@@ -147,6 +150,7 @@ def build_setup(cfg: ExperimentConfig, workpiece_override: str | None = None) ->
     spec = load_sensor_spec()
     if cfg.env == "continuous":
         from vpdrake.coverage.engine import DEFAULT_OCCLUSION_WIDTH
+        from vpdrake.coverage.samples import DEFAULT_REGIONS
         from vpdrake.envs.continuous import ContinuousViewEnv
 
         if cfg.algorithm not in CONTINUOUS_ALGORITHMS:
@@ -156,7 +160,7 @@ def build_setup(cfg: ExperimentConfig, workpiece_override: str | None = None) ->
             raise VpdrakeError(f"config {cfg.name}: the continuous environment renders the robot; use setting: robot")
         make = functools.partial(ContinuousViewEnv, config, wp, spec, free=tuple(cfg.free), fixed=cfg.fixed,
                                  budget=cfg.budget, occlusion_width=cfg.occlusion_width or DEFAULT_OCCLUSION_WIDTH,
-                                 coverage_target=cfg.coverage_target)
+                                 coverage_target=cfg.coverage_target, regions=cfg.regions or DEFAULT_REGIONS)
         return ExperimentSetup(cfg, make(), None, make)
     if cfg.algorithm in CONTINUOUS_ALGORITHMS:
         raise VpdrakeError(f"config {cfg.name}: {cfg.algorithm} needs env: continuous; "

@@ -14,6 +14,7 @@ from vpdrake.candidates import SeedGridParams, seed_continuous_bounds
 from vpdrake.cell_config import CellConfig
 from vpdrake.coverage.engine import DEFAULT_OCCLUSION_WIDTH, CoverageEngine
 from vpdrake.coverage.metrics import AreaBasis
+from vpdrake.coverage.samples import DEFAULT_REGIONS, sample_surface
 from vpdrake.envs.discrete import _check_target, episode_end
 from vpdrake.mesh.workpieces import Workpiece
 from vpdrake.reachability import REASONS, ReachabilityChecker
@@ -53,6 +54,7 @@ class ContinuousViewEnv(gymnasium.Env):
     stay at `fixed` (defaults: the box centre, looking straight down). A view the robot cannot reach
     earns no gain, `-penalty`, and `info["reason"]`; it never crashes. Episodes end as in
     DiscreteViewEnv (`budget` views, or `coverage_target` of the inspectable area within them).
+    `regions` is how many surface regions the observation's coverage state has (finer for long episodes).
     """
 
     metadata = {"render_modes": []}
@@ -60,14 +62,19 @@ class ContinuousViewEnv(gymnasium.Env):
     def __init__(self, config: CellConfig, workpiece: Workpiece, spec: SensorSpec, *, free=("x", "y"),
                  fixed: dict[str, float] | None = None, budget: int = 3, penalty: float = 0.01,
                  z_dist: tuple[float, float] = (0.312, 0.464), occlusion_width: int = DEFAULT_OCCLUSION_WIDTH,
-                 camera_model: str | None = None, coverage_target: float | None = None) -> None:
+                 camera_model: str | None = None, coverage_target: float | None = None,
+                 regions: int = DEFAULT_REGIONS) -> None:
         super().__init__()
         self.coverage_target = _check_target(coverage_target)
         bad = set(free) - set(COMPONENTS)
         if bad or not free:
             raise ValueError(f"free components {sorted(bad) or '(none)'} not among {COMPONENTS}")
         config = replace(config, noise=False)
-        engine = CoverageEngine(config, workpiece, spec, occlusion_width=occlusion_width, camera_model=camera_model)
+        if int(regions) < 1:
+            raise ValueError(f"regions {regions}: the observation needs at least one coverage region")
+        samples = sample_surface(workpiece.mesh_in_world(), table_z=config.table.top_z, num_regions=int(regions))
+        engine = CoverageEngine(config, workpiece, spec, samples=samples, occlusion_width=occlusion_width,
+                                camera_model=camera_model)
         self.engine = engine
         s = engine.samples
         basis = AreaBasis(s, s.inspectable.copy(), s.inspectable.copy())
