@@ -15,6 +15,7 @@ import gymnasium
 import numpy as np
 
 from vpdrake.candidates import CandidateSet
+from vpdrake.coverage.metrics import normalisation_mask
 from vpdrake.errors import VpdrakeError
 from vpdrake.training import ExperimentSetup
 
@@ -120,7 +121,7 @@ def evaluate(setup: ExperimentSetup, model_path: Path, episodes: int = 10,
     covs = [coverage_of(setup.prepared, r) for r in runs]
     stats = _stats(covs)
     s = setup.prepared.engine.samples
-    weights = s.areas * (s.inspectable if setup.config.reward == "inspectable" else np.ones(len(s), bool))
+    weights = s.areas * normalisation_mask(s, setup.config.reward)
     A, k = setup.prepared.pool_matrix, setup.config.budget
     g = greedy_max_coverage(A, weights, k=k)
     greedy = coverage_of(setup.prepared, [int(setup.prepared.pool_index[j]) for j in g.views])
@@ -277,7 +278,7 @@ def sensor_alone_bound(setup: ExperimentSetup, time_limit: float = 10.0) -> dict
             poses, grid = np.array([setup.env.pose_of(a) for a in actions]), f"{g}^{k}"
         # The grid is measured in this process, as greedy's is (workers would copy the env's engine over).
         s, M = engine.samples, build_visibility_matrix(engine, poses, None, workers=1 if grid else None).matrix
-    weights = s.areas * (s.inspectable if cfg.reward == "inspectable" else np.ones(len(s), dtype=bool))
+    weights = s.areas * normalisation_mask(s, cfg.reward)
     norm = float(weights.sum()) or 1.0
     plan = plan_views(M, weights, k=min(cfg.budget, M.shape[1]), planner="ilp", time_limit=time_limit)
     seen = np.asarray(M.sum(axis=1)).ravel() > 0

@@ -1,19 +1,24 @@
-# vpdrake's SAC on the seed's run 18 (same mesh, pose, continuous x-y box, straight down, 30 views), with
-# ours-run15-sac's settings (an off-policy learner that replays every rendered view, the entropy weight
-# starting at 0.01) but discounted: with 30 views and undiscounted returns the remaining episode's
-# value swamps a view's own gain, the actor's mean stops depending on the state and the deterministic
-# policy stacks its views in one place while its noise does the spreading. gamma 0.8 makes each step
-# favour its own gain given what is covered (coverage is submodular: that is the greedy planner's rule).
+# vpdrake's SAC on the seed's run 18 (same mesh, pose, continuous x-y box, straight down, 30 views).
+# An off-policy learner that replays every rendered view, the entropy weight starting at 0.01, and:
+# - discounted (gamma 0.5): with 30 views and undiscounted returns the remaining episode's value
+#   swamps a view's own gain, the actor's mean stops depending on the state and the deterministic
+#   policy stacks its views in one place while its noise does the spreading. A short horizon makes
+#   each step favour its own gain given what is covered (coverage is submodular: the greedy rule);
+# - 64 coverage regions in the observation (16 are coarser than a view's footprint: after ten views
+#   every region is partly covered and the state no longer says where the holes are);
+# - two gradient steps per two-environment step (one update per rendered view, SB3's default is half).
 name: ours-run18-sac
 extends: seed-run18
-description: Run 18's continuous x-y box and budget with SAC, two environments
+description: Run 18's continuous x-y box and budget with SAC, two environments, 64 coverage regions
 algorithm: sac
 n_envs: 2
+regions: 64
 checkpoint_every: 5000   # each checkpoint is a candidate for best_model.zip
 hyperparameters:
   learning_rate: 0.0003
-  gamma: 0.8
+  gamma: 0.5
   batch_size: 256
   learning_starts: 1000
+  gradient_steps: 2
   ent_coef: auto_0.01
   net_arch: [128, 128]

@@ -11,6 +11,15 @@ from vpdrake.coverage.samples import SurfaceSamples
 COVERAGE_KEYS = ("reachable", "measurable", "inspectable", "total_area")
 
 
+def normalisation_mask(samples: SurfaceSamples, normalisation: str) -> np.ndarray:
+    """The samples (n,) a normalisation counts: "inspectable" (ours) or "total_area" (the seed's: all)."""
+    if normalisation == "inspectable":
+        return samples.inspectable
+    if normalisation == "total_area":
+        return np.ones(len(samples), dtype=bool)
+    raise ValueError(f"normalisation must be 'inspectable' or 'total_area', not {normalisation!r}")
+
+
 @dataclass(frozen=True)
 class AreaBasis:
     """The areas coverage is normalised by, as sample masks (n,).

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from vpdrake.coverage.metrics import normalisation_mask
 from vpdrake.envs.discrete import DiscreteViewEnv
 
 
@@ -49,12 +50,7 @@ def discrete_env_factory(prep, budget: int, normalisation: str = "inspectable",
     counts[prep.pool_index] = np.diff(pool.indptr)
     cols[1:] = np.cumsum(counts)
     full = sp.csc_matrix((pool.data, pool.indices, cols), shape=(len(s), m))
-    if normalisation == "inspectable":
-        mask = s.inspectable
-    elif normalisation == "total_area":
-        mask = np.ones(len(s), dtype=bool)
-    else:
-        raise ValueError(f"normalisation must be 'inspectable' or 'total_area', not {normalisation!r}")
+    mask = normalisation_mask(s, normalisation)
     reachable = np.zeros(m, dtype=bool)
     reachable[prep.pool_index] = True
     return DiscreteEnvFactory(full, float(s.areas[0]), mask, s.region, s.num_regions, prep.candidates.poses,
