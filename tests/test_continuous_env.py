@@ -56,13 +56,18 @@ def test_nan_actions_are_rejected(env):
         env.step(np.array([np.nan, 0.0]))
 
 
-def test_a_finer_coverage_state_partitions_the_inspectable_coverage():
+def test_a_finer_coverage_state_and_growing_rewards():
     wp = load_workpiece("flange")
-    env = ContinuousViewEnv(CellConfig(), wp, load_sensor_spec(), budget=3, regions=6)
+    env = ContinuousViewEnv(CellConfig(), wp, load_sensor_spec(), budget=3, regions=6, reward_growth=2.0)
     obs, _ = env.reset(seed=0)
     assert obs.shape == (2 + 3 + 6,) and env.observation_space.contains(obs)
+    rewards, covs = [], [0.0]
     for a in (np.array([-0.3, 0.2]), np.array([0.4, -0.1])):
-        obs, _, _, _, info = env.step(a)
+        obs, r, _, _, info = env.step(a)
+        rewards.append(r)
+        covs.append(info["coverage"])
+    # View t's reward is its gain times 2**t; the coverage itself is not scaled.
+    assert rewards == pytest.approx([covs[1], 2.0 * (covs[2] - covs[1])], rel=1e-9) and covs[2] > covs[1] > 0
     # Observation: action (2), last gain, coverage, six regions, budget used. The regions split the
     # inspectable samples: their area-weighted coverage is the whole's.
     s = env.engine.samples

@@ -151,11 +151,15 @@ def test_an_algorithm_for_the_other_action_space_gives_one_line(tmp_path):
     assert r.returncode == 2 and "needs env: continuous" in r.stderr and "Traceback" not in r.stderr
 
 
-def test_a_bad_region_count_gives_one_line(tmp_path):
-    cfg = tmp_path / "regions.yaml"
-    cfg.write_text(yaml.safe_dump({"extends": "seed-run14", "name": "regions", "algorithm": "sac", "regions": 0}))
+@pytest.mark.parametrize("keys, message", [
+    ({"extends": "seed-run14", "regions": 0}, "regions 0 must be a positive whole number"),
+    ({"extends": "seed-run14", "reward_growth": -1.5}, "reward_growth -1.5 must be a positive number"),
+    ({"extends": "seed-run16", "regions": 32}, "apply to env: continuous only")])
+def test_bad_continuous_keys_give_one_line(tmp_path, keys, message):
+    cfg = tmp_path / "keys.yaml"
+    cfg.write_text(yaml.safe_dump({"name": "keys", **keys}))
     r = vpdrake("train", str(cfg), "--steps", "10", "--out", str(tmp_path / "run"))
-    assert r.returncode == 2 and "regions 0 must be a positive whole number" in r.stderr and "Traceback" not in r.stderr
+    assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr
 
 
 def test_ours_configs_extend_a_seed_run():

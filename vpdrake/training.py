@@ -54,6 +54,7 @@ class ExperimentConfig:
     fixed: dict[str, float] = field(default_factory=dict)         # continuous: values of the others (deg for angles)
     occlusion_width: int | None = None    # continuous: occlusion image width (the seed's ray caster: 256)
     regions: int | None = None            # continuous: surface regions in the observed coverage state (default 16)
+    reward_growth: float = 1.0            # continuous: view t's training reward is its gain times reward_growth**t
     n_envs: int = 1                       # vectorised environments (subprocesses when > 1)
     coverage_target: float | None = None  # end an episode once coverage reaches it (budget = truncation)
     setting: str = "robot"                # discrete: "robot" (rendered, unreachable masked) or "seed" (sensor alone)
@@ -94,6 +95,10 @@ def load_experiment(name_or_path: str) -> ExperimentConfig:
         raise VpdrakeError(f"config {path}: setting {cfg.setting!r} is not one of {', '.join(SETTINGS)}")
     if cfg.regions is not None and (not isinstance(cfg.regions, int) or cfg.regions < 1):
         raise VpdrakeError(f"config {path}: regions {cfg.regions!r} must be a positive whole number")
+    if not (isinstance(cfg.reward_growth, (int, float)) and 0 < cfg.reward_growth < float("inf")):
+        raise VpdrakeError(f"config {path}: reward_growth {cfg.reward_growth!r} must be a positive number")
+    if cfg.env != "continuous" and (cfg.reward_growth != 1 or cfg.regions is not None):
+        raise VpdrakeError(f"config {path}: regions and reward_growth apply to env: continuous only")
     if cfg.algorithm not in ALGORITHMS:
         raise VpdrakeError(f"config {path}: algorithm {cfg.algorithm!r} is not one of {', '.join(ALGORITHMS)}")
     return cfg
@@ -160,7 +165,8 @@ def build_setup(cfg: ExperimentConfig, workpiece_override: str | None = None) ->
             raise VpdrakeError(f"config {cfg.name}: the continuous environment renders the robot; use setting: robot")
         make = functools.partial(ContinuousViewEnv, config, wp, spec, free=tuple(cfg.free), fixed=cfg.fixed,
                                  budget=cfg.budget, occlusion_width=cfg.occlusion_width or DEFAULT_OCCLUSION_WIDTH,
-                                 coverage_target=cfg.coverage_target, regions=cfg.regions or DEFAULT_REGIONS)
+                                 coverage_target=cfg.coverage_target, regions=cfg.regions or DEFAULT_REGIONS,
+                                 reward_growth=cfg.reward_growth)
         return ExperimentSetup(cfg, make(), None, make)
     if cfg.algorithm in CONTINUOUS_ALGORITHMS:
         raise VpdrakeError(f"config {cfg.name}: {cfg.algorithm} needs env: continuous; "

@@ -55,6 +55,7 @@ class ContinuousViewEnv(gymnasium.Env):
     earns no gain, `-penalty`, and `info["reason"]`; it never crashes. Episodes end as in
     DiscreteViewEnv (`budget` views, or `coverage_target` of the inspectable area within them).
     `regions` is how many surface regions the observation's coverage state has (finer for long episodes).
+    `reward_growth` g scales view t's reward (t = 0, 1, ...) by g**t; info["coverage"] is unchanged.
     """
 
     metadata = {"render_modes": []}
@@ -63,8 +64,10 @@ class ContinuousViewEnv(gymnasium.Env):
                  fixed: dict[str, float] | None = None, budget: int = 3, penalty: float = 0.01,
                  z_dist: tuple[float, float] = (0.312, 0.464), occlusion_width: int = DEFAULT_OCCLUSION_WIDTH,
                  camera_model: str | None = None, coverage_target: float | None = None,
-                 regions: int = DEFAULT_REGIONS) -> None:
+                 regions: int = DEFAULT_REGIONS, reward_growth: float = 1.0) -> None:
         super().__init__()
+        if not np.isfinite(reward_growth) or reward_growth <= 0:
+            raise ValueError(f"reward_growth {reward_growth} must be a positive number (1: rewards are the gains)")
         self.coverage_target = _check_target(coverage_target)
         bad = set(free) - set(COMPONENTS)
         if bad or not free:
@@ -84,7 +87,7 @@ class ContinuousViewEnv(gymnasium.Env):
         defaults.update(fixed or {})
         free_mask = np.array([c in free for c in COMPONENTS])
         self.checker = ReachabilityChecker(config, workpiece, spec)
-        self.budget, self.penalty = int(budget), float(penalty)
+        self.budget, self.penalty, self.reward_growth = int(budget), float(penalty), float(reward_growth)
 
         builder = DiagramBuilder()
         command = builder.AddSystem(ViewCommand(self.checker, low, high, free_mask,
@@ -118,7 +121,10 @@ class ContinuousViewEnv(gymnasium.Env):
         def reward(system, context) -> float:
             gain = cov.GetOutputPort("gain").Eval(cov.GetMyContextFromRoot(context))[0]
             valid = command.GetOutputPort("valid").Eval(command.GetMyContextFromRoot(context))[0]
-            return float(gain - self.penalty * (1.0 - valid))
+            # Submodular coverage makes late views' gains tiny beside the first's; growing their weight
+            # keeps them above the critic's error, so the policy still spreads its last views.
+            view = max(0, round(context.get_time()) - 1)
+            return float((gain - self.penalty * (1.0 - valid)) * self.reward_growth ** view)
 
         def reset_handler(sim, ctx, seed) -> None:
             cov.reset(cov.GetMyMutableContextFromRoot(ctx))
