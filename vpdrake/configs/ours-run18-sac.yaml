@@ -14,7 +14,6 @@ algorithm: sac
 n_envs: 2
 regions: 64
 checkpoint_every: 5000   # each checkpoint is a candidate for best_model.zip
-reward_growth: 1.15
 hyperparameters:
   learning_rate: 0.0003
   gamma: 0.5
