@@ -62,7 +62,8 @@ def measured_mask(samples: SurfaceSamples, X_WCs: list[np.ndarray], depths: list
             (np.take(samples.points, cand, axis=0), np.take(samples.normals, cand, axis=0))
         cand = cand[geometric_mask(pts, nrm, X_WC, spec)]
         if depths is not None:
-            cand = cand[visible_in_depth(np.take(samples.points, cand, axis=0), depths[i], X_WC, _range_of(occ, spec))]
+            pts = np.take(samples.points, cand, axis=0)
+            cand = cand[visible_in_depth(pts, depths[i], X_WC, _range_of(occ, spec))]
     mask = np.zeros(len(samples), dtype=bool)
     mask[cand] = True
     return mask
