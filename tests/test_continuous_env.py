@@ -75,3 +75,34 @@ def test_a_finer_coverage_state_and_growing_rewards():
     assert s.num_regions == 6 and set(np.unique(s.region[s.inspectable])) == set(range(6))
     assert obs[4:10] @ area / area.sum() == pytest.approx(info["coverage"], rel=1e-9)
     assert info["coverage"] > 0
+
+
+def test_seeable_regions_and_relative_rewards():
+    """Regions over what the reference grid's views see, and rewards as shares of what they see still uncovered."""
+    env = ContinuousViewEnv(CellConfig(), load_workpiece("flange"), load_sensor_spec(), budget=3, regions=6,
+                            occlusion_width=256, seeable_regions=True, relative_reward=True)
+    # Seeable, measured view by view with the engine (not through the visibility matrix).
+    _, poses, qs = env.reference_views(2)
+    assert 100 < len(poses) <= 256
+    seen = np.zeros(len(env.engine.samples), dtype=bool)
+    for X, q in zip(poses, qs):
+        seen |= env.engine.measure(X, q)
+    s = env.observed_samples
+    seen &= s.inspectable
+    np.testing.assert_array_equal(env.seeable, seen)
+    assert 0 < s.areas[seen].sum() < s.inspectable_area
+    assert np.array_equal(s.region >= 0, seen) and set(np.unique(s.region[seen])) == set(range(6))
+    seeable = s.areas[seen].sum() / s.inspectable_area
+    # Actions on the grid: their views are among the reference views, so all they cover is seeable.
+    g = np.linspace(-1, 1, 16)
+    env.reset(seed=0)
+    rewards, covs = [], [0.0]
+    for a in (np.array([g[7], g[7]]), np.array([g[10], g[5]])):
+        obs, r, _, _, info = env.step(a)
+        rewards.append(r)
+        covs.append(info["coverage"])
+    assert covs[2] > covs[1] > 0
+    assert rewards == pytest.approx([covs[1] / seeable, (covs[2] - covs[1]) / (seeable - covs[1])], rel=1e-9)
+    # A region's fraction is of its seeable area: weighted by those areas they give coverage / seeable.
+    area = np.bincount(s.region[seen], weights=s.areas[seen], minlength=6)
+    assert obs[4:10] @ area / area.sum() == pytest.approx(covs[2] / seeable, rel=1e-9)

@@ -164,18 +164,6 @@ def best_checkpoint(setup: ExperimentSetup, out: Path) -> dict | None:
             "checkpoints": {str(st): float(c) for c, st, _ in scored}}
 
 
-def reference_grid(k: int) -> tuple[int, list[np.ndarray]]:
-    """Points per free component and the actions of the greedy reference grid: 16 x 16 for the seed's x-y box.
-
-    An 8 x 8 grid was too coarse a reference: 30 random views of run 18's box cover more than greedy's
-    30 of its 64 views. Three free components get 8^3 views (rendering each costs ~40 ms); more, none.
-    """
-    import itertools
-
-    g = 16 if k <= 2 else 8
-    return g, ([np.array(a) for a in itertools.product(np.linspace(-1, 1, g), repeat=k)] if k <= 3 else [])
-
-
 def _evaluate_continuous(setup: ExperimentSetup, runs: list, inspectable: list[float]) -> tuple[dict, list]:
     """Continuous runs: rollout statistics, and greedy at the same budget over a grid of the free components."""
     from vpdrake.coverage.matrix import build_visibility_matrix
@@ -186,19 +174,15 @@ def _evaluate_continuous(setup: ExperimentSetup, runs: list, inspectable: list[f
     to_total = s.inspectable_area / s.total_area
     covs = [{"inspectable": c, "total_area": c * to_total} for c in inspectable]
     stats = _stats(covs)
-    k = env.action_space.shape[0]
-    grid, actions = reference_grid(k)
-    poses = [env.pose_of(a) for a in actions]
-    ok = [(X, r) for X in poses if (r := env.checker.check(X)).reachable]
+    grid, poses, qs = env.reference_views(env.action_space.shape[0])
     greedy = {"inspectable": 0.0, "total_area": 0.0}
-    if ok:
-        M = build_visibility_matrix(env.engine, np.array([X for X, _ in ok]),
-                                    np.array([r.q for _, r in ok]), workers=1).matrix
+    if len(poses):
+        M = build_visibility_matrix(env.engine, poses, qs, workers=1).matrix
         g = greedy_max_coverage(M, s.areas * s.inspectable, k=setup.config.budget)
         greedy = {"inspectable": g.covered_area / s.inspectable_area, "total_area": g.covered_area / s.total_area}
     best = runs[int(np.argmax(inspectable))]
     return {"episodes": len(runs), "coverage": stats, "greedy_same_budget": greedy,
-            "random_same_budget": _random_coverage(env, to_total), "greedy_grid": f"{grid}^{k} actions",
+            "random_same_budget": _random_coverage(env, to_total), "greedy_grid": grid,
             "best_coverage": covs[int(np.argmax(inspectable))],
             "seed_result": setup.config.seed_result}, [np.asarray(a).tolist() for a in best]
 
@@ -257,6 +241,7 @@ def sensor_alone_bound(setup: ExperimentSetup, time_limit: float = 10.0) -> dict
     their bound holds for the grid's views, not the whole box; the union is about all the box sees."""
     from vpdrake.coverage.matrix import build_visibility_matrix
     from vpdrake.coverage.scoring import SEED_RAYCAST_WIDTH
+    from vpdrake.envs.continuous import reference_grid
     from vpdrake.planning.pipeline import seed_setting_engine
     from vpdrake.planning.set_cover import plan_views
 

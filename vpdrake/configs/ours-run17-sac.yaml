@@ -13,7 +13,8 @@ algorithm: sac
 n_envs: 2
 regions: 64
 checkpoint_every: 2000   # each checkpoint is a candidate for best_model.zip
-reward_growth: 1.25
+seeable_regions: true
+relative_reward: true
 hyperparameters:
   learning_rate: 0.0003
   gamma: 0.5

@@ -13,7 +13,9 @@ description: Run 18's continuous x-y box and budget with SAC, two environments, 
 algorithm: sac
 n_envs: 2
 regions: 64
-checkpoint_every: 5000   # each checkpoint is a candidate for best_model.zip
+seeable_regions: true
+relative_reward: true
+checkpoint_every: 2500   # each checkpoint is a candidate for best_model.zip
 hyperparameters:
   learning_rate: 0.0003
   gamma: 0.5

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import replace
 
 import gymnasium
@@ -14,7 +15,8 @@ from vpdrake.candidates import SeedGridParams, seed_continuous_bounds
 from vpdrake.cell_config import CellConfig
 from vpdrake.coverage.engine import DEFAULT_OCCLUSION_WIDTH, CoverageEngine
 from vpdrake.coverage.metrics import AreaBasis
-from vpdrake.coverage.samples import DEFAULT_REGIONS, sample_surface
+from vpdrake.coverage.matrix import build_visibility_matrix
+from vpdrake.coverage.samples import DEFAULT_REGIONS, assign_regions, sample_surface
 from vpdrake.envs.discrete import _check_target, episode_end
 from vpdrake.mesh.workpieces import Workpiece
 from vpdrake.reachability import REASONS, ReachabilityChecker
@@ -24,6 +26,17 @@ from vpdrake.systems.coverage_system import CoverageSystem
 from vpdrake.systems.view_command import ViewCommand
 
 COMPONENTS = ("x", "y", "z", "roll", "pitch", "yaw")
+
+
+def reference_grid(k: int) -> tuple[int, list[np.ndarray]]:
+    """Points per free component and the actions of the reference grid: 16 x 16 for the seed's x-y box.
+
+    Greedy's reference (and what the box can see at all) is measured over it. An 8 x 8 grid was too
+    coarse: 30 random views of run 18's box cover more than greedy's 30 of its 64 views. Three free
+    components get 8^3 views (rendering each costs ~40 ms); more, none.
+    """
+    g = 16 if k <= 2 else 8
+    return g, ([np.array(a) for a in itertools.product(np.linspace(-1, 1, g), repeat=k)] if k <= 3 else [])
 
 
 class _Observation(LeafSystem):
@@ -56,6 +69,9 @@ class ContinuousViewEnv(gymnasium.Env):
     DiscreteViewEnv (`budget` views, or `coverage_target` of the inspectable area within them).
     `regions` is how many surface regions the observation's coverage state has (finer for long episodes).
     `reward_growth` g scales view t's reward (t = 0, 1, ...) by g**t; info["coverage"] is unchanged.
+    `seeable_regions` draws the regions over what the reference grid's reachable views see (a region
+    then reads 1 once all of it that the box can see is covered); `relative_reward` makes a view's
+    reward its share of that seeable area still uncovered before it (in [0, 1] at every step).
     """
 
     metadata = {"render_modes": []}
@@ -64,7 +80,8 @@ class ContinuousViewEnv(gymnasium.Env):
                  fixed: dict[str, float] | None = None, budget: int = 3, penalty: float = 0.01,
                  z_dist: tuple[float, float] = (0.312, 0.464), occlusion_width: int = DEFAULT_OCCLUSION_WIDTH,
                  camera_model: str | None = None, coverage_target: float | None = None,
-                 regions: int = DEFAULT_REGIONS, reward_growth: float = 1.0) -> None:
+                 regions: int = DEFAULT_REGIONS, reward_growth: float = 1.0, seeable_regions: bool = False,
+                 relative_reward: bool = False) -> None:
         super().__init__()
         if not np.isfinite(reward_growth) or reward_growth <= 0:
             raise ValueError(f"reward_growth {reward_growth} must be a positive number (1: rewards are the gains)")
@@ -79,8 +96,6 @@ class ContinuousViewEnv(gymnasium.Env):
         engine = CoverageEngine(config, workpiece, spec, samples=samples, occlusion_width=occlusion_width,
                                 camera_model=camera_model)
         self.engine = engine
-        s = engine.samples
-        basis = AreaBasis(s, s.inspectable.copy(), s.inspectable.copy())
         low, high = seed_continuous_bounds(workpiece.mesh_in_world().bounds, SeedGridParams(), z_dist)
         centre = (low + high) / 2
         defaults = {"x": centre[0], "y": centre[1], "z": centre[2], "roll": 0.0, "pitch": 270.0, "yaw": 0.0}
@@ -88,10 +103,20 @@ class ContinuousViewEnv(gymnasium.Env):
         free_mask = np.array([c in free for c in COMPONENTS])
         self.checker = ReachabilityChecker(config, workpiece, spec)
         self.budget, self.penalty, self.reward_growth = int(budget), float(penalty), float(reward_growth)
-
+        command = ViewCommand(self.checker, low, high, free_mask, np.array([defaults[c] for c in COMPONENTS]))
+        self.command = command
+        s = engine.samples
+        # What some reachable view of the box sees: without it a region's fraction cannot say "done" (most
+        # regions are partly out of every view's sight) and late gains shrink towards nothing.
+        self.seeable = (self._seeable(int(free_mask.sum())) if seeable_regions or relative_reward
+                        else s.inspectable.copy())
+        if seeable_regions and self.seeable.any():
+            s = replace(s, region=assign_regions(s.points, self.seeable, int(regions)))
+        self.observed_samples = s
+        basis = AreaBasis(s, s.inspectable.copy(), s.inspectable.copy())
+        seeable_area = s.areas * self.seeable
         builder = DiagramBuilder()
-        command = builder.AddSystem(ViewCommand(self.checker, low, high, free_mask,
-                                                np.array([defaults[c] for c in COMPONENTS])))
+        builder.AddSystem(command)
         occ = engine.occlusion_spec
         cell = Cell(config, workpiece, occ, mode="robot", camera_model=engine.camera_model, noise=False,
                     depth_range=(occ.depth_min, occ.depth_max))
@@ -110,7 +135,7 @@ class ContinuousViewEnv(gymnasium.Env):
         builder.ConnectInput("actions", obs.GetInputPort("actions"))
         builder.ExportOutput(obs.get_output_port(0), "observations")
         diagram = builder.Build()
-        self.command, self.coverage_system = command, cov
+        self.coverage_system = cov
         simulator = Simulator(diagram)
         simulator.set_monitor(lambda c: EventStatus.ReachedTermination(diagram, "view budget used")
                               if c.get_time() >= self.budget - 0.5 else EventStatus.Succeeded())
@@ -124,6 +149,10 @@ class ContinuousViewEnv(gymnasium.Env):
             # Submodular coverage makes late views' gains tiny beside the first's; growing their weight
             # keeps them above the critic's error, so the policy still spreads its last views.
             view = max(0, round(context.get_time()) - 1)
+            if relative_reward and gain > 0:
+                covered = cov.covered(cov.GetMyContextFromRoot(context))
+                left = seeable_area[~covered].sum() / s.inspectable_area
+                gain = gain / (gain + left)
             return float((gain - self.penalty * (1.0 - valid)) * self.reward_growth ** view)
 
         def reset_handler(sim, ctx, seed) -> None:
@@ -139,6 +168,21 @@ class ContinuousViewEnv(gymnasium.Env):
     def pose_of(self, action: np.ndarray) -> np.ndarray:
         """The sensor pose X_WS an action commands."""
         return self.command.pose_of(action)
+
+    def reference_views(self, k: int) -> tuple[str, np.ndarray, np.ndarray]:
+        """The reference grid's reachable views: its name ("16^2 actions"), poses X_WS (m, 4, 4) and joints (m, 6)."""
+        g, actions = reference_grid(k)
+        ok = [(X, r) for X in map(self.pose_of, actions) if (r := self.checker.check(X)).reachable]
+        return (f"{g}^{k} actions", np.array([X for X, _ in ok]).reshape(-1, 4, 4),
+                np.array([r.q for _, r in ok]).reshape(-1, 6))
+
+    def _seeable(self, k: int) -> np.ndarray:
+        _, poses, qs = self.reference_views(k)
+        if not len(poses):
+            return np.zeros(len(self.engine.samples), dtype=bool)
+        # In this process: worker processes would each build a cell for a few hundred renders.
+        m = build_visibility_matrix(self.engine, poses, qs, workers=1).matrix
+        return (np.asarray(m.sum(axis=1)).ravel() > 0) & self.engine.samples.inspectable
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
