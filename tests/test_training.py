@@ -118,6 +118,23 @@ def test_a_resumed_qlearning_run_equals_the_uninterrupted_one(tmp_path):
     assert np.array_equal(a["history"], b["history"]) and len(a["history"]) == 20
 
 
+def test_a_killed_run_says_how_far_it_got(tmp_path):
+    """train.json is written at every checkpoint: a run stopped after the first one reports its steps and time."""
+    from vpdrake.errors import VpdrakeError
+    from vpdrake.training import build_setup, train
+
+    setup = build_setup(load_experiment(str(_config(tmp_path, "dqn", {"net_arch": [16, 16]}, name="small-kill"))))
+
+    def stop(done: int, total: int) -> None:
+        if done >= 150:
+            raise KeyboardInterrupt
+
+    with pytest.raises(VpdrakeError, match="checkpoint at 150 of 300 steps"):
+        train(setup, tmp_path / "run", steps=300, progress=stop, checkpoint_every=100)
+    info = json.loads((tmp_path / "run" / "train.json").read_text())
+    assert info["finished"] is False and info["steps_done"] == 100 and info["steps"] == 300 and info["seconds"] > 0
+
+
 def test_vectorised_dqn_checkpoints_and_resumes(tmp_path):
     """Two subprocess environments; checkpoints every 100 steps; --resume extends the run to more steps."""
     cfg = _config(tmp_path, "dqn", {"learning_rate": 0.001, "net_arch": [16, 16]}, name="small-vec")

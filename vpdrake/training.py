@@ -240,20 +240,27 @@ def train(setup: ExperimentSetup, out: Path, steps: int | None = None,
             raise VpdrakeError(f"--resume: no checkpoint in {out / 'checkpoints'}; train without --resume")
     write_text_atomic(out / "config.yaml", yaml.safe_dump(asdict(cfg), sort_keys=False))
     t0 = time.perf_counter()
-    if cfg.algorithm == "qlearning":
-        history = _train_qlearning(setup, out, total, every, start, progress)
-    else:
-        history = _train_sb3(setup, out, total, n_envs, every, start, progress)
-    from vpdrake.evaluation import best_checkpoint
-
     discrete = cfg.env == "discrete"
     env = setup.env
-    best = best_checkpoint(setup, out)
-    info = {"config": cfg.name, "algorithm": cfg.algorithm, "steps": total, "seconds": time.perf_counter() - t0,
-            "resumed_from": start[1] if start else 0, "n_envs": 1 if cfg.algorithm == "qlearning" else n_envs,
+    info = {"config": cfg.name, "algorithm": cfg.algorithm, "steps": total, "steps_done": start[1] if start else 0,
+            "finished": False, "seconds": 0.0, "resumed_from": start[1] if start else 0,
+            "n_envs": 1 if cfg.algorithm == "qlearning" else n_envs,
             "num_actions": int(env.action_space.n) if discrete else None,
-            "reachable_actions": int(env.reachable.sum()) if discrete else None,
-            "episode_coverage": history, "best_checkpoint": best, "command": " ".join(sys.argv)}
+            "reachable_actions": int(env.reachable.sum()) if discrete else None, "command": " ".join(sys.argv)}
+
+    def checkpointed(steps_done: int) -> None:
+        # A run killed between checkpoints still says how far it got and how long that took.
+        write_json_atomic(out / "train.json", {**info, "steps_done": steps_done, "seconds": time.perf_counter() - t0})
+
+    if cfg.algorithm == "qlearning":
+        history = _train_qlearning(setup, out, total, every, start, progress, checkpointed)
+    else:
+        history = _train_sb3(setup, out, total, n_envs, every, start, progress, checkpointed)
+    from vpdrake.evaluation import best_checkpoint
+
+    best = best_checkpoint(setup, out)
+    info.update(steps_done=total, finished=True, seconds=time.perf_counter() - t0, episode_coverage=history,
+                best_checkpoint=best)
     write_json_atomic(out / "train.json", info)
     return info
 
@@ -263,7 +270,8 @@ def _interrupted(out: Path, done: int, total: int) -> VpdrakeError:
                         f"continue with `vpdrake train CONFIG --out {out} --resume`")
 
 
-def _train_qlearning(setup: ExperimentSetup, out: Path, total: int, every: int, start, progress) -> list[float]:
+def _train_qlearning(setup: ExperimentSetup, out: Path, total: int, every: int, start, progress,
+                     checkpointed: Callable[[int], None]) -> list[float]:
     from vpdrake.agents.qlearning import QLearningAgent, QLearningParams
 
     cfg, env = setup.config, setup.env
@@ -275,6 +283,7 @@ def _train_qlearning(setup: ExperimentSetup, out: Path, total: int, every: int, 
 
     def save_checkpoint(h: list[float]) -> None:
         agent.save(ckpt / f"model_{len(h) * cfg.budget}_steps.npz", h)
+        checkpointed(len(h) * cfg.budget)
 
     try:
         curve = agent.train(env, episodes, history=history, checkpoint=save_checkpoint,
@@ -319,7 +328,8 @@ def make_vec_env(setup: ExperimentSetup, n_envs: int):
     return VecMonitor(SubprocVecEnv([setup.make_env] * n_envs, start_method="forkserver"))
 
 
-def _train_sb3(setup: ExperimentSetup, out: Path, total: int, n_envs: int, every: int, start, progress) -> list:
+def _train_sb3(setup: ExperimentSetup, out: Path, total: int, n_envs: int, every: int, start, progress,
+               checkpointed: Callable[[int], None]) -> list:
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
 
     import torch
@@ -347,13 +357,18 @@ def _train_sb3(setup: ExperimentSetup, out: Path, total: int, n_envs: int, every
             model = cls("MlpPolicy", vec, policy_kwargs={"net_arch": net}, seed=cfg.seed, verbose=0, device="cpu",
                         tensorboard_log=str(out / "tb"), **hp)
 
+        save_freq = max(1, every // n_envs)
+
         class _Progress(BaseCallback):
             def _on_step(self) -> bool:
                 if progress:
                     progress(self.num_timesteps, total)
+                # Runs after the CheckpointCallback in the list, on the calls it saves at.
+                if self.n_calls % save_freq == 0:
+                    checkpointed(self.num_timesteps)
                 return True
 
-        saver = CheckpointCallback(save_freq=max(1, every // n_envs), save_path=str(ckpt), name_prefix="model",
+        saver = CheckpointCallback(save_freq=save_freq, save_path=str(ckpt), name_prefix="model",
                                    save_replay_buffer=off_policy)
         remaining = total - model.num_timesteps
         try:
