@@ -82,7 +82,7 @@ def test_seeable_regions_and_relative_rewards():
     env = ContinuousViewEnv(CellConfig(), load_workpiece("flange"), load_sensor_spec(), budget=3, regions=6,
                             occlusion_width=256, seeable_regions=True, relative_reward=True)
     # Seeable, measured view by view with the engine (not through the visibility matrix).
-    _, poses, qs = env.reference_views(2)
+    _, poses, qs = env.grid_views()
     assert 100 < len(poses) <= 256
     seen = np.zeros(len(env.engine.samples), dtype=bool)
     for X, q in zip(poses, qs):

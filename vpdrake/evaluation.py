@@ -174,7 +174,7 @@ def _evaluate_continuous(setup: ExperimentSetup, runs: list, inspectable: list[f
     to_total = s.inspectable_area / s.total_area
     covs = [{"inspectable": c, "total_area": c * to_total} for c in inspectable]
     stats = _stats(covs)
-    grid, poses, qs = env.reference_views(env.action_space.shape[0])
+    grid, poses, qs = env.grid_views()
     greedy = {"inspectable": 0.0, "total_area": 0.0}
     if len(poses):
         M = build_visibility_matrix(env.engine, poses, qs, workers=1).matrix

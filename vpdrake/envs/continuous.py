@@ -108,7 +108,8 @@ class ContinuousViewEnv(gymnasium.Env):
         s = engine.samples
         # What some reachable view of the box sees: without it a region's fraction cannot say "done" (most
         # regions are partly out of every view's sight) and late gains shrink towards nothing.
-        self.seeable = (self._seeable(int(free_mask.sum())) if seeable_regions or relative_reward
+        self._k = int(free_mask.sum())
+        self.seeable = (self._seeable() if seeable_regions or relative_reward
                         else s.inspectable.copy())
         if seeable_regions and self.seeable.any():
             s = replace(s, region=assign_regions(s.points, self.seeable, int(regions)))
@@ -169,15 +170,16 @@ class ContinuousViewEnv(gymnasium.Env):
         """The sensor pose X_WS an action commands."""
         return self.command.pose_of(action)
 
-    def reference_views(self, k: int) -> tuple[str, np.ndarray, np.ndarray]:
+    def grid_views(self) -> tuple[str, np.ndarray, np.ndarray]:
         """The reference grid's reachable views: its name ("16^2 actions"), poses X_WS (m, 4, 4) and joints (m, 6)."""
+        k = self._k
         g, actions = reference_grid(k)
         ok = [(X, r) for X in map(self.pose_of, actions) if (r := self.checker.check(X)).reachable]
         return (f"{g}^{k} actions", np.array([X for X, _ in ok]).reshape(-1, 4, 4),
                 np.array([r.q for _, r in ok]).reshape(-1, 6))
 
-    def _seeable(self, k: int) -> np.ndarray:
-        _, poses, qs = self.reference_views(k)
+    def _seeable(self) -> np.ndarray:
+        _, poses, qs = self.grid_views()
         if not len(poses):
             return np.zeros(len(self.engine.samples), dtype=bool)
         # In this process: worker processes would each build a cell for a few hundred renders.
