@@ -80,7 +80,7 @@ def test_a_finer_coverage_state_and_growing_rewards():
 def test_seeable_regions_and_relative_rewards():
     """Regions over what the reference grid's views see, and rewards as shares of what they see still uncovered."""
     env = ContinuousViewEnv(CellConfig(), load_workpiece("flange"), load_sensor_spec(), budget=3, regions=6,
-                            occlusion_width=256, seeable_regions=True, relative_reward=True)
+                            occlusion_width=256, seeable_regions=True, relative_reward=True, observe_left=True)
     # Seeable, measured view by view with the engine (not through the visibility matrix).
     _, poses, qs = env.grid_views()
     assert 100 < len(poses) <= 256
@@ -105,4 +105,10 @@ def test_seeable_regions_and_relative_rewards():
     assert rewards == pytest.approx([covs[1] / seeable, (covs[2] - covs[1]) / (seeable - covs[1])], rel=1e-9)
     # A region's fraction is of its seeable area: weighted by those areas they give coverage / seeable.
     area = np.bincount(s.region[seen], weights=s.areas[seen], minlength=6)
+    assert obs.shape == (2 + 3 + 2 * 6,) and env.observation_space.contains(obs)
     assert obs[4:10] @ area / area.sum() == pytest.approx(covs[2] / seeable, rel=1e-9)
+    # Then each region's share of the seeable area still uncovered, from the covered samples themselves.
+    covered = env.coverage_system.covered(env.coverage_system.GetMyContextFromRoot(env._drake.simulator.get_context()))
+    left = np.bincount(s.region[seen & ~covered], weights=s.areas[seen & ~covered], minlength=6)
+    np.testing.assert_allclose(obs[10:16], left / left.sum(), rtol=1e-9, atol=1e-12)
+    check_env(env, skip_render_check=True)

@@ -173,7 +173,7 @@ def test_an_algorithm_for_the_other_action_space_gives_one_line(tmp_path):
     ({"extends": "seed-run14", "reward_growth": -1.5}, "reward_growth -1.5 must be a positive number"),
     ({"extends": "seed-run14", "seeable_regions": "yes"}, "seeable_regions 'yes' must be true or false"),
     ({"extends": "seed-run16", "regions": 32}, "apply to env: continuous only"),
-    ({"extends": "seed-run16", "relative_reward": True}, "apply to env: continuous only")])
+    ({"extends": "seed-run16", "observe_left": True}, "apply to env: continuous only")])
 def test_bad_continuous_keys_give_one_line(tmp_path, keys, message):
     cfg = tmp_path / "keys.yaml"
     cfg.write_text(yaml.safe_dump({"name": "keys", **keys}))

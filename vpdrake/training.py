@@ -57,6 +57,7 @@ class ExperimentConfig:
     reward_growth: float = 1.0            # continuous: view t's training reward is its gain times reward_growth**t
     seeable_regions: bool = False         # continuous: regions over what the reference grid's views see
     relative_reward: bool = False         # continuous: reward = the view's share of the seeable area left
+    observe_left: bool = False            # continuous: observe each region's share of the area left
     n_envs: int = 1                       # vectorised environments (subprocesses when > 1)
     coverage_target: float | None = None  # end an episode once coverage reaches it (budget = truncation)
     setting: str = "robot"                # discrete: "robot" (rendered, unreachable masked) or "seed" (sensor alone)
@@ -99,13 +100,13 @@ def load_experiment(name_or_path: str) -> ExperimentConfig:
         raise VpdrakeError(f"config {path}: regions {cfg.regions!r} must be a positive whole number")
     if not (isinstance(cfg.reward_growth, (int, float)) and 0 < cfg.reward_growth < float("inf")):
         raise VpdrakeError(f"config {path}: reward_growth {cfg.reward_growth!r} must be a positive number")
-    for key in ("seeable_regions", "relative_reward"):
+    for key in ("seeable_regions", "relative_reward", "observe_left"):
         if not isinstance(getattr(cfg, key), bool):
             raise VpdrakeError(f"config {path}: {key} {getattr(cfg, key)!r} must be true or false")
     if cfg.env != "continuous" and (cfg.reward_growth != 1 or cfg.regions is not None or cfg.seeable_regions
-                                    or cfg.relative_reward):
-        raise VpdrakeError(f"config {path}: regions, reward_growth, seeable_regions and relative_reward "
-                           "apply to env: continuous only")
+                                    or cfg.relative_reward or cfg.observe_left):
+        raise VpdrakeError(f"config {path}: regions, reward_growth, seeable_regions, relative_reward and "
+                           "observe_left apply to env: continuous only")
     if cfg.algorithm not in ALGORITHMS:
         raise VpdrakeError(f"config {path}: algorithm {cfg.algorithm!r} is not one of {', '.join(ALGORITHMS)}")
     return cfg
@@ -174,7 +175,7 @@ def build_setup(cfg: ExperimentConfig, workpiece_override: str | None = None) ->
                                  budget=cfg.budget, occlusion_width=cfg.occlusion_width or DEFAULT_OCCLUSION_WIDTH,
                                  coverage_target=cfg.coverage_target, regions=cfg.regions or DEFAULT_REGIONS,
                                  reward_growth=cfg.reward_growth, seeable_regions=cfg.seeable_regions,
-                                 relative_reward=cfg.relative_reward)
+                                 relative_reward=cfg.relative_reward, observe_left=cfg.observe_left)
         return ExperimentSetup(cfg, make(), None, make)
     if cfg.algorithm in CONTINUOUS_ALGORITHMS:
         raise VpdrakeError(f"config {cfg.name}: {cfg.algorithm} needs env: continuous; "

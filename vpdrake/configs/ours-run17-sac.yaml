@@ -15,6 +15,7 @@ regions: 64
 checkpoint_every: 2000   # each checkpoint is a candidate for best_model.zip
 seeable_regions: true
 relative_reward: true
+observe_left: true
 hyperparameters:
   learning_rate: 0.0003
   gamma: 0.5

@@ -15,6 +15,7 @@ n_envs: 2
 regions: 64
 seeable_regions: true
 relative_reward: true
+observe_left: true
 checkpoint_every: 2500   # each checkpoint is a candidate for best_model.zip
 hyperparameters:
   learning_rate: 0.0003

@@ -40,24 +40,29 @@ def reference_grid(k: int) -> tuple[int, list[np.ndarray]]:
 
 
 class _Observation(LeafSystem):
-    """Assembles the observation: action, last gain, inspectable coverage, region coverage, budget used."""
+    """Assembles the observation: action, last gain, inspectable coverage, region coverage, [each region's
+    share of the area still uncovered, given `region_areas`], budget used."""
 
-    def __init__(self, k: int, regions: int, budget: int) -> None:
+    def __init__(self, k: int, regions: int, budget: int, region_areas: np.ndarray | None = None) -> None:
         super().__init__()
         self._budget = budget
+        self._areas = region_areas
         self.DeclareVectorInputPort("actions", k)
         self.DeclareVectorInputPort("gain", 1)
         self.DeclareVectorInputPort("coverage", 4)
         self.DeclareVectorInputPort("region_coverage", regions)
-        self.size = k + 3 + regions
+        self.size = k + 3 + regions * (1 if region_areas is None else 2)
         self.DeclareVectorOutputPort("observations", self.size, self._Calc)
 
     def _Calc(self, context: Context, output: BasicVector) -> None:
         a = np.clip(self.get_input_port(0).Eval(context), -1, 1)
-        output.SetFromVector(np.concatenate([a, self.get_input_port(1).Eval(context),
-                                             [self.get_input_port(2).Eval(context)[2]],
-                                             self.get_input_port(3).Eval(context),
-                                             [min(1.0, context.get_time() / self._budget)]]))
+        regions = self.get_input_port(3).Eval(context)
+        parts = [a, self.get_input_port(1).Eval(context), [self.get_input_port(2).Eval(context)[2]], regions]
+        if self._areas is not None:
+            # Where what is left lies, at the same scale however little is left.
+            left = (1.0 - regions) * self._areas
+            parts.append(left / left.sum() if left.sum() > 0 else left)
+        output.SetFromVector(np.concatenate([*parts, [min(1.0, context.get_time() / self._budget)]]))
 
 
 class ContinuousViewEnv(gymnasium.Env):
@@ -72,6 +77,8 @@ class ContinuousViewEnv(gymnasium.Env):
     `seeable_regions` draws the regions over what the reference grid's reachable views see (a region
     then reads 1 once all of it that the box can see is covered); `relative_reward` makes a view's
     reward its share of that seeable area still uncovered before it (in [0, 1] at every step).
+    `observe_left` appends each region's share of the area its regions still leave uncovered (summing to
+    1 while any is left): late in an episode the few holes stand out as clearly as at its start.
     """
 
     metadata = {"render_modes": []}
@@ -81,7 +88,7 @@ class ContinuousViewEnv(gymnasium.Env):
                  z_dist: tuple[float, float] = (0.312, 0.464), occlusion_width: int = DEFAULT_OCCLUSION_WIDTH,
                  camera_model: str | None = None, coverage_target: float | None = None,
                  regions: int = DEFAULT_REGIONS, reward_growth: float = 1.0, seeable_regions: bool = False,
-                 relative_reward: bool = False) -> None:
+                 relative_reward: bool = False, observe_left: bool = False) -> None:
         super().__init__()
         if not np.isfinite(reward_growth) or reward_growth <= 0:
             raise ValueError(f"reward_growth {reward_growth} must be a positive number (1: rewards are the gains)")
@@ -123,7 +130,9 @@ class ContinuousViewEnv(gymnasium.Env):
                     depth_range=(occ.depth_min, occ.depth_max))
         cell_sys = builder.AddSystem(cell.diagram)
         cov = builder.AddSystem(CoverageSystem(basis, spec, occ, num_cameras=cell.num_cameras, with_valid_input=True))
-        obs = builder.AddSystem(_Observation(int(free_mask.sum()), s.num_regions, self.budget))
+        region_areas = np.bincount(s.region[s.region >= 0], weights=s.areas[s.region >= 0], minlength=s.num_regions)
+        obs = builder.AddSystem(_Observation(self._k, s.num_regions, self.budget,
+                                             region_areas if observe_left else None))
         builder.Connect(command.GetOutputPort("joint_positions"), cell_sys.get_input_port(0))
         builder.Connect(command.GetOutputPort("valid"), cov.GetInputPort("valid"))
         for i in range(cell.num_cameras):

@@ -95,4 +95,6 @@ class CoverageSystem(LeafSystem):
         covered = self.covered(context)
         num = np.bincount(samples.region[covered & (samples.region >= 0)],
                           weights=samples.areas[covered & (samples.region >= 0)], minlength=samples.num_regions).astype(float)
-        output.SetFromVector(np.divide(num, self._region_area, out=np.zeros_like(num), where=self._region_area > 0))
+        frac = np.divide(num, self._region_area, out=np.zeros_like(num), where=self._region_area > 0)
+        # A region's samples summed in another order can exceed its area by a rounding error.
+        output.SetFromVector(np.minimum(frac, 1.0))
