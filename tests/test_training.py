@@ -119,7 +119,7 @@ def test_a_resumed_qlearning_run_equals_the_uninterrupted_one(tmp_path):
 
 
 def test_a_killed_run_says_how_far_it_got(tmp_path):
-    """train.json is written at every checkpoint: a run stopped after the first one reports its steps and time."""
+    """train.json is written at every checkpoint: a stopped run reports the steps of its last one and its time."""
     from vpdrake.errors import VpdrakeError
     from vpdrake.training import build_setup, train
 
@@ -132,7 +132,7 @@ def test_a_killed_run_says_how_far_it_got(tmp_path):
     with pytest.raises(VpdrakeError, match="checkpoint at 150 of 300 steps"):
         train(setup, tmp_path / "run", steps=300, progress=stop, checkpoint_every=100)
     info = json.loads((tmp_path / "run" / "train.json").read_text())
-    assert info["finished"] is False and info["steps_done"] == 100 and info["steps"] == 300 and info["seconds"] > 0
+    assert info["finished"] is False and info["steps_done"] == 150 and info["steps"] == 300 and info["seconds"] > 0
 
 
 def test_vectorised_dqn_checkpoints_and_resumes(tmp_path):

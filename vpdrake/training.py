@@ -380,6 +380,7 @@ def _train_sb3(setup: ExperimentSetup, out: Path, total: int, n_envs: int, every
             model.save(ckpt / f"model_{model.num_timesteps}_steps.zip")
             if off_policy:
                 model.save_replay_buffer(ckpt / f"model_replay_buffer_{model.num_timesteps}_steps.pkl")
+            checkpointed(model.num_timesteps)
             raise _interrupted(out, model.num_timesteps, total) from None
         with atomic_path(out / "model.zip") as tmp:
             model.save(tmp)

@@ -39,7 +39,8 @@ def row(name: str, steps_cap: int | None, n_envs: int | None, reuse: bool, runs:
     out = runs / cfg.name
     full = cfg.episodes * cfg.budget
     steps = min(full, steps_cap) if steps_cap else full
-    if reuse and (out / "model.zip").is_file():
+    # A stopped run (train.json written at its checkpoints, no model.zip) is reusable for its best checkpoint.
+    if reuse and (out / "train.json").is_file() and ((out / "model.zip").is_file() or best):
         info = json.loads((out / "train.json").read_text())
     else:
         info = train(setup, out, steps, n_envs=n_envs)
@@ -52,7 +53,7 @@ def row(name: str, steps_cap: int | None, n_envs: int | None, reuse: bool, runs:
     return {"config": cfg.name, "algorithm": cfg.algorithm, "setting": cfg.setting,
             "actions": f"{info['num_actions']} ({info['reachable_actions']} reachable)" if discrete
             else f"continuous {'-'.join(cfg.free)}",
-            "views": cfg.budget, "steps": info["steps"], "best_steps": chosen["steps"] if best else None,
+            "views": cfg.budget, "steps": info.get("steps_done", info["steps"]), "best_steps": chosen["steps"] if best else None,
             "seed_steps": full, "train_s": info["seconds"],
             "n_envs": info.get("n_envs", 1), "agent": result["coverage"]["total_area"]["mean"],
             "agent_inspectable": result["coverage"]["inspectable"]["mean"],
