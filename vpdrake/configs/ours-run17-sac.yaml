@@ -1,11 +1,12 @@
 # vpdrake's SAC on the seed's run 17 (same mesh, pose, continuous x-y box, 60 deg tilt, 20 views), with
 # ours-run18-sac's settings: an off-policy learner that replays every rendered view, the entropy
 # weight starting at 0.01, a short horizon (gamma 0.5: each step favours its own gain given what is
-# covered, the greedy rule for a submodular objective), 64 coverage regions in the observation and
-# one gradient step per rendered view; and view t's training reward grown by 1.25^t, so the last
-# views' gains (a thousandth of the area) stay above the critic's error and the policy keeps
-# spreading them. (gamma 0.8, 16 regions and half an update per view plateaued at 0.216-0.221 from
-# 50,000 to 84,000 steps; without the growth these settings stayed near 0.21 from 14,000 steps on.)
+# covered, the greedy rule for a submodular objective), one gradient step per rendered view, 64
+# coverage regions drawn over what the 16 x 16 grid's reachable views see (25 % of the inspectable
+# area), each region's share of that area still uncovered in the observation, and a view's reward its
+# share of it. 0.220 at 18,000 steps (93 % of the grid greedy), 0.210-0.220 to 40,000. (Plain 64
+# regions with view t's gain grown by 1.25^t: 0.222 at 42,000; gamma 0.8, 16 regions and half an
+# update per view plateaued at 0.216-0.221 from 50,000 to 84,000 steps.)
 name: ours-run17-sac
 extends: seed-run17
 description: Run 17's continuous x-y box and budget with SAC, two environments, 64 coverage regions

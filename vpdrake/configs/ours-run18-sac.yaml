@@ -6,7 +6,11 @@
 #   each step favour its own gain given what is covered (coverage is submodular: the greedy rule);
 # - 64 coverage regions in the observation (16 are coarser than a view's footprint: after ten views
 #   every region is partly covered and the state no longer says where the holes are);
-# - two gradient steps per two-environment step (one update per rendered view, SB3's default is half).
+# - two gradient steps per two-environment step (one update per rendered view, SB3's default is half);
+# - the regions drawn over what the 16 x 16 grid's reachable views see (46 % of the inspectable area:
+#   a region then reads 1 when done), each region's share of that area still uncovered observed too, and
+#   a view rewarded with its share of it (late views' rewards as large as the first's).
+#   0.438 at 25,000 steps (97 % of the grid greedy); without the last two, 0.41 from 32,500 on.
 name: ours-run18-sac
 extends: seed-run18
 description: Run 18's continuous x-y box and budget with SAC, two environments, 64 coverage regions
