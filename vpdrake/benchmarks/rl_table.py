@@ -53,7 +53,8 @@ def row(name: str, steps_cap: int | None, n_envs: int | None, reuse: bool, runs:
     return {"config": cfg.name, "algorithm": cfg.algorithm, "setting": cfg.setting,
             "actions": f"{info['num_actions']} ({info['reachable_actions']} reachable)" if discrete
             else f"continuous {'-'.join(cfg.free)}",
-            "views": cfg.budget, "steps": info.get("steps_done", info["steps"]), "best_steps": chosen["steps"] if best else None,
+            "views": cfg.budget, "steps": info.get("steps_done", info["steps"]),
+            "best_steps": chosen["steps"] if best else None,
             "seed_steps": full, "train_s": info["seconds"],
             "n_envs": info.get("n_envs", 1), "agent": result["coverage"]["total_area"]["mean"],
             "agent_inspectable": result["coverage"]["inspectable"]["mean"],

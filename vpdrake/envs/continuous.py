@@ -130,9 +130,8 @@ class ContinuousViewEnv(gymnasium.Env):
                     depth_range=(occ.depth_min, occ.depth_max))
         cell_sys = builder.AddSystem(cell.diagram)
         cov = builder.AddSystem(CoverageSystem(basis, spec, occ, num_cameras=cell.num_cameras, with_valid_input=True))
-        region_areas = np.bincount(s.region[s.region >= 0], weights=s.areas[s.region >= 0], minlength=s.num_regions)
         obs = builder.AddSystem(_Observation(self._k, s.num_regions, self.budget,
-                                             region_areas if observe_left else None))
+                                             cov.region_areas if observe_left else None))
         builder.Connect(command.GetOutputPort("joint_positions"), cell_sys.get_input_port(0))
         builder.Connect(command.GetOutputPort("valid"), cov.GetInputPort("valid"))
         for i in range(cell.num_cameras):

@@ -49,6 +49,11 @@ class CoverageSystem(LeafSystem):
         self._region_area = np.array([samples.areas[region == r].sum() for r in range(k)])
         self.DeclareVectorOutputPort("region_coverage", k, self._CalcRegions, {self.xa_ticket()})
 
+    @property
+    def region_areas(self) -> np.ndarray:
+        """Area (K,) of each surface region's samples."""
+        return self._region_area
+
     def measured(self, context: Context) -> np.ndarray:
         """Samples (n,) the current inputs measure."""
         depths, poses = [], []
