@@ -112,3 +112,33 @@ def test_seeable_regions_and_relative_rewards():
     left = np.bincount(s.region[seen & ~covered], weights=s.areas[seen & ~covered], minlength=6)
     np.testing.assert_allclose(obs[10:16], left / left.sum(), rtol=1e-9, atol=1e-12)
     check_env(env, skip_render_check=True)
+
+
+def test_the_seed_setting_measures_every_view_with_the_sensor_alone():
+    """The seed's setting: the sensor put straight at the pose, even where the robot cannot reach it."""
+    from vpdrake.planning.pipeline import seed_setting_engine
+
+    wp = load_workpiece("flange", pose=(2.6, -0.6, 1.02, 0, 0, 0))  # beyond the UR10e's reach
+    env = ContinuousViewEnv(CellConfig(), wp, load_sensor_spec(), budget=2, setting="seed")
+    assert env.engine.occlusion_spec.width == 256 and env.engine.camera_model == "single"
+    actions = [np.array([-0.2, 0.1]), np.array([0.3, -0.3])]
+    env.reset(seed=0)
+    rewards = []
+    for a in actions:
+        _, r, _, _, info = env.step(a)
+        assert not info["reachable"] and info["reason"] == "out_of_reach"
+        rewards.append(r)
+    # A second engine of the seed's setting, through the visibility matrix: the same covered area.
+    e = seed_setting_engine(CellConfig(noise=False), wp, load_sensor_spec(), samples=env.engine.samples)
+    M = build_visibility_matrix(e, np.array([env.pose_of(a) for a in actions]), None, workers=1, use_cache=False).matrix
+    s = e.samples
+    first = np.asarray(M[:, 0].todense()).ravel() > 0
+    both = np.asarray(M.sum(axis=1)).ravel() > 0
+    assert info["coverage"] == pytest.approx(s.areas[both & s.inspectable].sum() / s.inspectable_area, rel=1e-9)
+    assert rewards[0] == pytest.approx(s.areas[first & s.inspectable].sum() / s.inspectable_area, rel=1e-9)
+    assert rewards[0] > 0.05
+    name, poses, qs = env.grid_views()
+    assert name == "16^2 actions" and poses.shape == (256, 4, 4) and qs is None
+    check_env(env, skip_render_check=True)
+    with pytest.raises(ValueError, match="setting"):
+        ContinuousViewEnv(CellConfig(), wp, load_sensor_spec(), setting="gazebo")

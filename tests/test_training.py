@@ -228,6 +228,24 @@ def test_rl_table_continuous_row(tmp_path):
     assert 0 < row["sensor_alone_bound"] <= row["sensor_alone_union"] <= 1
 
 
+def test_rl_table_continuous_row_in_the_seed_setting(tmp_path):
+    """--setting seed on a continuous config: the sensor alone at every commanded pose. Greedy then picks
+    from the very views the sensor-alone ILP is solved over, so HiGHS's bound caps it and the agent."""
+    doc = {"name": "small-cs", "algorithm": "ppo", "env": "continuous", "workpiece": "flange", "budget": 2,
+           "episodes": 16, "candidates": {}, "hyperparameters": {"n_steps": 16, "batch_size": 16, "net_arch": [16]}}
+    cfg = tmp_path / "cs.yaml"
+    cfg.write_text(yaml.safe_dump(doc))
+    j = tmp_path / "rows.json"
+    r = subprocess.run([sys.executable, "-m", "vpdrake.benchmarks.rl_table", str(cfg), "--setting", "seed", "--runs",
+                        str(tmp_path / "runs"), "--json", str(j)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    (row,) = json.loads(j.read_text())
+    assert row["config"] == "small-cs-seed-setting" and row["setting"] == "seed"
+    assert row["bound_normalisation"] == "inspectable"
+    assert 0 < row["greedy_inspectable"] <= row["sensor_alone_bound"] + 1e-9
+    assert 0 < row["agent_inspectable"] <= row["sensor_alone_union"] + 1e-9
+
+
 def test_the_seed_setting_masks_nothing_and_bounds_the_robot_setting(tmp_path):
     """setting: seed puts the sensor alone at every pose (one viewpoint, 256 px): nothing is masked for
     reachability, and sensor_alone_bound is HiGHS's bound on that setting's own matrix."""

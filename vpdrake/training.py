@@ -60,7 +60,7 @@ class ExperimentConfig:
     observe_left: bool = False            # continuous: observe each region's share of the area left
     n_envs: int = 1                       # vectorised environments (subprocesses when > 1)
     coverage_target: float | None = None  # end an episode once coverage reaches it (budget = truncation)
-    setting: str = "robot"                # discrete: "robot" (rendered, unreachable masked) or "seed" (sensor alone)
+    setting: str = "robot"                # "robot" (rendered, unreachable masked) or "seed" (sensor alone)
     checkpoint_every: int = 10_000        # environment steps between checkpoints
 
 
@@ -169,13 +169,12 @@ def build_setup(cfg: ExperimentConfig, workpiece_override: str | None = None) ->
         if cfg.algorithm not in CONTINUOUS_ALGORITHMS:
             raise VpdrakeError(f"config {cfg.name}: the continuous environment trains with "
                                f"{' or '.join(CONTINUOUS_ALGORITHMS)}, not {cfg.algorithm}")
-        if cfg.setting != "robot":
-            raise VpdrakeError(f"config {cfg.name}: the continuous environment renders the robot; use setting: robot")
         make = functools.partial(ContinuousViewEnv, config, wp, spec, free=tuple(cfg.free), fixed=cfg.fixed,
                                  budget=cfg.budget, occlusion_width=cfg.occlusion_width or DEFAULT_OCCLUSION_WIDTH,
                                  coverage_target=cfg.coverage_target, regions=cfg.regions or DEFAULT_REGIONS,
                                  reward_growth=cfg.reward_growth, seeable_regions=cfg.seeable_regions,
-                                 relative_reward=cfg.relative_reward, observe_left=cfg.observe_left)
+                                 relative_reward=cfg.relative_reward, observe_left=cfg.observe_left,
+                                 setting=cfg.setting)
         return ExperimentSetup(cfg, make(), None, make)
     if cfg.algorithm in CONTINUOUS_ALGORITHMS:
         raise VpdrakeError(f"config {cfg.name}: {cfg.algorithm} needs env: continuous; "

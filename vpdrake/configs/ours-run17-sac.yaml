@@ -13,7 +13,7 @@ description: Run 17's continuous x-y box and budget with SAC, two environments, 
 algorithm: sac
 n_envs: 2
 regions: 64
-checkpoint_every: 2000   # each checkpoint is a candidate for best_model.zip
+checkpoint_every: 1000   # each checkpoint is a candidate for best_model.zip
 seeable_regions: true
 relative_reward: true
 observe_left: true
@@ -25,3 +25,4 @@ hyperparameters:
   gradient_steps: 2
   ent_coef: auto_0.01
   net_arch: [128, 128]
+  target_entropy: -4.0

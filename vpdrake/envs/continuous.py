@@ -17,6 +17,7 @@ from vpdrake.coverage.engine import DEFAULT_OCCLUSION_WIDTH, CoverageEngine
 from vpdrake.coverage.metrics import AreaBasis
 from vpdrake.coverage.matrix import build_visibility_matrix
 from vpdrake.coverage.samples import DEFAULT_REGIONS, assign_regions, sample_surface
+from vpdrake.coverage.scoring import SEED_RAYCAST_WIDTH
 from vpdrake.envs.discrete import _check_target, episode_end
 from vpdrake.mesh.workpieces import Workpiece
 from vpdrake.reachability import REASONS, ReachabilityChecker
@@ -79,6 +80,9 @@ class ContinuousViewEnv(gymnasium.Env):
     reward its share of that seeable area still uncovered before it (in [0, 1] at every step).
     `observe_left` appends each region's share of the area its regions still leave uncovered (summing to
     1 while any is left): late in an episode the few holes stand out as clearly as at its start.
+    `setting` "seed" is the seed paper's training setting: the sensor put straight at each pose (no robot
+    drawn, nothing masked, every view measured), one viewpoint, its ray caster's 256 x 205 rays;
+    `info["reachable"]` still says whether the robot could take the view.
     """
 
     metadata = {"render_modes": []}
@@ -88,8 +92,14 @@ class ContinuousViewEnv(gymnasium.Env):
                  z_dist: tuple[float, float] = (0.312, 0.464), occlusion_width: int = DEFAULT_OCCLUSION_WIDTH,
                  camera_model: str | None = None, coverage_target: float | None = None,
                  regions: int = DEFAULT_REGIONS, reward_growth: float = 1.0, seeable_regions: bool = False,
-                 relative_reward: bool = False, observe_left: bool = False) -> None:
+                 relative_reward: bool = False, observe_left: bool = False, setting: str = "robot") -> None:
         super().__init__()
+        if setting not in ("robot", "seed"):
+            raise ValueError(f"setting {setting!r} must be 'robot' (the cell) or 'seed' (the sensor alone)")
+        self.setting = setting
+        robot = setting == "robot"
+        if not robot:
+            occlusion_width, camera_model = SEED_RAYCAST_WIDTH, "single"
         if not np.isfinite(reward_growth) or reward_growth <= 0:
             raise ValueError(f"reward_growth {reward_growth} must be a positive number (1: rewards are the gains)")
         self.coverage_target = _check_target(coverage_target)
@@ -126,14 +136,17 @@ class ContinuousViewEnv(gymnasium.Env):
         builder = DiagramBuilder()
         builder.AddSystem(command)
         occ = engine.occlusion_spec
-        cell = Cell(config, workpiece, occ, mode="robot", camera_model=engine.camera_model, noise=False,
-                    depth_range=(occ.depth_min, occ.depth_max))
+        cell = Cell(config, workpiece, occ, mode="robot" if robot else "sensor", camera_model=engine.camera_model,
+                    noise=False, depth_range=(occ.depth_min, occ.depth_max))
         cell_sys = builder.AddSystem(cell.diagram)
-        cov = builder.AddSystem(CoverageSystem(basis, spec, occ, num_cameras=cell.num_cameras, with_valid_input=True))
+        cov = builder.AddSystem(CoverageSystem(basis, spec, occ, num_cameras=cell.num_cameras, with_valid_input=robot))
         obs = builder.AddSystem(_Observation(self._k, s.num_regions, self.budget,
                                              cov.region_areas if observe_left else None))
-        builder.Connect(command.GetOutputPort("joint_positions"), cell_sys.get_input_port(0))
-        builder.Connect(command.GetOutputPort("valid"), cov.GetInputPort("valid"))
+        if robot:
+            builder.Connect(command.GetOutputPort("joint_positions"), cell_sys.get_input_port(0))
+            builder.Connect(command.GetOutputPort("valid"), cov.GetInputPort("valid"))
+        else:
+            builder.Connect(command.GetOutputPort("sensor_pose"), cell_sys.get_input_port(0))
         for i in range(cell.num_cameras):
             builder.Connect(cell_sys.GetOutputPort(f"depth_image_{i}"), cov.GetInputPort(f"depth_image_{i}"))
             builder.Connect(cell_sys.GetOutputPort(f"camera_pose_{i}"), cov.GetInputPort(f"camera_pose_{i}"))
@@ -154,7 +167,7 @@ class ContinuousViewEnv(gymnasium.Env):
 
         def reward(system, context) -> float:
             gain = cov.GetOutputPort("gain").Eval(cov.GetMyContextFromRoot(context))[0]
-            valid = command.GetOutputPort("valid").Eval(command.GetMyContextFromRoot(context))[0]
+            valid = command.GetOutputPort("valid").Eval(command.GetMyContextFromRoot(context))[0] if robot else 1.0
             # Submodular coverage makes late views' gains tiny beside the first's; growing their weight
             # keeps them above the critic's error, so the policy still spreads its last views.
             view = max(0, round(context.get_time()) - 1)
@@ -178,10 +191,13 @@ class ContinuousViewEnv(gymnasium.Env):
         """The sensor pose X_WS an action commands."""
         return self.command.pose_of(action)
 
-    def grid_views(self) -> tuple[str, np.ndarray, np.ndarray]:
-        """The reference grid's reachable views: its name ("16^2 actions"), poses X_WS (m, 4, 4) and joints (m, 6)."""
+    def grid_views(self) -> tuple[str, np.ndarray, np.ndarray | None]:
+        """The reference grid's reachable views: its name ("16^2 actions"), poses X_WS (m, 4, 4) and joints (m, 6);
+        in the seed's setting all its views, joints None (the sensor alone)."""
         k = self._k
         g, actions = reference_grid(k)
+        if self.setting == "seed":
+            return f"{g}^{k} actions", np.array([self.pose_of(a) for a in actions]).reshape(-1, 4, 4), None
         ok = [(X, r) for X in map(self.pose_of, actions) if (r := self.checker.check(X)).reachable]
         return (f"{g}^{k} actions", np.array([X for X, _ in ok]).reshape(-1, 4, 4),
                 np.array([r.q for _, r in ok]).reshape(-1, 6))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
 
 from vpdrake.candidates import pose_from_seed_action
@@ -12,7 +13,8 @@ from vpdrake.robot.ur_kinematics import Q_HOME
 
 
 class ViewCommand(LeafSystem):
-    """Input `actions` (k in [-1, 1]) -> outputs `joint_positions` (6), `valid` (1), `reason` (1, index into REASONS).
+    """Input `actions` (k in [-1, 1]) -> outputs `joint_positions` (6), `valid` (1), `reason` (1, index into
+    REASONS) and `sensor_pose` (7: qw qx qy qz x y z of X_WS, the commanded pose itself, for a sensor-alone cell).
 
     The free pose components (of x, y, z in m, roll, pitch, yaw in degrees: the seed's A4) are mapped
     linearly from [-1, 1] to [low, high]; the others stay at `fixed`. An unreachable view reports
@@ -34,6 +36,8 @@ class ViewCommand(LeafSystem):
         self.DeclareVectorOutputPort("joint_positions", 6, lambda c, o: o.SetFromVector(self._reached(c)[:6]))
         self.DeclareVectorOutputPort("valid", 1, lambda c, o: o.SetAtIndex(0, self._reached(c)[6]))
         self.DeclareVectorOutputPort("reason", 1, lambda c, o: o.SetAtIndex(0, self._reached(c)[7]))
+        self.DeclareVectorOutputPort("sensor_pose", 7, self._CalcSensorPose,
+                                     prerequisites_of_calc={self.input_port_ticket(port.get_index())})
 
     def pose_of(self, action: np.ndarray) -> np.ndarray:
         """X_WS (4x4) of a normalised action."""
@@ -41,6 +45,10 @@ class ViewCommand(LeafSystem):
         v = self._fixed.copy()
         v[self._free] = self._low[self._free] + (np.clip(a, -1, 1) + 1) / 2 * (self._high - self._low)[self._free]
         return pose_from_seed_action(v)
+
+    def _CalcSensorPose(self, context: Context, output: BasicVector) -> None:
+        X = RigidTransform(self.pose_of(self.get_input_port(0).Eval(context)))
+        output.SetFromVector(np.concatenate([X.rotation().ToQuaternion().wxyz(), X.translation()]))
 
     def _reached(self, context: Context) -> np.ndarray:
         return self._reach.Eval(context).get_value()
