@@ -110,9 +110,12 @@ def test_a_resumed_qlearning_run_equals_the_uninterrupted_one(tmp_path):
     whole, split = tmp_path / "whole", tmp_path / "split"
     assert vpdrake("train", str(cfg), "--steps", "60", "--checkpoint-every", "30", "--out", str(whole)).returncode == 0
     assert vpdrake("train", str(cfg), "--steps", "30", "--checkpoint-every", "30", "--out", str(split)).returncode == 0
+    first = json.loads((split / "train.json").read_text())["seconds"]
     r = vpdrake("train", str(cfg), "--steps", "60", "--checkpoint-every", "30", "--out", str(split), "--resume")
     assert r.returncode == 0, r.stderr
-    assert json.loads((split / "train.json").read_text())["resumed_from"] == 30
+    info = json.loads((split / "train.json").read_text())
+    # The resumed part's time, and the earlier part's beside it (the whole run's train time is their sum).
+    assert info["resumed_from"] == 30 and info["earlier_seconds"] == first > 0
     a, b = np.load(whole / "model.zip"), np.load(split / "model.zip")
     assert np.abs(a["q"]).sum() > 0 and np.array_equal(a["q"], b["q"])
     assert np.array_equal(a["history"], b["history"]) and len(a["history"]) == 20

@@ -8,6 +8,7 @@ A run folder holds the resolved config, the model, TensorBoard logs and periodic
 
 from __future__ import annotations
 
+import json
 import re
 import sys
 import time
@@ -239,11 +240,13 @@ def train(setup: ExperimentSetup, out: Path, steps: int | None = None,
         if start is None:
             raise VpdrakeError(f"--resume: no checkpoint in {out / 'checkpoints'}; train without --resume")
     write_text_atomic(out / "config.yaml", yaml.safe_dump(asdict(cfg), sort_keys=False))
+    # A resumed run's train time counts the seconds its earlier part took (as its train.json says).
+    earlier = _earlier_seconds(out) if start else 0.0
     t0 = time.perf_counter()
     discrete = cfg.env == "discrete"
     env = setup.env
     info = {"config": cfg.name, "algorithm": cfg.algorithm, "steps": total, "steps_done": start[1] if start else 0,
-            "finished": False, "seconds": 0.0, "resumed_from": start[1] if start else 0,
+            "finished": False, "seconds": 0.0, "earlier_seconds": earlier, "resumed_from": start[1] if start else 0,
             "n_envs": 1 if cfg.algorithm == "qlearning" else n_envs,
             "num_actions": int(env.action_space.n) if discrete else None,
             "reachable_actions": int(env.reachable.sum()) if discrete else None, "command": " ".join(sys.argv)}
@@ -263,6 +266,15 @@ def train(setup: ExperimentSetup, out: Path, steps: int | None = None,
                 best_checkpoint=best)
     write_json_atomic(out / "train.json", info)
     return info
+
+
+def _earlier_seconds(out: Path) -> float:
+    """Seconds of training before this run resumed: its train.json's, and those before them."""
+    try:
+        prev = json.loads((out / "train.json").read_text())
+        return float(prev.get("seconds", 0.0)) + float(prev.get("earlier_seconds", 0.0))
+    except (OSError, ValueError, TypeError, AttributeError):
+        return 0.0
 
 
 def _interrupted(out: Path, done: int, total: int) -> VpdrakeError:

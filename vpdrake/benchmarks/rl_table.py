@@ -55,7 +55,7 @@ def row(name: str, steps_cap: int | None, n_envs: int | None, reuse: bool, runs:
             else f"continuous {'-'.join(cfg.free)}",
             "views": cfg.budget, "steps": info.get("steps_done", info["steps"]),
             "best_steps": chosen["steps"] if best else None,
-            "seed_steps": full, "train_s": info["seconds"],
+            "seed_steps": full, "train_s": info["seconds"] + info.get("earlier_seconds", 0.0),
             "n_envs": info.get("n_envs", 1), "agent": result["coverage"]["total_area"]["mean"],
             "agent_inspectable": result["coverage"]["inspectable"]["mean"],
             "greedy": result["greedy_same_budget"]["total_area"],

@@ -58,7 +58,8 @@ def run_train(args: argparse.Namespace) -> int:
         bar.close()
     actions = (f"{info['reachable_actions']} of {info['num_actions']} actions reachable" if info["num_actions"]
                else "continuous actions")
-    resumed = f", resumed at {info['resumed_from']}" if info["resumed_from"] else ""
+    resumed = (f", resumed at {info['resumed_from']} (+{info['earlier_seconds']:.1f} s before)"
+               if info["resumed_from"] else "")
     print(f"{cfg.name}: {cfg.algorithm}, {info['steps']} steps{resumed} in {info['seconds']:.1f} s "
           f"({info['n_envs']} env{'s' if info['n_envs'] > 1 else ''}), {actions}; "
           f"wrote {out / 'model.zip'}")

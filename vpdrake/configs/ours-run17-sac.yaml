@@ -4,9 +4,11 @@
 # covered, the greedy rule for a submodular objective), one gradient step per rendered view, 64
 # coverage regions drawn over what the 16 x 16 grid's reachable views see (25 % of the inspectable
 # area), each region's share of that area still uncovered in the observation, and a view's reward its
-# share of it. 0.220 at 18,000 steps (93 % of the grid greedy), 0.210-0.220 to 40,000. (Plain 64
-# regions with view t's gain grown by 1.25^t: 0.222 at 42,000; gamma 0.8, 16 regions and half an
-# update per view plateaued at 0.216-0.221 from 50,000 to 84,000 steps.)
+# share of it. The target entropy is -4, not SB3's -2 (minus the action dimension): the policy's noise
+# per component shrinks about e-fold, so the critic values the view aimed at rather than a blur over
+# the neighbouring grid cells, which is what the last views' small holes need. 0.228 at 35,000 steps
+# (97 % of the grid greedy), 0.223-0.228 from 12,000 on; at -2 0.220 at 18,000 (93 %), 0.210-0.220 to
+# 40,000. (128 regions at -2: 0.223 at 34,000, 0.205-0.223 from 17,000.)
 name: ours-run17-sac
 extends: seed-run17
 description: Run 17's continuous x-y box and budget with SAC, two environments, 64 coverage regions

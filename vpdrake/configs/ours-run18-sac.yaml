@@ -20,7 +20,7 @@ regions: 64
 seeable_regions: true
 relative_reward: true
 observe_left: true
-checkpoint_every: 2500   # each checkpoint is a candidate for best_model.zip
+checkpoint_every: 1000   # each checkpoint is a candidate for best_model.zip
 hyperparameters:
   learning_rate: 0.0003
   gamma: 0.5
@@ -29,3 +29,4 @@ hyperparameters:
   gradient_steps: 2
   ent_coef: auto_0.01
   net_arch: [128, 128]
+  target_entropy: -4.0
