@@ -10,7 +10,11 @@
 # - the regions drawn over what the 16 x 16 grid's reachable views see (46 % of the inspectable area:
 #   a region then reads 1 when done), each region's share of that area still uncovered observed too, and
 #   a view rewarded with its share of it (late views' rewards as large as the first's).
-#   0.438 at 25,000 steps (97 % of the grid greedy); without the last two, 0.41 from 32,500 on.
+#   At SB3's target entropy 0.438 at 25,000 steps (97 % of the grid greedy), 0.41-0.42 from 30,000
+#   to 40,000; without the last two, 0.41 from 32,500 on;
+# - the target entropy -4, not SB3's -2 (minus the action dimension): the policy's noise per component
+#   shrinks about e-fold, so the critic values the view aimed at rather than a blur over its
+#   neighbours. 0.446 at 40,000 steps (98.5 %), 0.435-0.446 from 40,000 to 50,000.
 name: ours-run18-sac
 extends: seed-run18
 description: Run 18's continuous x-y box and budget with SAC, two environments, 64 coverage regions
