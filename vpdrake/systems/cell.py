@@ -55,6 +55,12 @@ def xyzrpy_to_transform(pose: tuple[float, ...] | np.ndarray) -> RigidTransform:
     return RigidTransform(RollPitchYaw(p[3:6]), p[:3])
 
 
+def sensor_pose_positions(X_WS: np.ndarray) -> np.ndarray:
+    """The sensor-alone cell's positions (its `sensor_pose` input) for X_WS: qw qx qy qz x y z."""
+    X = RigidTransform(np.asarray(X_WS, dtype=float))
+    return np.concatenate([X.rotation().ToQuaternion().wxyz(), X.translation()])
+
+
 @dataclass
 class CellHandles:
     """What `populate_plant` added: model instances, bodies and the frames users need."""
@@ -232,8 +238,7 @@ class Cell:
 
     def set_sensor_pose(self, context: Context, X_WS: np.ndarray) -> None:
         """Place the sensor alone (mode "sensor") at X_WS (4x4, sensor optical frame in the world)."""
-        X = RigidTransform(np.asarray(X_WS, dtype=float))
-        q = np.concatenate([X.rotation().ToQuaternion().wxyz(), X.translation()])
+        q = sensor_pose_positions(X_WS)
         self.diagram.get_input_port(0).FixValue(context, q)
         self.plant.SetPositions(self._plant_context, q)
 

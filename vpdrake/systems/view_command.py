@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
 
 from vpdrake.candidates import pose_from_seed_action
 from vpdrake.reachability import REASONS, ReachabilityChecker
 from vpdrake.robot.ur_kinematics import Q_HOME
+from vpdrake.systems.cell import sensor_pose_positions
 
 
 class ViewCommand(LeafSystem):
@@ -47,8 +47,7 @@ class ViewCommand(LeafSystem):
         return pose_from_seed_action(v)
 
     def _CalcSensorPose(self, context: Context, output: BasicVector) -> None:
-        X = RigidTransform(self.pose_of(self.get_input_port(0).Eval(context)))
-        output.SetFromVector(np.concatenate([X.rotation().ToQuaternion().wxyz(), X.translation()]))
+        output.SetFromVector(sensor_pose_positions(self.pose_of(self.get_input_port(0).Eval(context))))
 
     def _reached(self, context: Context) -> np.ndarray:
         return self._reach.Eval(context).get_value()
