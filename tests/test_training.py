@@ -213,18 +213,24 @@ def test_rl_table_rows_respect_the_proven_bound(tmp_path):
     assert 0 < row["sensor_alone_bound"] <= 1
 
 
-def test_rl_table_continuous_row(tmp_path):
-    """A continuous row: greedy over the reference grid, random views, and the sensor-alone grid figures."""
-    doc = {"name": "small-c", "algorithm": "ppo", "env": "continuous", "workpiece": "flange", "budget": 2,
+def _continuous_table_row(tmp_path, name: str, *flags: str) -> tuple[str, dict]:
+    """`rl_table` on a small continuous PPO config (two views of the flange): its printout and its one row."""
+    doc = {"name": name, "algorithm": "ppo", "env": "continuous", "workpiece": "flange", "budget": 2,
            "episodes": 16, "candidates": {}, "hyperparameters": {"n_steps": 16, "batch_size": 16, "net_arch": [16]}}
-    cfg = tmp_path / "c.yaml"
+    cfg = tmp_path / f"{name}.yaml"
     cfg.write_text(yaml.safe_dump(doc))
     j = tmp_path / "rows.json"
-    r = subprocess.run([sys.executable, "-m", "vpdrake.benchmarks.rl_table", str(cfg), "--best", "--runs",
+    r = subprocess.run([sys.executable, "-m", "vpdrake.benchmarks.rl_table", str(cfg), *flags, "--runs",
                         str(tmp_path / "runs"), "--json", str(j)], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     (row,) = json.loads(j.read_text())
-    assert "| small-c | ppo | continuous x-y |" in r.stdout and "random views" in r.stdout
+    return r.stdout, row
+
+
+def test_rl_table_continuous_row(tmp_path):
+    """A continuous row: greedy over the reference grid, random views, and the sensor-alone grid figures."""
+    stdout, row = _continuous_table_row(tmp_path, "small-c", "--best")
+    assert "| small-c | ppo | continuous x-y |" in stdout and "random views" in stdout
     assert row["best_steps"] == 32 and row["greedy_note"] == "16^2 actions"
     assert 0 < row["random"] and 0 < row["greedy"] <= 1
     # Two views of the grid cannot cover more than everything the grid sees; the ILP's bound holds.
@@ -234,15 +240,7 @@ def test_rl_table_continuous_row(tmp_path):
 def test_rl_table_continuous_row_in_the_seed_setting(tmp_path):
     """--setting seed on a continuous config: the sensor alone at every commanded pose. Greedy then picks
     from the very views the sensor-alone ILP is solved over, so HiGHS's bound caps it and the agent."""
-    doc = {"name": "small-cs", "algorithm": "ppo", "env": "continuous", "workpiece": "flange", "budget": 2,
-           "episodes": 16, "candidates": {}, "hyperparameters": {"n_steps": 16, "batch_size": 16, "net_arch": [16]}}
-    cfg = tmp_path / "cs.yaml"
-    cfg.write_text(yaml.safe_dump(doc))
-    j = tmp_path / "rows.json"
-    r = subprocess.run([sys.executable, "-m", "vpdrake.benchmarks.rl_table", str(cfg), "--setting", "seed", "--runs",
-                        str(tmp_path / "runs"), "--json", str(j)], capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, r.stderr
-    (row,) = json.loads(j.read_text())
+    _, row = _continuous_table_row(tmp_path, "small-cs", "--setting", "seed")
     assert row["config"] == "small-cs-seed-setting" and row["setting"] == "seed"
     assert row["bound_normalisation"] == "inspectable"
     assert 0 < row["greedy_inspectable"] <= row["sensor_alone_bound"] + 1e-9

@@ -7,7 +7,7 @@
 # share of it. The target entropy is -4, not SB3's -2 (minus the action dimension): the policy's noise
 # per component shrinks about e-fold, so the critic values the view aimed at rather than a blur over
 # the neighbouring grid cells, which is what the last views' small holes need. 0.228 at 35,000 steps
-# (97 % of the grid greedy), 0.223-0.228 from 12,000 on; at -2 0.220 at 18,000 (93 %), 0.210-0.220 to
+# (97 % of the grid greedy), 0.223-0.228 from 14,000 on; at -2 0.220 at 18,000 (93 %), 0.210-0.220 to
 # 40,000. (128 regions at -2: 0.223 at 34,000, 0.205-0.223 from 17,000.)
 name: ours-run17-sac
 extends: seed-run17

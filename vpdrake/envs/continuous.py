@@ -62,7 +62,8 @@ class _Observation(LeafSystem):
         if self._areas is not None:
             # Where what is left lies, at the same scale however little is left.
             left = (1.0 - regions) * self._areas
-            parts.append(left / left.sum() if left.sum() > 0 else left)
+            total = left.sum()
+            parts.append(left / total if total > 0 else left)
         output.SetFromVector(np.concatenate([*parts, [min(1.0, context.get_time() / self._budget)]]))
 
 
@@ -196,11 +197,11 @@ class ContinuousViewEnv(gymnasium.Env):
         in the seed's setting all its views, joints None (the sensor alone)."""
         k = self._k
         g, actions = reference_grid(k)
+        name, poses = f"{g}^{k} actions", [self.pose_of(a) for a in actions]
         if self.setting == "seed":
-            return f"{g}^{k} actions", np.array([self.pose_of(a) for a in actions]).reshape(-1, 4, 4), None
-        ok = [(X, r) for X in map(self.pose_of, actions) if (r := self.checker.check(X)).reachable]
-        return (f"{g}^{k} actions", np.array([X for X, _ in ok]).reshape(-1, 4, 4),
-                np.array([r.q for _, r in ok]).reshape(-1, 6))
+            return name, np.array(poses).reshape(-1, 4, 4), None
+        ok = [(X, r) for X in poses if (r := self.checker.check(X)).reachable]
+        return name, np.array([X for X, _ in ok]).reshape(-1, 4, 4), np.array([r.q for _, r in ok]).reshape(-1, 6)
 
     def _seeable(self) -> np.ndarray:
         _, poses, qs = self.grid_views()
