@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from vpdrake.coverage.cached import PackedCoverage
+from vpdrake.rl.envs.packed_coverage import PackedCoverage
 
 
 def test_packed_updates_equal_mask_arithmetic():

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vpdrake.candidates import (
+from vpdrake.views.candidates import (
     SeedGridParams,
     action_box,
     seed_angles_to_rotation,
@@ -16,7 +16,7 @@ from vpdrake.candidates import (
     surface_views,
     view_to_seed_frame,
 )
-from vpdrake.cell_config import CellConfig
+from vpdrake.cell.config import CellConfig
 from vpdrake.coverage.samples import sample_surface
 from vpdrake.mesh.workpieces import load_workpiece
 

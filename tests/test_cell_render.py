@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 import trimesh
 
-from vpdrake.cell_config import CellConfig
+from vpdrake.cell.config import CellConfig
 from vpdrake.mesh.workpieces import list_workpieces, load_workpiece
-from vpdrake.sensor import load_sensor_spec
-from vpdrake.systems.cell import Cell
+from vpdrake.cell.sensor import load_sensor_spec
+from vpdrake.cell.diagram import Cell
 
 
 def _down_view(p: np.ndarray) -> np.ndarray:

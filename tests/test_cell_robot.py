@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vpdrake.cell_config import CellConfig
+from vpdrake.cell.config import CellConfig
 from vpdrake.mesh.workpieces import load_workpiece
-from vpdrake.reachability import ReachabilityChecker, default_view_of_part, reachable_joints
+from vpdrake.views.reachability import ReachabilityChecker, default_view_of_part, reachable_joints
 from vpdrake.robot.ur_kinematics import Q_HOME, UR10E, fk
-from vpdrake.sensor import load_sensor_spec
-from vpdrake.systems.cell import Cell, xyzrpy_to_transform
+from vpdrake.cell.sensor import load_sensor_spec
+from vpdrake.cell.diagram import Cell, xyzrpy_to_transform
 
 
 @pytest.fixture(scope="module")

@@ -94,8 +94,8 @@ def test_cell_view_writes_images_and_point_cloud(tmp_path):
 def test_score_reports_every_pose_and_normalisation(tmp_path):
     from vpdrake.exports.poses_csv import write_poses_csv
     from vpdrake.mesh.workpieces import load_workpiece
-    from vpdrake.reachability import default_view_of_part
-    from vpdrake.sensor import load_sensor_spec
+    from vpdrake.views.reachability import default_view_of_part
+    from vpdrake.cell.sensor import load_sensor_spec
 
     wp = load_workpiece("flange")
     X = default_view_of_part(wp, load_sensor_spec())

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from vpdrake.cell_config import CellConfig
+from vpdrake.cell.config import CellConfig
 from vpdrake.coverage.matrix import build_visibility_matrix
-from vpdrake.envs.continuous import ContinuousViewEnv
+from vpdrake.rl.envs.continuous import ContinuousViewEnv
 from vpdrake.mesh.workpieces import load_workpiece
-from vpdrake.sensor import load_sensor_spec
+from vpdrake.cell.sensor import load_sensor_spec
 
 
 @pytest.fixture(scope="module")
@@ -116,7 +116,7 @@ def test_seeable_regions_and_relative_rewards():
 
 def test_the_seed_setting_measures_every_view_with_the_sensor_alone():
     """The seed's setting: the sensor put straight at the pose, even where the robot cannot reach it."""
-    from vpdrake.planning.pipeline import seed_setting_engine
+    from vpdrake.rl.candidate_pool import seed_setting_engine
 
     wp = load_workpiece("flange", pose=(2.6, -0.6, 1.02, 0, 0, 0))  # beyond the UR10e's reach
     env = ContinuousViewEnv(CellConfig(), wp, load_sensor_spec(), budget=2, setting="seed")

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 import trimesh
 
-from vpdrake.cell_config import CellConfig
+from vpdrake.cell.config import CellConfig
 from vpdrake.coverage.engine import CoverageEngine
 from vpdrake.coverage.matrix import build_visibility_matrix, cache_key
 from vpdrake.mesh.workpieces import load_workpiece
-from vpdrake.reachability import ReachabilityChecker
-from vpdrake.sensor import load_sensor_spec
+from vpdrake.views.reachability import ReachabilityChecker
+from vpdrake.cell.sensor import load_sensor_spec
 
 TABLE_Z = 1.02
 CENTRE = np.array([1.25, -0.6])
@@ -146,7 +146,7 @@ def test_visibility_cache_is_identical_and_invalidated(tmp_path, spec):
 
 def test_geometric_mask_matches_projecting_each_point(spec):
     from vpdrake.coverage.visibility import geometric_mask
-    from vpdrake.measurement import project
+    from vpdrake.coverage.measurement import project
 
     rng = np.random.default_rng(3)
     X = _down(1.5)

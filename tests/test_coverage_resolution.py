@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vpdrake.candidates import SurfaceCandidateParams, surface_views
-from vpdrake.cell_config import CellConfig
+from vpdrake.views.candidates import SurfaceCandidateParams, surface_views
+from vpdrake.cell.config import CellConfig
 from vpdrake.coverage.engine import DEFAULT_OCCLUSION_WIDTH, CoverageEngine
 from vpdrake.coverage.samples import DEFAULT_SPACING_M
 from vpdrake.mesh.workpieces import load_workpiece
-from vpdrake.sensor import load_sensor_spec
+from vpdrake.cell.sensor import load_sensor_spec
 
 
 def _views(engine, n=10):

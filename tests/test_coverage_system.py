@@ -7,14 +7,14 @@ import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from vpdrake.cell_config import CellConfig
+from vpdrake.cell.config import CellConfig
 from vpdrake.coverage.engine import CoverageEngine
 from vpdrake.coverage.metrics import AreaBasis
 from vpdrake.mesh.workpieces import load_workpiece
-from vpdrake.reachability import default_view_of_part, rotate_about_optical_axis
-from vpdrake.sensor import load_sensor_spec
-from vpdrake.systems.cell import Cell
-from vpdrake.systems.coverage_system import CoverageSystem
+from vpdrake.views.reachability import default_view_of_part, rotate_about_optical_axis
+from vpdrake.cell.sensor import load_sensor_spec
+from vpdrake.cell.diagram import Cell
+from vpdrake.coverage.system import CoverageSystem
 
 
 def test_coverage_system_matches_engine_and_accumulates():

@@ -9,15 +9,15 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import vpdrake.envs  # noqa: F401  (registers the ids)
-from vpdrake.agents.qlearning import QLearningAgent, QLearningParams
-from vpdrake.candidates import SeedGridParams, seed_grid
-from vpdrake.cell_config import CellConfig
+import vpdrake.rl.envs  # noqa: F401  (registers the ids)
+from vpdrake.rl.agents.qlearning import QLearningAgent, QLearningParams
+from vpdrake.views.candidates import SeedGridParams, seed_grid
+from vpdrake.cell.config import CellConfig
 from vpdrake.coverage.engine import CoverageEngine
 from vpdrake.coverage.matrix import build_visibility_matrix
-from vpdrake.envs.factory import discrete_env_from_prepared
+from vpdrake.rl.envs.factory import discrete_env_from_prepared
 from vpdrake.mesh.workpieces import load_workpiece
-from vpdrake.sensor import load_sensor_spec
+from vpdrake.cell.sensor import load_sensor_spec
 
 
 @pytest.fixture(scope="module")
@@ -110,7 +110,7 @@ def test_q_learning_beats_random(prepared):
 
 def test_a_coverage_target_terminates_and_the_budget_truncates(prepared):
     """With coverage_target the episode terminates on reaching it; short of it, the budget truncates."""
-    from vpdrake.envs.factory import discrete_env_factory
+    from vpdrake.rl.envs.factory import discrete_env_factory
 
     free = discrete_env_from_prepared(prepared, budget=8)
     free.reset(seed=0)

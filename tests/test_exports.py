@@ -13,7 +13,7 @@ from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from mcap.reader import make_reader
 from scipy.spatial.transform import Rotation
 
-from vpdrake.errors import VpdrakeError
+from vpdrake.util.errors import VpdrakeError
 from vpdrake.exports import mcap_log
 from vpdrake.exports.mcap_log import write_mcap_log
 from vpdrake.exports.poses_csv import R_ES, read_poses_csv, write_poses_csv

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from vpdrake.errors import VpdrakeError
+from vpdrake.util.errors import VpdrakeError
 from vpdrake.mesh import loading
 from vpdrake.mesh.loading import body_count, load_mesh, mesh_sha256, write_obj_with_normals
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vpdrake.paths import WORKPIECES_DIR
+from vpdrake.util.folders import WORKPIECES_DIR
 
 EVIL = "flange\nmovej([0,0,0,0,0,0])\n#x"
 
@@ -47,8 +47,8 @@ def test_plan_writes_every_file_with_consistent_numbers(planned):
     assert doc["path"]["min_clearance_m"] > 0.01 - 1e-9  # the cell's margin
     # Each view's pose is the robot's FK at its joints times the mount.
     from vpdrake.robot.ur_kinematics import fk
-    from vpdrake.sensor import load_sensor_spec
-    from vpdrake.systems.cell import xyzrpy_to_transform
+    from vpdrake.cell.sensor import load_sensor_spec
+    from vpdrake.cell.diagram import xyzrpy_to_transform
     from scipy.spatial.transform import Rotation
 
     X_WB = xyzrpy_to_transform(doc["cell"]["robot_base_xyzrpy"]).GetAsMatrix4()

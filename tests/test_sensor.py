@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vpdrake.errors import VpdrakeError
-from vpdrake.sensor import load_sensor_spec
+from vpdrake.util.errors import VpdrakeError
+from vpdrake.cell.sensor import load_sensor_spec
 
 
 def test_n35_intrinsics_follow_the_data_sheet():

@@ -9,7 +9,7 @@ import sys
 import pytest
 import yaml
 
-from vpdrake.training import bundled_configs, load_experiment
+from vpdrake.rl.experiments import bundled_configs, load_experiment
 
 
 def vpdrake(*args: str) -> subprocess.CompletedProcess:
@@ -123,8 +123,9 @@ def test_a_resumed_qlearning_run_equals_the_uninterrupted_one(tmp_path):
 
 def test_a_killed_run_says_how_far_it_got(tmp_path):
     """train.json is written at every checkpoint: a stopped run reports the steps of its last one and its time."""
-    from vpdrake.errors import VpdrakeError
-    from vpdrake.training import build_setup, train
+    from vpdrake.util.errors import VpdrakeError
+    from vpdrake.rl.experiments import build_setup
+    from vpdrake.rl.training import train
 
     setup = build_setup(load_experiment(str(_config(tmp_path, "dqn", {"net_arch": [16, 16]}, name="small-kill"))))
 
@@ -200,7 +201,7 @@ def test_rl_table_rows_respect_the_proven_bound(tmp_path):
     """The README table's command: a row per config; no agent or greedy beats HiGHS's proven upper bound."""
     cfg = _config(tmp_path, "qlearning", {"epsilon_decay": 0.95}, name="small-table")
     j = tmp_path / "rows.json"
-    r = subprocess.run([sys.executable, "-m", "vpdrake.benchmarks.rl_table", str(cfg), "--runs", str(tmp_path / "runs"),
+    r = subprocess.run([sys.executable, "-m", "vpdrake.bench.rl_table", str(cfg), "--runs", str(tmp_path / "runs"),
                         "--json", str(j)], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     (row,) = json.loads(j.read_text())
@@ -220,7 +221,7 @@ def _continuous_table_row(tmp_path, name: str, *flags: str) -> tuple[str, dict]:
     cfg = tmp_path / f"{name}.yaml"
     cfg.write_text(yaml.safe_dump(doc))
     j = tmp_path / "rows.json"
-    r = subprocess.run([sys.executable, "-m", "vpdrake.benchmarks.rl_table", str(cfg), *flags, "--runs",
+    r = subprocess.run([sys.executable, "-m", "vpdrake.bench.rl_table", str(cfg), *flags, "--runs",
                         str(tmp_path / "runs"), "--json", str(j)], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     (row,) = json.loads(j.read_text())
@@ -252,9 +253,9 @@ def test_the_seed_setting_masks_nothing_and_bounds_the_robot_setting(tmp_path):
     reachability, and sensor_alone_bound is HiGHS's bound on that setting's own matrix."""
     import numpy as np
 
-    from vpdrake.evaluation import sensor_alone_bound
+    from vpdrake.rl.evaluation import sensor_alone_bound
     from vpdrake.planning.set_cover import plan_views
-    from vpdrake.training import build_setup
+    from vpdrake.rl.experiments import build_setup
 
     doc = yaml.safe_load(_config(tmp_path, "qlearning", {}, name="small-seed").read_text())
     robot = build_setup(load_experiment(str(_config(tmp_path, "qlearning", {}, name="small-robot"))))

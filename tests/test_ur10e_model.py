@@ -9,7 +9,7 @@ import warnings
 import numpy as np
 import pytest
 
-from vpdrake.paths import UR10E_URDF
+from vpdrake.util.folders import UR10E_URDF
 from vpdrake.robot import make_urdf
 from vpdrake.robot.ur_kinematics import (
     Q_HOME,

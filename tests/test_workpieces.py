@@ -14,7 +14,7 @@ import trimesh
 import yaml
 from scipy.spatial.transform import Rotation
 
-from vpdrake.errors import VpdrakeError
+from vpdrake.util.errors import VpdrakeError
 from vpdrake.mesh import (
     Workpiece,
     default_workpiece_name,
@@ -24,7 +24,7 @@ from vpdrake.mesh import (
     workpiece_summary,
 )
 from vpdrake.mesh.authoring import FLANGE
-from vpdrake.paths import REPO_ROOT, WORKPIECES_DIR
+from vpdrake.util.folders import REPO_ROOT, WORKPIECES_DIR
 
 REFERENCE_STL = Path("/work/shared/reference/workpieces/workpiece_1.STL")
 NAMES = ["bracket", "ribbed_housing", "welded_frame", "flange"]

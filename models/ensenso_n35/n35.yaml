@@ -1,5 +1,5 @@
 # Ensenso N35-606-16-BL stereo 3D sensor (IDS), as vpdrake models it.
-# Read by vpdrake.sensor.load_sensor_spec; another sensor is another such file (`--sensor FILE`).
+# Read by vpdrake.cell.sensor.load_sensor_spec; another sensor is another such file (`--sensor FILE`).
 # Sources: the N35 data sheet figures in the seed paper's setup (SEED_SETUP.md).
 name: Ensenso N35-606-16-BL
 

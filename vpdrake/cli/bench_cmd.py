@@ -31,10 +31,10 @@ def run(args: argparse.Namespace) -> int:
     import sys
     from pathlib import Path
 
-    from vpdrake.atomic import write_json_atomic
-    from vpdrake.benchmarks.suite import STAGES
-    from vpdrake.benchmarks.suite import run as run_bench
-    from vpdrake.errors import VpdrakeError
+    from vpdrake.util.atomic import write_json_atomic
+    from vpdrake.bench.suite import STAGES
+    from vpdrake.bench.suite import run as run_bench
+    from vpdrake.util.errors import VpdrakeError
 
     only = tuple(s.strip() for s in args.only.split(",") if s.strip()) if args.only else STAGES
     if not only or set(only) - set(STAGES):

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from vpdrake.cli.common import add_cell_args, add_workpiece_args, load_setup, parse_floats
-from vpdrake.errors import VpdrakeError
+from vpdrake.util.errors import VpdrakeError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -25,9 +25,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vpdrake.cell_output import write_measurement
-    from vpdrake.reachability import default_view_of_part, reachable_joints
-    from vpdrake.systems.cell import Cell, xyzrpy_to_transform
+    from vpdrake.exports.cell_outputs import write_measurement
+    from vpdrake.views.reachability import default_view_of_part, reachable_joints
+    from vpdrake.cell.diagram import Cell, xyzrpy_to_transform
 
     config, workpiece, spec = load_setup(args)
     meshcat = None

@@ -5,10 +5,10 @@ from __future__ import annotations
 import argparse
 import math
 
-from vpdrake.cell_config import CellConfig, load_cell_config
-from vpdrake.errors import VpdrakeError
+from vpdrake.cell.config import CellConfig, load_cell_config
+from vpdrake.util.errors import VpdrakeError
 from vpdrake.mesh.workpieces import Workpiece, load_workpiece
-from vpdrake.sensor import SensorSpec, load_sensor_spec
+from vpdrake.cell.sensor import SensorSpec, load_sensor_spec
 
 
 def add_workpiece_args(p: argparse.ArgumentParser, positional: bool = False) -> None:

@@ -8,7 +8,7 @@ import sys
 from collections.abc import Sequence
 
 from vpdrake import __version__
-from vpdrake.errors import VpdrakeError
+from vpdrake.util.errors import VpdrakeError
 
 
 class _OneLineFormatter(logging.Formatter):

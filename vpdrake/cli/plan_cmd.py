@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from vpdrake.cli.common import add_cell_args, add_workpiece_args, load_setup
-from vpdrake.errors import VpdrakeError
+from vpdrake.util.errors import VpdrakeError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -34,9 +34,9 @@ def run(args: argparse.Namespace) -> int:
     from vpdrake.coverage.scoring import seed_voxel_coverage
     from vpdrake.exports.plan_files import write_plan_outputs
     from vpdrake.exports.urscript import sanitize_name
-    from vpdrake.paths import PROGRAMS_DIR
+    from vpdrake.util.folders import PROGRAMS_DIR
     from vpdrake.planning.pipeline import plan_inspection
-    from vpdrake.systems.view_clouds import simulated_view_clouds
+    from vpdrake.exports.view_clouds import simulated_view_clouds
 
     policy = None
     if args.planner not in ("greedy", "ilp"):
@@ -96,30 +96,20 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _policy_views(args: argparse.Namespace):
-    """The best deterministic rollout of a trained model, on the workpiece and pose its config names."""
-    from vpdrake.evaluation import load_policy, rollout, rollout_views
-    from vpdrake.training import workpiece_path, build_setup, load_experiment
+    """The policy's views; plans on the same part at the same pose the policy saw."""
+    from vpdrake.rl import policy_views
 
-    model = Path(args.planner)
-    config_file = model.with_name("config.yaml")
-    if not model.is_file() or not config_file.is_file():
-        raise VpdrakeError(f"--planner {model}: needs a model.zip and the config.yaml `vpdrake train` wrote beside it")
-    cfg = load_experiment(str(config_file))
     if args.pose is not None:
-        raise VpdrakeError(f"--pose does not apply to a policy: {cfg.name} was trained with the part at "
-                           f"{cfg.pose_xyzrpy or 'its stored pose'}")
-    setup = build_setup(cfg, args.workpiece)
-    best, _ = rollout(setup.env, load_policy(model, setup.env), seed=0)
-    # Plan on the same part at the same pose the policy saw.
-    args.workpiece = workpiece_path(cfg, args.workpiece)
-    args.pose = list(cfg.pose_xyzrpy) if cfg.pose_xyzrpy is not None else None
-    return rollout_views(setup, best)
+        raise VpdrakeError("--pose does not apply to a policy: it was trained with the part at its config's pose")
+    found = policy_views(args.planner, args.workpiece)
+    args.workpiece, args.pose = found.workpiece, found.pose_xyzrpy
+    return found.candidates
 
 
 def _show(config, workpiece, spec, joints) -> None:
     from pydrake.geometry import StartMeshcat
 
-    from vpdrake.systems.cell import Cell
+    from vpdrake.cell.diagram import Cell
 
     meshcat = StartMeshcat()
     cell = Cell(config, workpiece, spec.scaled(160), mode="robot", meshcat=meshcat)

@@ -20,7 +20,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vpdrake.atomic import write_json_atomic
+    from vpdrake.util.atomic import write_json_atomic
     from vpdrake.cli.progress import stage_progress
     from vpdrake.coverage.scoring import score_poses
     from vpdrake.exports.poses_csv import read_poses_csv

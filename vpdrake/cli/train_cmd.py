@@ -32,8 +32,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run_train(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from vpdrake.errors import VpdrakeError
-    from vpdrake.training import build_setup, load_experiment, train
+    from vpdrake.util.errors import VpdrakeError
+    from vpdrake.rl.experiments import build_setup, load_experiment
+    from vpdrake.rl.training import train
 
     cfg = load_experiment(args.config)
     if args.steps is not None and args.steps < 1:
@@ -71,10 +72,10 @@ def run_train(args: argparse.Namespace) -> int:
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    from vpdrake.atomic import write_json_atomic
-    from vpdrake.errors import VpdrakeError
-    from vpdrake.evaluation import evaluate, rollout_document
-    from vpdrake.training import build_setup, load_experiment
+    from vpdrake.util.atomic import write_json_atomic
+    from vpdrake.util.errors import VpdrakeError
+    from vpdrake.rl.evaluation import evaluate, rollout_document
+    from vpdrake.rl.experiments import build_setup, load_experiment
 
     model = Path(args.model)
     config_file = model.with_name("config.yaml")

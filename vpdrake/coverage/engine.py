@@ -6,11 +6,11 @@ from dataclasses import replace
 
 import numpy as np
 
-from vpdrake.cell_config import CellConfig
+from vpdrake.cell.config import CellConfig
 from vpdrake.coverage.samples import DEFAULT_SPACING_M, SurfaceSamples, sample_surface
 from vpdrake.coverage.visibility import camera_poses, measured_mask
 from vpdrake.mesh.workpieces import Workpiece
-from vpdrake.sensor import SensorSpec
+from vpdrake.cell.sensor import SensorSpec
 
 # Chosen by measurement (tests/test_coverage_resolution.py, README): at 320 px wide the occlusion
 # image changes coverage by far less than 0.5 % against the full 1280 px, and renders ~15x faster.
@@ -41,7 +41,7 @@ class CoverageEngine:
     def _cell(self, mode: str):
         """The occlusion cell for a mode ("robot" / "sensor"), built once."""
         if mode not in self._cells:
-            from vpdrake.systems.cell import Cell
+            from vpdrake.cell.diagram import Cell
 
             cell = Cell(self.config, self.workpiece, self.occlusion_spec, mode=mode, camera_model=self.camera_model,
                         noise=False, depth_range=(self.occlusion_spec.depth_min, self.occlusion_spec.depth_max))

@@ -13,7 +13,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from vpdrake import __version__
-from vpdrake.paths import cache_dir
+from vpdrake.util.folders import cache_dir
 
 ProgressFn = Callable[[int, int], None]
 

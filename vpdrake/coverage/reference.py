@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vpdrake.candidates import (
+from vpdrake.views.candidates import (
     CandidateSet,
     SeedGridParams,
     SurfaceCandidateParams,

@@ -43,8 +43,8 @@ class ScoreResult:
 
 def seed_voxel_coverage(engine: CoverageEngine, poses: np.ndarray, seed: int = 0) -> float:
     """The seed's measure of a pose list: noisy 256-px clouds, MLS, 2 mm voxels, over the whole mesh area."""
-    from vpdrake.measurement import measured_points
-    from vpdrake.systems.cell import Cell
+    from vpdrake.coverage.measurement import measured_points
+    from vpdrake.cell.diagram import Cell
 
     spec = engine.spec.scaled(SEED_RAYCAST_WIDTH)
     cell = Cell(engine.config, engine.workpiece, spec, mode="sensor", camera_model=engine.camera_model, noise=True)

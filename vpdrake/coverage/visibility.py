@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 from vpdrake.coverage.samples import SurfaceSamples
-from vpdrake.measurement import visible_in_depth
-from vpdrake.sensor import SensorSpec
+from vpdrake.coverage.measurement import visible_in_depth
+from vpdrake.cell.sensor import SensorSpec
 
 
 def geometric_mask(points: np.ndarray, normals: np.ndarray, X_WC: np.ndarray, spec: SensorSpec,

@@ -18,7 +18,7 @@ try:
 except ImportError:  # foxglove-sdk before the rename of `schemas` to `messages`
     from foxglove import schemas as fm  # type: ignore[no-redef]
 
-from vpdrake.atomic import atomic_path
+from vpdrake.util.atomic import atomic_path
 
 TOPIC_CELL = "/cell"
 TOPIC_TF = "/tf"

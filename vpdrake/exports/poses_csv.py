@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from vpdrake.atomic import write_text_atomic
-from vpdrake.errors import VpdrakeError
+from vpdrake.util.atomic import write_text_atomic
+from vpdrake.util.errors import VpdrakeError
 
 HEADER = ("x", "y", "z", "qx", "qy", "qz", "qw")
 CONVENTIONS = ("optical", "seed")

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from vpdrake.atomic import write_text_atomic
-from vpdrake.errors import VpdrakeError
+from vpdrake.util.atomic import write_text_atomic
+from vpdrake.util.errors import VpdrakeError
 
 STEP_KINDS = ("via", "view")
 

@@ -21,7 +21,7 @@ import yaml
 
 from vpdrake.mesh.loading import write_obj_with_normals
 from vpdrake.mesh.workpieces import CATALOG_PATH, default_user_pose
-from vpdrake.paths import WORKPIECES_DIR
+from vpdrake.util.folders import WORKPIECES_DIR
 
 log = logging.getLogger(__name__)
 

@@ -16,7 +16,7 @@ import trimesh
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from vpdrake.errors import VpdrakeError
+from vpdrake.util.errors import VpdrakeError
 
 log = logging.getLogger(__name__)
 

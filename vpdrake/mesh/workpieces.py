@@ -13,9 +13,9 @@ import numpy as np
 import trimesh
 import yaml
 
-from vpdrake.errors import VpdrakeError
+from vpdrake.util.errors import VpdrakeError
 from vpdrake.mesh.loading import body_count, load_mesh, mesh_sha256, write_obj_with_normals
-from vpdrake.paths import WORKPIECES_DIR, cache_dir
+from vpdrake.util.folders import WORKPIECES_DIR, cache_dir
 
 log = logging.getLogger(__name__)
 

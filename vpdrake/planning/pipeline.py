@@ -11,20 +11,20 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from vpdrake.candidates import CandidateSet, seed_grid, seed_random, surface_views
-from vpdrake.cell_config import CellConfig
+from vpdrake.views.candidates import CandidateSet, seed_grid, seed_random, surface_views
+from vpdrake.cell.config import CellConfig
 from vpdrake.coverage.engine import CoverageEngine
 from vpdrake.coverage.matrix import build_visibility_matrix
 from vpdrake.coverage.metrics import AreaBasis
 from vpdrake.coverage.reference import reference_views
-from vpdrake.errors import VpdrakeError
+from vpdrake.util.errors import VpdrakeError
 from vpdrake.mesh.workpieces import Workpiece
-from vpdrake.planning.paths import JointPath, plan_joint_path
+from vpdrake.planning.motion import JointPath, plan_joint_path
 from vpdrake.planning.sequencing import Sequence, order_views
 from vpdrake.planning.set_cover import CoverPlan, InfeasibleTargetError, plan_views
-from vpdrake.reachability import Reach, ReachabilityChecker, count_reasons
+from vpdrake.views.reachability import Reach, ReachabilityChecker, count_reasons
 from vpdrake.robot.ur_kinematics import Q_HOME, UR10E, fk
-from vpdrake.sensor import SensorSpec
+from vpdrake.cell.sensor import SensorSpec
 
 CANDIDATE_SETS = ("surface", "seed-square", "seed-triangle", "seed-random")
 Progress = Callable[[str, int, int], None]
@@ -44,7 +44,7 @@ def make_candidates(name: str, engine: CoverageEngine) -> CandidateSet:
     raise VpdrakeError(f"unknown candidate set {name!r}; choose one of {', '.join(CANDIDATE_SETS)}")
 
 
-@dataclass
+@dataclass(frozen=True)
 class Prepared:
     """Everything a plan and its verification share: engine, checker, area basis, the reachable pool."""
 
@@ -104,47 +104,7 @@ def prepare(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, candidat
                     {"reachability_s": t1 - t0, "visibility_s": t2 - t1})
 
 
-def prepare_candidates(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, cand: CandidateSet,
-                       progress: Progress | None = None):
-    """Only what an environment over a fixed candidate set needs: reachability and the robot-rendered matrix."""
-    import types
-
-    engine = CoverageEngine(replace(config, noise=False), workpiece, spec)
-    checker = ReachabilityChecker(config, workpiece, spec)
-    reaches = checker.check_many(cand.poses)
-    idx = np.array([i for i, r in enumerate(reaches) if r.reachable], dtype=int)
-    qs = np.array([reaches[i].q for i in idx]).reshape(-1, 6)
-    cb = (lambda d, n: progress("visibility", d, n)) if progress else None
-    M = build_visibility_matrix(engine, cand.poses[idx], qs, progress=cb).matrix
-    return types.SimpleNamespace(engine=engine, checker=checker, candidates=cand, pool_index=idx,
-                                 pool_reach=[reaches[i] for i in idx], pool_matrix=M.tocsc(),
-                                 candidate_reasons=count_reasons(reaches))
-
-
-def seed_setting_engine(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, samples=None) -> CoverageEngine:
-    """The seed's simulated sensor: no noise, one viewpoint, its ray caster's 256 x 205 rays."""
-    from vpdrake.coverage.scoring import SEED_RAYCAST_WIDTH
-
-    return CoverageEngine(replace(config, noise=False), workpiece, spec, samples=samples,
-                          occlusion_width=SEED_RAYCAST_WIDTH, camera_model="single")
-
-
-def prepare_seed_setting(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, cand: CandidateSet,
-                         progress: Progress | None = None):
-    """The seed's training setting over a candidate set: the sensor put straight at every pose (no robot,
-    nothing masked for reachability), one viewpoint, 256 x 205 rays. Reachability is still reported."""
-    import types
-
-    engine = seed_setting_engine(config, workpiece, spec)
-    checker = ReachabilityChecker(config, workpiece, spec)
-    reaches = checker.check_many(cand.poses)
-    cb = (lambda d, n: progress("visibility", d, n)) if progress else None
-    M = build_visibility_matrix(engine, cand.poses, None, progress=cb).matrix
-    return types.SimpleNamespace(engine=engine, checker=checker, candidates=cand, pool_index=np.arange(len(cand)),
-                                 pool_reach=reaches, pool_matrix=M.tocsc(), candidate_reasons=count_reasons(reaches))
-
-
-@dataclass
+@dataclass(frozen=True)
 class PlannedView:
     """One view of the sequence, in execution order."""
 
@@ -156,7 +116,7 @@ class PlannedView:
     candidate: int                  # index into the candidate set
 
 
-@dataclass
+@dataclass(frozen=True)
 class InspectionPlan:
     prepared: Prepared
     cover: CoverPlan
@@ -174,7 +134,7 @@ class InspectionPlan:
 def replay_views(engine: CoverageEngine, basis: AreaBasis, joints: np.ndarray) -> tuple[list[dict], np.ndarray, list]:
     """Re-render each view with the robot at its joints; per-view gain and cumulative coverage."""
     s = engine.samples
-    from vpdrake.systems.cell import xyzrpy_to_transform
+    from vpdrake.cell.diagram import xyzrpy_to_transform
 
     X_WB = xyzrpy_to_transform(engine.config.robot_base_xyzrpy).GetAsMatrix4()
     covered = np.zeros(len(s), dtype=bool)

@@ -8,12 +8,12 @@ from pathlib import Path
 
 import numpy as np
 
-from vpdrake.cell_config import cell_config_from_dict
-from vpdrake.errors import VpdrakeError
+from vpdrake.cell.config import cell_config_from_dict
+from vpdrake.util.errors import VpdrakeError
 from vpdrake.exports.urscript import parse_urscript
 from vpdrake.mesh.workpieces import load_workpiece
 from vpdrake.robot.ur_kinematics import UR10E
-from vpdrake.sensor import load_sensor_spec
+from vpdrake.cell.sensor import load_sensor_spec
 
 COVERAGE_TOLERANCE = 0.005
 
@@ -53,7 +53,7 @@ def verify_program(program: str | Path, progress=None) -> tuple[Verification, di
         raise VpdrakeError(f"the workpiece file {wp_doc['source']} changed since the plan was made; re-plan it")
     spec = load_sensor_spec(config.sensor_file)
     from vpdrake.coverage.scoring import seed_voxel_coverage
-    from vpdrake.planning.paths import path_clearance
+    from vpdrake.planning.motion import path_clearance
     from vpdrake.planning.pipeline import prepare, replay_views
 
     prep = prepare(config, workpiece, spec, candidates, progress)

@@ -240,7 +240,7 @@ def urdf_text(p: URParams = UR10E) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """Write (or with --check, compare) models/ur10e/ur10e.urdf; exit status 1 if --check differs."""
-    from vpdrake.paths import UR10E_URDF
+    from vpdrake.util.folders import UR10E_URDF
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--check", action="store_true", help="only report whether the file is up to date")

@@ -6,10 +6,10 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
 
-from vpdrake.candidates import pose_from_seed_action
-from vpdrake.reachability import REASONS, ReachabilityChecker
+from vpdrake.views.candidates import pose_from_seed_action
+from vpdrake.views.reachability import REASONS, ReachabilityChecker
 from vpdrake.robot.ur_kinematics import Q_HOME
-from vpdrake.systems.cell import sensor_pose_positions
+from vpdrake.cell.diagram import sensor_pose_positions
 
 
 class ViewCommand(LeafSystem):

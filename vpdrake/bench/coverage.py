@@ -1,6 +1,6 @@
 """Coverage-engine figures: one view at full resolution, a cached update, the seed's voxel method side by side.
 
-Run: `python -m vpdrake.benchmarks.coverage [--repeats N]`. Prints a table and the machine it ran on.
+Run: `python -m vpdrake.bench.coverage [--repeats N]`. Prints a table and the machine it ran on.
 """
 
 from __future__ import annotations
@@ -14,14 +14,14 @@ from dataclasses import replace
 
 import numpy as np
 
-from vpdrake.cell_config import CellConfig
+from vpdrake.cell.config import CellConfig
 from vpdrake.coverage.engine import CoverageEngine
 from vpdrake.coverage.seed_voxel import SeedVoxelCoverage
-from vpdrake.measurement import measured_points
+from vpdrake.coverage.measurement import measured_points
 from vpdrake.mesh.workpieces import load_workpiece
-from vpdrake.reachability import default_view_of_part
-from vpdrake.sensor import load_sensor_spec
-from vpdrake.systems.cell import Cell
+from vpdrake.views.reachability import default_view_of_part
+from vpdrake.cell.sensor import load_sensor_spec
+from vpdrake.cell.diagram import Cell
 
 
 def machine() -> str:
@@ -56,7 +56,7 @@ def run(repeats: int = 10) -> dict:
     # A coverage update from a cached visibility column (bitset of the samples a view measures).
     import scipy.sparse as sp
 
-    from vpdrake.coverage.cached import PackedCoverage
+    from vpdrake.rl.envs.packed_coverage import PackedCoverage
 
     col = np.flatnonzero(engine.measure(X))
     matrix = sp.csc_matrix((np.ones(len(col), bool), (col, np.zeros(len(col), int))), shape=(len(engine.samples), 1))
@@ -93,7 +93,7 @@ def main() -> None:
     for k, v in res.items():
         print(f"{k:<40} {v:.3f}" if isinstance(v, float) else f"{k:<40} {v}")
     if args.json:
-        from vpdrake.atomic import write_json_atomic
+        from vpdrake.util.atomic import write_json_atomic
 
         write_json_atomic(args.json, res)
 

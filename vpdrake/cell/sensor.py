@@ -9,8 +9,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from vpdrake.errors import VpdrakeError
-from vpdrake.paths import N35_DIR
+from vpdrake.util.errors import VpdrakeError
+from vpdrake.util.folders import N35_DIR
 
 DEFAULT_SENSOR_FILE = N35_DIR / "n35.yaml"
 

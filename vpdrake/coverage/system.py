@@ -10,7 +10,7 @@ from pydrake.systems.sensors import ImageDepth32F
 
 from vpdrake.coverage.metrics import COVERAGE_KEYS, AreaBasis
 from vpdrake.coverage.visibility import measured_mask
-from vpdrake.sensor import SensorSpec
+from vpdrake.cell.sensor import SensorSpec
 
 
 class CoverageSystem(LeafSystem):

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from vpdrake.atomic import atomic_path, write_json_atomic
-from vpdrake.measurement import measured_points
+from vpdrake.util.atomic import atomic_path, write_json_atomic
+from vpdrake.coverage.measurement import measured_points
 
 
 def depth_png_mm(depth: np.ndarray) -> np.ndarray:

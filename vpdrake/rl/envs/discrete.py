@@ -9,7 +9,7 @@ from pydrake.gym import DrakeGymEnv
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 
-from vpdrake.systems.cached_coverage import CachedCoverageSystem
+from vpdrake.rl.envs.cached_coverage import CachedCoverageSystem
 
 
 def view_features(poses: np.ndarray, bounds_W: np.ndarray) -> np.ndarray:

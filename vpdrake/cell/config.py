@@ -8,7 +8,7 @@ from typing import Any
 
 import yaml
 
-from vpdrake.errors import VpdrakeError
+from vpdrake.util.errors import VpdrakeError
 
 
 @dataclass(frozen=True)

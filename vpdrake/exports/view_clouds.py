@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from vpdrake.cell_config import CellConfig
-from vpdrake.measurement import measured_points
+from vpdrake.cell.config import CellConfig
+from vpdrake.coverage.measurement import measured_points
 from vpdrake.mesh.workpieces import Workpiece
-from vpdrake.sensor import SensorSpec
-from vpdrake.systems.cell import Cell
+from vpdrake.cell.sensor import SensorSpec
+from vpdrake.cell.diagram import Cell
 
 
 def simulated_view_clouds(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, joints: np.ndarray,

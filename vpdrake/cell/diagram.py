@@ -35,11 +35,11 @@ from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from pydrake.systems.sensors import CameraInfo, RgbdSensor
 
-from vpdrake.cell_config import CellConfig
+from vpdrake.cell.config import CellConfig
 from vpdrake.mesh.workpieces import Workpiece
-from vpdrake.paths import UR10E_URDF
-from vpdrake.sensor import SensorSpec
-from vpdrake.systems.depth_noise import DepthNoise
+from vpdrake.util.folders import UR10E_URDF
+from vpdrake.cell.sensor import SensorSpec
+from vpdrake.cell.depth_noise import DepthNoise
 
 RENDERER = "vtk"
 ROBOT_JOINTS = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",

@@ -14,10 +14,10 @@ from pathlib import Path
 import gymnasium
 import numpy as np
 
-from vpdrake.candidates import CandidateSet
+from vpdrake.views.candidates import CandidateSet
 from vpdrake.coverage.metrics import normalisation_mask
-from vpdrake.errors import VpdrakeError
-from vpdrake.training import ExperimentSetup
+from vpdrake.util.errors import VpdrakeError
+from vpdrake.rl.experiments import ExperimentSetup, checkpoints
 
 
 def load_policy(model_path: Path, env) -> Callable[[np.ndarray, np.ndarray, int], int]:
@@ -59,7 +59,7 @@ def load_policy(model_path: Path, env) -> Callable[[np.ndarray, np.ndarray, int]
     algo = "dqn" if "exploration_rate" in meta else "maskable_ppo"
     try:
         if algo == "dqn":
-            from vpdrake.agents.masked_dqn import MaskedDQN
+            from vpdrake.rl.agents.masked_dqn import MaskedDQN
 
             model = MaskedDQN.load(model_path, device="cpu")
         else:
@@ -150,8 +150,7 @@ def best_checkpoint(setup: ExperimentSetup, out: Path) -> dict | None:
     """
     import shutil
 
-    from vpdrake.atomic import atomic_path
-    from vpdrake.training import checkpoints
+    from vpdrake.util.atomic import atomic_path
 
     found = checkpoints(out)
     if not found:
@@ -241,8 +240,8 @@ def sensor_alone_bound(setup: ExperimentSetup, time_limit: float = 10.0) -> dict
     their bound holds for the grid's views, not the whole box; the union is about all the box sees."""
     from vpdrake.coverage.matrix import build_visibility_matrix
     from vpdrake.coverage.scoring import SEED_RAYCAST_WIDTH
-    from vpdrake.envs.continuous import reference_grid
-    from vpdrake.planning.pipeline import seed_setting_engine
+    from vpdrake.rl.envs.continuous import reference_grid
+    from vpdrake.rl.candidate_pool import seed_setting_engine
     from vpdrake.planning.set_cover import plan_views
 
     prep, cfg = setup.prepared, setup.config

@@ -7,7 +7,7 @@ import scipy.sparse as sp
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, State
 
-from vpdrake.coverage.cached import pack_columns
+from vpdrake.rl.envs.packed_coverage import pack_columns
 
 
 class CachedCoverageSystem(LeafSystem):

@@ -11,7 +11,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from vpdrake.coverage.metrics import normalisation_mask
-from vpdrake.envs.discrete import DiscreteViewEnv
+from vpdrake.rl.envs.discrete import DiscreteViewEnv
 
 
 @dataclass

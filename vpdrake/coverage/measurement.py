@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vpdrake.sensor import SensorSpec
+from vpdrake.cell.sensor import SensorSpec
 
 
 def project(p_W: np.ndarray, X_WC: np.ndarray, spec: SensorSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

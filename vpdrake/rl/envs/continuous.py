@@ -11,20 +11,20 @@ from pydrake.gym import DrakeGymEnv
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import BasicVector, Context, DiagramBuilder, EventStatus, LeafSystem
 
-from vpdrake.candidates import SeedGridParams, seed_continuous_bounds
-from vpdrake.cell_config import CellConfig
+from vpdrake.views.candidates import SeedGridParams, seed_continuous_bounds
+from vpdrake.cell.config import CellConfig
 from vpdrake.coverage.engine import DEFAULT_OCCLUSION_WIDTH, CoverageEngine
 from vpdrake.coverage.metrics import AreaBasis
 from vpdrake.coverage.matrix import build_visibility_matrix
 from vpdrake.coverage.samples import DEFAULT_REGIONS, assign_regions, sample_surface
 from vpdrake.coverage.scoring import SEED_RAYCAST_WIDTH
-from vpdrake.envs.discrete import _check_target, episode_end
+from vpdrake.rl.envs.discrete import _check_target, episode_end
 from vpdrake.mesh.workpieces import Workpiece
-from vpdrake.reachability import REASONS, ReachabilityChecker
-from vpdrake.sensor import SensorSpec
-from vpdrake.systems.cell import Cell
-from vpdrake.systems.coverage_system import CoverageSystem
-from vpdrake.systems.view_command import ViewCommand
+from vpdrake.views.reachability import REASONS, ReachabilityChecker
+from vpdrake.cell.sensor import SensorSpec
+from vpdrake.cell.diagram import Cell
+from vpdrake.coverage.system import CoverageSystem
+from vpdrake.views.view_command import ViewCommand
 
 COMPONENTS = ("x", "y", "z", "roll", "pitch", "yaw")
 

@@ -8,10 +8,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vpdrake.cell_config import CellConfig
+from vpdrake.cell.config import CellConfig
 from vpdrake.mesh.workpieces import Workpiece
 from vpdrake.robot.ur_kinematics import Q_HOME, UR10E, ik, ik_status
-from vpdrake.sensor import SensorSpec
+from vpdrake.cell.sensor import SensorSpec
 
 REASONS = ("ok", "out_of_reach", "joint_limits", "collision")
 
@@ -40,7 +40,7 @@ class ReachabilityChecker:
     def __init__(self, config: CellConfig, workpiece: Workpiece, spec: SensorSpec) -> None:
         from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker
 
-        from vpdrake.systems.cell import populate_plant
+        from vpdrake.cell.diagram import populate_plant
 
         builder = RobotDiagramBuilder(time_step=0.0)
         handles = populate_plant(builder.plant(), config, workpiece, spec, mode="robot")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
+REPO_ROOT = Path(__file__).resolve().parents[2]
 MODELS_DIR = REPO_ROOT / "models"
 UR10E_URDF = MODELS_DIR / "ur10e" / "ur10e.urdf"
 N35_DIR = MODELS_DIR / "ensenso_n35"

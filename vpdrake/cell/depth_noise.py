@@ -7,7 +7,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 from pydrake.systems.sensors import ImageDepth32F
 
-from vpdrake.sensor import SensorSpec
+from vpdrake.cell.sensor import SensorSpec
 
 
 class DepthNoise(LeafSystem):

@@ -1,6 +1,6 @@
 """The README's reinforcement-learning table: train and evaluate configs, print a Markdown table and JSON.
 
-    python -m vpdrake.benchmarks.rl_table [CONFIG ...] [--steps-cap N] [--envs N] [--reuse] [--best] [--json OUT]
+    python -m vpdrake.bench.rl_table [CONFIG ...] [--steps-cap N] [--envs N] [--reuse] [--best] [--json OUT]
 
 Each config trains into runs/<name> (`--reuse` evaluates an existing model instead), then 10
 deterministic rollouts of its last model (`--best`: of the best checkpoint, best_model.zip) are
@@ -29,8 +29,9 @@ def row(name: str, steps_cap: int | None, n_envs: int | None, reuse: bool, runs:
     """Train (or reuse) and evaluate one config (in another `setting` if given); the table row as a dict."""
     from dataclasses import replace
 
-    from vpdrake.evaluation import BEST_MODEL, best_checkpoint, evaluate, sensor_alone_bound
-    from vpdrake.training import build_setup, load_experiment, train
+    from vpdrake.rl.evaluation import BEST_MODEL, best_checkpoint, evaluate, sensor_alone_bound
+    from vpdrake.rl.experiments import build_setup, load_experiment
+    from vpdrake.rl.training import train
 
     cfg = load_experiment(name)
     if setting and setting != cfg.setting:
@@ -116,7 +117,7 @@ def _discrete_table(rows: list[dict]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m vpdrake.benchmarks.rl_table", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="python -m vpdrake.bench.rl_table", description=__doc__.splitlines()[0])
     p.add_argument("configs", nargs="*", default=list(DEFAULT_CONFIGS))
     p.add_argument("--steps-cap", type=int, default=None, metavar="N", help="train at most N steps per config")
     p.add_argument("--envs", type=int, default=None, metavar="N", help="vectorised environments (default: config's)")
@@ -132,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"... {name}", file=sys.stderr, flush=True)
         rows.append(row(name, args.steps_cap, args.envs, args.reuse, Path(args.runs), args.setting, args.best))
         if args.json:
-            from vpdrake.atomic import write_json_atomic
+            from vpdrake.util.atomic import write_json_atomic
 
             write_json_atomic(args.json, rows)
     print(markdown(rows))
@@ -140,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    from vpdrake.errors import VpdrakeError
+    from vpdrake.util.errors import VpdrakeError
 
     try:
         sys.exit(main())

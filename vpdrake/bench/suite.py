@@ -34,13 +34,13 @@ def _steps_per_s(env, act: Callable, seconds: float) -> float:
 
 def env_figures(seconds: float) -> dict:
     """Discrete (cached matrix, run 16's grid on the flange) and continuous (rendered) steps per second."""
-    from vpdrake.cell_config import CellConfig
-    from vpdrake.envs.continuous import ContinuousViewEnv
-    from vpdrake.envs.factory import discrete_env_from_prepared
+    from vpdrake.cell.config import CellConfig
+    from vpdrake.rl.envs.continuous import ContinuousViewEnv
+    from vpdrake.rl.envs.factory import discrete_env_from_prepared
     from vpdrake.mesh.workpieces import load_workpiece
-    from vpdrake.planning.pipeline import prepare_candidates
-    from vpdrake.sensor import load_sensor_spec
-    from vpdrake.training import candidate_set
+    from vpdrake.rl.candidate_pool import prepare_candidates
+    from vpdrake.cell.sensor import load_sensor_spec
+    from vpdrake.rl.experiments import candidate_set
 
     wp, spec, config = load_workpiece("flange"), load_sensor_spec(), CellConfig()
     rng = np.random.default_rng(0)
@@ -61,13 +61,13 @@ def env_figures(seconds: float) -> dict:
 
 def visibility_figures(n_views: int) -> dict:
     """Candidate views evaluated per second (robot rendered, all cores, no cache) on the default part."""
-    from vpdrake.cell_config import CellConfig
+    from vpdrake.cell.config import CellConfig
     from vpdrake.coverage.engine import CoverageEngine
     from vpdrake.coverage.matrix import build_visibility_matrix
     from vpdrake.mesh.workpieces import load_workpiece
     from vpdrake.planning.pipeline import make_candidates
-    from vpdrake.reachability import ReachabilityChecker
-    from vpdrake.sensor import load_sensor_spec
+    from vpdrake.views.reachability import ReachabilityChecker
+    from vpdrake.cell.sensor import load_sensor_spec
 
     wp, spec, config = load_workpiece(None), load_sensor_spec(), CellConfig(noise=False)
     engine = CoverageEngine(config, wp, spec)
@@ -82,10 +82,10 @@ def visibility_figures(n_views: int) -> dict:
 
 def plan_figure() -> dict:
     """`vpdrake plan` on the default part with an empty cache (the library call the CLI makes)."""
-    from vpdrake.cell_config import CellConfig
+    from vpdrake.cell.config import CellConfig
     from vpdrake.mesh.workpieces import load_workpiece
     from vpdrake.planning.pipeline import plan_inspection
-    from vpdrake.sensor import load_sensor_spec
+    from vpdrake.cell.sensor import load_sensor_spec
 
     with tempfile.TemporaryDirectory() as cache:
         old = os.environ.get("VPDRAKE_CACHE")
@@ -105,11 +105,11 @@ def plan_figure() -> dict:
 
 def quality_figures(parts: list[tuple[str, tuple | None]], ks: tuple[int, ...], time_limit: float) -> dict:
     """Per part: greedy and ILP coverage at each K, views for 95 % / 99 % of the inspectable area."""
-    from vpdrake.cell_config import CellConfig
+    from vpdrake.cell.config import CellConfig
     from vpdrake.mesh.workpieces import load_workpiece
     from vpdrake.planning.pipeline import prepare
     from vpdrake.planning.set_cover import plan_views
-    from vpdrake.sensor import load_sensor_spec
+    from vpdrake.cell.sensor import load_sensor_spec
 
     out = {}
     for name, pose in parts:
@@ -142,8 +142,9 @@ def quality_figures(parts: list[tuple[str, tuple | None]], ks: tuple[int, ...], 
 
 def dqn_figure(steps: int) -> dict:
     """Wall time of a DQN training run of a seed configuration (run 16; the bracket if its mesh is absent)."""
-    from vpdrake.paths import SEED_MESHES_DIR
-    from vpdrake.training import build_setup, load_experiment, train
+    from vpdrake.util.folders import SEED_MESHES_DIR
+    from vpdrake.rl.experiments import build_setup, load_experiment
+    from vpdrake.rl.training import train
 
     name = "seed-run16" if (SEED_MESHES_DIR / "workpiece_1.STL").is_file() else "ours-bracket-dqn"
     setup = build_setup(load_experiment(name))
@@ -157,9 +158,9 @@ def dqn_figure(steps: int) -> dict:
 
 def rl_figures(models: list[Path], episodes: int = 10) -> dict:
     """Per trained model: its deterministic rollouts' coverage beside greedy on the same actions and budget."""
-    from vpdrake.errors import VpdrakeError
-    from vpdrake.evaluation import evaluate
-    from vpdrake.training import build_setup, load_experiment
+    from vpdrake.util.errors import VpdrakeError
+    from vpdrake.rl.evaluation import evaluate
+    from vpdrake.rl.experiments import build_setup, load_experiment
 
     out: dict = {}
     for model in models:
@@ -217,12 +218,12 @@ def _scaling_case(triangles: int, candidates: int, workers: int) -> dict:
     """One visibility build (sensor alone) on the default part subdivided to ~`triangles`; peak RSS of the tree."""
     import trimesh
 
-    from vpdrake.cell_config import CellConfig
+    from vpdrake.cell.config import CellConfig
     from vpdrake.coverage.engine import CoverageEngine
     from vpdrake.coverage.matrix import build_visibility_matrix
     from vpdrake.mesh.workpieces import load_workpiece
     from vpdrake.planning.pipeline import make_candidates
-    from vpdrake.sensor import load_sensor_spec
+    from vpdrake.cell.sensor import load_sensor_spec
 
     watch = _PeakWatch()
     wp = load_workpiece(None)
@@ -249,7 +250,7 @@ def scaling_figures(cases: list[tuple[int, int, int]]) -> dict:
     """Each case in its own process, so its peak memory is its own; growth exponents between cases."""
     out = []
     for tri, cand, workers in cases:
-        r = subprocess.run([sys.executable, "-m", "vpdrake.benchmarks.suite", "--case", str(tri), str(cand),
+        r = subprocess.run([sys.executable, "-m", "vpdrake.bench.suite", "--case", str(tri), str(cand),
                             str(workers)], capture_output=True, text=True, timeout=7200)
         if r.returncode != 0:
             raise RuntimeError(f"scaling case {tri} x {cand} failed: {r.stderr.strip().splitlines()[-1:]}")
@@ -277,7 +278,7 @@ def _growth(cases: list[dict]) -> dict:
 
 def _parts(quick: bool) -> list[tuple[str, tuple | None]]:
     """The bundled parts, and the seed's two meshes at its poses where they are present."""
-    from vpdrake.paths import SEED_MESHES_DIR
+    from vpdrake.util.folders import SEED_MESHES_DIR
 
     if quick:
         return [("flange", None)]
@@ -295,7 +296,7 @@ STAGES = ("env", "coverage", "visibility", "plan", "quality", "dqn", "scaling")
 def run(quick: bool = False, progress: Callable[[str], None] | None = None, models: list[Path] | None = None,
         only: tuple[str, ...] = STAGES) -> dict:
     """The benchmark figures of the chosen stages as a dict (the `vpdrake bench --json` document)."""
-    from vpdrake.benchmarks import coverage as coverage_bench
+    from vpdrake.bench import coverage as coverage_bench
 
     say = progress or (lambda _: None)
     res: dict = {"machine": coverage_bench.machine(), "quick": quick, "stages": list(only)}

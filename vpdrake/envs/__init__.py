@@ -1,6 +1,0 @@
-"""Gymnasium environments built with Drake's adapter (pydrake.gym.DrakeGymEnv)."""
-
-import gymnasium
-
-gymnasium.register(id="vpdrake/DiscreteViews-v0", entry_point="vpdrake.envs.discrete:DiscreteViewEnv")
-gymnasium.register(id="vpdrake/ContinuousViews-v0", entry_point="vpdrake.envs.continuous:ContinuousViewEnv")

@@ -1,1 +1,0 @@
-"""Drake systems: the cell builder, depth noise and the coverage system."""
