@@ -1,0 +1,115 @@
+"""The package reads as the pipeline: no loose top-level modules, no import cycles, a plan path free of the RL stack."""
+
+from __future__ import annotations
+
+import ast
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import vpdrake
+
+PACKAGE = Path(vpdrake.__file__).resolve().parent
+RL_STACK = ("vpdrake.rl", "torch", "stable_baselines3", "sb3_contrib", "gymnasium")
+LONG_MODULE_LINES = 500
+
+
+def _module_name(path: Path) -> str:
+    parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _imports(path: Path, top_level_only: bool) -> set[str]:
+    """vpdrake modules a file imports (at module level only, or anywhere)."""
+    tree = ast.parse(path.read_text())
+    nodes = tree.body if top_level_only else list(ast.walk(tree))
+    found = set()
+    for node in nodes:
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("vpdrake") and node.level == 0:
+            found.add(node.module)
+            # `from vpdrake.x import y` may name a submodule y.
+            found.update(f"{node.module}.{a.name}" for a in node.names)
+        elif isinstance(node, ast.Import):
+            found.update(a.name for a in node.names if a.name.startswith("vpdrake"))
+    return found
+
+
+def _graph(top_level_only: bool) -> dict[str, set[str]]:
+    files = {_module_name(p): p for p in PACKAGE.rglob("*.py")}
+    return {m: {i for i in _imports(p, top_level_only) if i in files and i != m} for m, p in files.items()}
+
+
+def _cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    """A cycle of the directed graph by depth-first search, or None."""
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(m: str) -> list[str] | None:
+        state[m] = 1
+        stack.append(m)
+        for n in sorted(graph[m]):
+            if state.get(n) == 1:
+                return stack[stack.index(n):] + [n]
+            if n not in state and (c := visit(n)):
+                return c
+        stack.pop()
+        state[m] = 2
+        return None
+
+    for m in sorted(graph):
+        if m not in state and (c := visit(m)):
+            return c
+    return None
+
+
+def test_no_loose_modules_at_the_top_of_the_package():
+    assert sorted(p.name for p in PACKAGE.glob("*.py")) == ["__init__.py"]
+
+
+def test_no_import_cycles_even_through_function_level_imports():
+    # Function-level imports hide cycles from the interpreter, not from this check: every import counts,
+    # except a package's __init__ importing its own submodules.
+    graph = _graph(top_level_only=False)
+    for m in graph:
+        graph[m] = {n for n in graph[m] if not n.startswith(m + ".")}
+    assert _cycle(graph) is None, " -> ".join(_cycle(graph))
+
+
+def test_the_cycle_check_finds_a_cycle():
+    assert _cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": set()}) == ["a", "b", "c", "a"]
+
+
+def test_only_rl_and_the_policy_entry_reach_the_rl_wing():
+    importers = {m for m, deps in _graph(top_level_only=False).items() if any(d.startswith("vpdrake.rl") for d in deps)}
+    outside = {m for m in importers if not m.startswith(("vpdrake.rl", "vpdrake.bench"))}
+    # The plan CLI enters through vpdrake.rl.policy_views (--planner MODEL.zip); train/evaluate are RL commands.
+    assert outside <= {"vpdrake.cli.plan_cmd", "vpdrake.cli.train_cmd"}, outside
+    plan_cmd = (PACKAGE / "cli" / "plan_cmd.py").read_text()
+    assert "from vpdrake.rl import policy_views" in plan_cmd
+    assert {i for i in _imports(PACKAGE / "cli" / "plan_cmd.py", False) if i.startswith("vpdrake.rl")} == \
+        {"vpdrake.rl", "vpdrake.rl.policy_views"}
+
+
+def test_long_modules_say_why_they_are_long():
+    for p in PACKAGE.rglob("*.py"):
+        n = len(p.read_text().splitlines())
+        if n > LONG_MODULE_LINES:
+            doc = ast.get_docstring(ast.parse(p.read_text())) or ""
+            assert "Long because" in doc, f"{p.relative_to(PACKAGE)} has {n} lines and no 'Long because' in its docstring"
+
+
+def test_a_classical_plan_and_its_verification_load_no_rl_stack(tmp_path):
+    out = tmp_path / "out"
+    code = (
+        "import json, sys\n"
+        "from vpdrake.cli.main import main\n"
+        f"rc = [main(['plan', 'flange', '--views', '2', '--planner', 'greedy', '--out', {str(out)!r}]),\n"
+        f"      main(['verify', {str(out / 'program.script')!r}])]\n"
+        f"bad = sorted(m for m in sys.modules if m.split('.')[0] in {RL_STACK[1:]!r} or m.startswith('vpdrake.rl'))\n"
+        "print(json.dumps({'rc': rc, 'bad': bad}))\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    result = json.loads(r.stdout.strip().splitlines()[-1])
+    assert result["rc"] == [0, 0], r.stdout[-2000:]
+    assert result["bad"] == []
