@@ -22,6 +22,27 @@ class TableConfig:
 
 
 @dataclass(frozen=True)
+class MotionConfig:
+    """How the controller runs the exported program (vpdrake.planning.movej reads it; the URScript writes it).
+
+    Figures: the UR10e's joint speed limits are 120 deg/s (2.09 rad/s) for base and shoulder and
+    180 deg/s for the others (UR10e user manual, technical specifications); `speed` is the leading
+    joint's, so it stays below the slowest joint's limit whichever joint leads. UR publishes no
+    joint acceleration limits; Universal_Robots_ROS2_Description (config/ur10e/joint_limits.yaml)
+    plans with 5 rad/s^2, and `accel` stays below that. The N35 with its bracket is a small
+    fraction of the UR10e's 12.5 kg payload, so the arm's own limits bind, not the load. `settle_s`:
+    time for the arm's residual vibration to die out after a stop before the N35 exposes;
+    `capture_s`: the trigger and exposure with the arm still (matching runs after the arm moves on).
+    """
+
+    speed: float = 2.0          # rad/s, leading joint (movej v)
+    accel: float = 4.0          # rad/s^2, leading joint (movej a)
+    settle_s: float = 0.3       # s, at every view before the capture
+    capture_s: float = 0.1      # s, the arm stands still while the sensor exposes
+    blend_m: float = 0.0        # m, movej blend radius r at via-points (0 = stop at every target)
+
+
+@dataclass(frozen=True)
 class CellConfig:
     """Everything that defines a cell; the seed's setup is the default.
 
@@ -39,6 +60,7 @@ class CellConfig:
     noise: bool = True
     noise_seed: int = 0
     collision_margin_m: float = 0.01
+    motion: MotionConfig = field(default_factory=MotionConfig)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-data copy, for saving next to every output."""
@@ -58,6 +80,15 @@ def cell_config_from_dict(raw: dict[str, Any]) -> CellConfig:
         if set(table_raw) - tknown:
             raise VpdrakeError(f"unknown table keys {sorted(set(table_raw) - tknown)}; known: {sorted(tknown)}")
         raw["table"] = TableConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in table_raw.items()})
+    if "motion" in raw:
+        motion_raw = raw["motion"] or {}
+        mknown = {f.name for f in fields(MotionConfig)}
+        if set(motion_raw) - mknown:
+            raise VpdrakeError(f"unknown motion keys {sorted(set(motion_raw) - mknown)}; known: {sorted(mknown)}")
+        try:
+            raw["motion"] = MotionConfig(**{k: float(v) for k, v in motion_raw.items()})
+        except (TypeError, ValueError):
+            raise VpdrakeError(f"motion values must be numbers, got {motion_raw!r}; fix the cell file") from None
     for key in ("robot_base_xyzrpy", "workpiece_pose"):
         if raw.get(key) is not None:
             raw[key] = tuple(float(v) for v in raw[key])
