@@ -29,7 +29,10 @@ def run(args: argparse.Namespace) -> int:
     from vpdrake.views.reachability import default_view_of_part, reachable_joints
     from vpdrake.cell.diagram import Cell, xyzrpy_to_transform
 
+    from vpdrake.cell.sanity import check_cell
+
     config, workpiece, spec = load_setup(args)
+    check_cell(config, workpiece, spec)
     meshcat = None
     if args.meshcat:
         from pydrake.geometry import StartMeshcat

@@ -21,7 +21,10 @@ def add_workpiece_args(p: argparse.ArgumentParser, positional: bool = False) -> 
                        help="bundled workpiece name or mesh file (STL/OBJ/PLY); default: the default part")
     p.add_argument("--units", choices=("m", "mm"), default="m", help="units of a mesh file (default m)")
     p.add_argument("--pose", nargs=6, type=float, default=None, metavar=("X", "Y", "Z", "ROLL", "PITCH", "YAW"),
-                   help="part frame in the world (m, rad); default: the part's stored pose / on the table")
+                   help="where the mesh origin (the file's coordinate origin, not its centre or bottom) goes in "
+                        "the world (m, rad); default: the part's stored pose, a user file on the table")
+    p.add_argument("--on-table", action="store_true",
+                   help="after placing the part, move it up or down so its lowest point rests on the table top")
 
 
 def add_cell_args(p: argparse.ArgumentParser) -> None:
@@ -59,6 +62,10 @@ def load_setup(args: argparse.Namespace) -> tuple[CellConfig, Workpiece, SensorS
     pose = parse_floats(args.pose, "--pose") if args.pose is not None else config.workpiece_pose
     units = args.units if args.units != "m" else config.workpiece_units
     workpiece = load_workpiece(name, units=units, pose=pose, table_z=config.table.top_z)
+    if getattr(args, "on_table", False):
+        from vpdrake.cell.sanity import drop_on_table
+
+        workpiece = drop_on_table(workpiece, config.table.top_z)
     changes.update(workpiece=str(workpiece.source), workpiece_units=units, workpiece_pose=tuple(workpiece.pose_xyzrpy))
     config = replace(config, **changes)
     spec = load_sensor_spec(config.sensor_file)

@@ -66,7 +66,10 @@ def prepare(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, candidat
     The basis is the same whatever candidate set plans: measurable = the reference views with the
     sensor alone; reachable = the reachable reference and surface-candidate views with the robot.
     """
+    from vpdrake.cell.sanity import check_cell
+
     t0 = time.perf_counter()
+    check_cell(config, workpiece, spec)  # an impossible cell is refused before any work
     engine = CoverageEngine(replace(config, noise=False), workpiece, spec)
     checker = ReachabilityChecker(config, workpiece, spec)
     ref = reference_views(engine)
