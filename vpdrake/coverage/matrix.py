@@ -2,20 +2,32 @@
 
 from __future__ import annotations
 
+import functools
 import hashlib
+import importlib.util
 import json
+import logging
 import os
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
 
 from vpdrake import __version__
-from vpdrake.util.folders import cache_dir
+from vpdrake.util.atomic import atomic_path
+from vpdrake.util.folders import UR10E_URDF, cache_dir
+
+log = logging.getLogger(__name__)
 
 ProgressFn = Callable[[int, int], None]
+
+# The code whose change changes a matrix: rendering the cell, testing samples, assembling columns.
+VISIBILITY_MODULES = ("vpdrake.coverage.matrix", "vpdrake.coverage.engine", "vpdrake.coverage.visibility",
+                      "vpdrake.coverage.measurement", "vpdrake.cell.diagram", "vpdrake.cell.sensor",
+                      "vpdrake.mesh.loading")
 
 _WORKER: dict = {}
 
@@ -37,8 +49,20 @@ class VisibilityMatrix:
         return m.indices[m.indptr[j]:m.indptr[j + 1]]
 
 
+@functools.lru_cache(maxsize=1)
+def code_version() -> str:
+    """Hash of the visibility code's source, the robot model and Drake's version: a new one retires old entries."""
+    from importlib.metadata import version
+
+    h = hashlib.sha256(version("drake").encode())
+    for name in VISIBILITY_MODULES:
+        h.update(Path(importlib.util.find_spec(name).origin).read_bytes())
+    h.update(UR10E_URDF.read_bytes())
+    return h.hexdigest()[:16]
+
+
 def cache_key(engine, poses: np.ndarray, qs: np.ndarray | None) -> str:
-    """Hash of everything the matrix depends on: mesh, pose, sensor, camera model, samples, views, joints."""
+    """Hash of everything the matrix depends on: mesh, pose, sensor, camera model, samples, views, joints, code."""
     h = hashlib.sha256()
     wp = engine.workpiece
     h.update(np.ascontiguousarray(wp.mesh.vertices, dtype=np.float64).tobytes())
@@ -46,7 +70,7 @@ def cache_key(engine, poses: np.ndarray, qs: np.ndarray | None) -> str:
     h.update(np.asarray(wp.X_WP(), dtype=np.float64).tobytes())
     meta = {"sensor": engine.spec.to_dict(), "camera": engine.camera_model,
             "occlusion_width": engine.occlusion_spec.width, "cell": engine.config.to_dict(),
-            "spacing": engine.samples.spacing, "version": __version__}
+            "spacing": engine.samples.spacing, "version": __version__, "code": code_version()}
     for k in ("workpiece", "workpiece_pose", "noise", "noise_seed"):
         meta["cell"].pop(k, None)  # geometry above, and the occlusion images are noise-free
     h.update(json.dumps(meta, sort_keys=True, default=str).encode())
@@ -54,6 +78,57 @@ def cache_key(engine, poses: np.ndarray, qs: np.ndarray | None) -> str:
     h.update(np.ascontiguousarray(poses, dtype=np.float64).tobytes())
     h.update(b"none" if qs is None else np.ascontiguousarray(qs, dtype=np.float64).tobytes())
     return h.hexdigest()[:32]
+
+
+def _payload_digest(key: str, indices: np.ndarray, indptr: np.ndarray, shape: np.ndarray) -> str:
+    """SHA-256 of a cache entry's key and arrays (dtype-fixed, so the digest is the same on any machine)."""
+    h = hashlib.sha256(key.encode())
+    for a, dtype in ((indices, "<i4"), (indptr, "<i8"), (shape, "<i8")):
+        h.update(np.ascontiguousarray(a, dtype=dtype).tobytes())
+    return h.hexdigest()
+
+
+def write_cached_matrix(path: Path, key: str, m: sp.csc_matrix) -> None:
+    """Store m under key with its checksum; atomic, so concurrent writers of one entry leave one whole file."""
+    indices = m.indices.astype("<i4")
+    indptr = m.indptr.astype("<i8")
+    shape = np.asarray(m.shape, dtype="<i8")
+    with atomic_path(path) as tmp:
+        np.savez(tmp, key=np.array(key), sha256=np.array(_payload_digest(key, indices, indptr, shape)),
+                 indices=indices, indptr=indptr, shape=shape)
+
+
+def _entry_problem(stored_key: str, digest: str, indices: np.ndarray, indptr: np.ndarray, shape: np.ndarray,
+                   key: str, expected_shape: tuple[int, int]) -> str | None:
+    """Why a read entry cannot be used, or None."""
+    if stored_key != key:
+        return f"it holds another entry ({stored_key[:12]}...)"
+    if digest != _payload_digest(key, indices, indptr, shape):
+        return "its checksum does not match"
+    if tuple(int(v) for v in shape) != tuple(expected_shape) or len(indptr) != expected_shape[1] + 1:
+        return f"its shape {tuple(int(v) for v in shape)} is not {tuple(expected_shape)}"
+    return None
+
+
+def read_cached_matrix(path: Path, key: str, expected_shape: tuple[int, int]) -> sp.csc_matrix | None:
+    """The cached matrix, or None where there is none; a corrupt, truncated or foreign entry is removed with a warning."""
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            stored_key, digest = str(f["key"]), str(f["sha256"])
+            indices, indptr, shape = f["indices"], f["indptr"], f["shape"]
+        problem = _entry_problem(stored_key, digest, indices, indptr, shape, key, expected_shape)
+    except FileNotFoundError:
+        return None  # another process replaced it in between: build again
+    except Exception as e:  # zipfile, pickle, format and key errors of every kind mean the same: unusable
+        problem = f"it cannot be read ({type(e).__name__})"
+    if problem is None:
+        data = np.ones(len(indices), dtype=bool)
+        return sp.csc_matrix((data, indices, indptr), shape=expected_shape)
+    log.warning("visibility cache entry %s discarded: %s; rebuilding it", path, problem)
+    path.unlink(missing_ok=True)
+    return None
 
 
 def _init_worker(config, workpiece, spec, samples, occlusion_width, camera_model) -> None:
@@ -92,11 +167,11 @@ def build_visibility_matrix(engine, poses: np.ndarray, qs: np.ndarray | None = N
     poses = np.asarray(poses, dtype=float).reshape(-1, 4, 4)
     key = cache_key(engine, poses, qs)
     path = cache_dir() / "visibility" / f"{key}.npz"
-    if use_cache and path.is_file():
-        m = sp.load_npz(path).tocsc()
+    cached = read_cached_matrix(path, key, (len(engine.samples), len(poses))) if use_cache else None
+    if cached is not None:
         if progress:
             progress(len(poses), len(poses))
-        return VisibilityMatrix(m, key)
+        return VisibilityMatrix(cached, key)
     n = len(poses)
     workers = workers if workers is not None else (os.cpu_count() or 1)
     # Each worker process builds its own Drake cell (a couple of seconds): only worth it for many views.
@@ -126,8 +201,5 @@ def build_visibility_matrix(engine, poses: np.ndarray, qs: np.ndarray | None = N
                     progress(done, n)
     m = _to_csc(cols, len(engine.samples))  # type: ignore[arg-type]
     if use_cache:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(f".tmp{os.getpid()}.npz")
-        sp.save_npz(tmp, m)
-        os.replace(tmp, path)
+        write_cached_matrix(path, key, m)
     return VisibilityMatrix(m, key)

@@ -1,10 +1,12 @@
 """Load user workpiece meshes (STL, OBJ, PLY) into validated, cleaned trimesh meshes in metres.
 
-Also writes OBJ files with vertex normals (what Drake's renderer reads) and hashes files.
+Also writes OBJ files with vertex normals (what Drake's renderer reads), keeps the cache of such
+conversions honest (each carries a checksum and the converter's version), and hashes files.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import logging
 import os
@@ -27,6 +29,10 @@ MAX_EXTENT_M = 3.0
 # Below this the part is smaller than anything the N35 can usefully inspect: likely a units mistake.
 MIN_EXTENT_M = 0.01
 DEGENERATE_AREA_M2 = 1e-12
+# First line of a cached conversion: "# vpdrake-cache sha256=<digest of the rest> code=<converter version>".
+CACHE_STAMP = "# vpdrake-cache"
+# Cached conversions this process has checked, with the (size, mtime) it checked them at.
+_VERIFIED: dict[Path, tuple[int, int]] = {}
 # Faces meeting at more than this keep separate normals (a sharp edge); below it they shade smoothly.
 CREASE_ANGLE_RAD = np.radians(30.0)
 
@@ -244,15 +250,67 @@ def obj_text(mesh: trimesh.Trimesh, header: str | None = None) -> str:
 def write_obj_with_normals(mesh: trimesh.Trimesh, path: str | Path, header: str | None = None) -> Path:
     """Write mesh as OBJ with vertex normals, atomically (temp file in the same folder, then rename)."""
     path = Path(path)
+    _write_bytes_atomic(path, obj_text(mesh, header).encode("utf-8"))
+    return path
+
+
+def _write_bytes_atomic(path: Path, data: bytes) -> None:
+    """Write data to path through a temporary file in the same folder and one rename."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    text = obj_text(mesh, header)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
         os.chmod(tmp, 0o644)  # mkstemp creates 0600; the file is meant to be shared like any export
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+@functools.lru_cache(maxsize=1)
+def converter_version() -> str:
+    """Hash of this module's source (loading, cleaning, normals, OBJ text): a new one retires cached conversions."""
+    return hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:16]
+
+
+def _stamp(body: bytes) -> bytes:
+    return f"{CACHE_STAMP} sha256={hashlib.sha256(body).hexdigest()} code={converter_version()}\n".encode()
+
+
+def _stat(path: Path) -> tuple[int, int] | None:
+    try:
+        st = path.stat()
+    except FileNotFoundError:
+        return None
+    return st.st_size, st.st_mtime_ns
+
+
+def cached_conversion_problem(path: Path) -> str | None:
+    """Why the cached OBJ at path is not what this code wrote (altered, truncated, foreign, older code), or None."""
+    data = Path(path).read_bytes()
+    first, _, body = data.partition(b"\n")
+    if not first.startswith(CACHE_STAMP.encode()):
+        return "has no vpdrake checksum"
+    if first + b"\n" != _stamp(body):
+        return ("was written by another vpdrake version" if f"code={converter_version()}".encode() not in first
+                else "was altered on disk (checksum mismatch)")
+    return None
+
+
+def cached_obj(mesh: trimesh.Trimesh, path: str | Path, header: str | None = None) -> Path:
+    """path holding mesh as OBJ with normals: written if missing, rewritten with a warning if altered or stale."""
+    path = Path(path)
+    stat = _stat(path)
+    if stat is not None and _VERIFIED.get(path) == stat:
+        return path
+    if stat is not None:
+        problem = cached_conversion_problem(path)
+        if problem is None:
+            _VERIFIED[path] = stat
+            return path
+        log.warning("cached mesh %s %s; converting it again", path, problem)
+    body = obj_text(mesh, header).encode("utf-8")
+    _write_bytes_atomic(path, _stamp(body) + body)
+    _VERIFIED[path] = _stat(path)  # type: ignore[assignment]
     return path

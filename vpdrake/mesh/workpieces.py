@@ -14,7 +14,7 @@ import trimesh
 import yaml
 
 from vpdrake.util.errors import VpdrakeError
-from vpdrake.mesh.loading import body_count, load_mesh, mesh_sha256, write_obj_with_normals
+from vpdrake.mesh.loading import body_count, cached_obj, load_mesh, mesh_sha256
 from vpdrake.util.folders import WORKPIECES_DIR, cache_dir
 
 log = logging.getLogger(__name__)
@@ -77,10 +77,7 @@ class Workpiece:
         # The converted mesh depends on the units too, so they are part of the cache name.
         stem = self.sha256 if self.units == "m" else f"{self.sha256}-{self.units}"
         path = cache_dir() / "meshes" / f"{stem}.obj"
-        if not path.exists():
-            write_obj_with_normals(self.mesh, path, header=f"vpdrake conversion of {self.source.name} ({self.units})")
-            log.info("converted %s to %s", self.source, path)
-        return path
+        return cached_obj(self.mesh, path, header=f"vpdrake conversion of {self.source.name} ({self.units})")
 
 
 def _fail_catalog(problem: str) -> VpdrakeError:
