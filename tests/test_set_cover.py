@@ -10,19 +10,17 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from vpdrake.planning import set_cover as sc
-from vpdrake.planning.set_cover import (
-    MIP_REL_GAP,
+from vpdrake.planning import mip
+from vpdrake.planning.cover_plan import (
     InfeasibleTargetError,
     coverable_area,
     coverage_curve,
     covered_area,
-    greedy_max_coverage,
-    ilp_max_coverage,
-    ilp_set_cover,
     merge_identical_rows,
-    plan_views,
 )
+from vpdrake.planning.greedy import greedy_max_coverage
+from vpdrake.planning.mip import MIP_REL_GAP
+from vpdrake.planning.selection import plan_views, select_views
 
 E_FACTOR = 1.0 - 1.0 / math.e
 
@@ -77,7 +75,7 @@ def test_max_coverage_matches_brute_force(seed):
     A, w = random_instance(seed)
     k = 3
     best = brute_max_coverage(A, w, k)
-    ilp = ilp_max_coverage(A, w, k, time_limit=10)
+    ilp = select_views(A, w, k=k, time_limit=10)
     greedy = greedy_max_coverage(A, w, k=k)
     assert ilp.covered_area == pytest.approx(best, rel=1e-9)
     assert ilp.optimal and ilp.solver == "highs" and ilp.objective == "max_coverage"
@@ -94,7 +92,7 @@ def test_max_coverage_matches_brute_force(seed):
 
 def test_greedy_gains_are_non_increasing_and_curve_consistent():
     A, w = random_instance(3, n_samples=200, n_views=30, density=0.1)
-    for plan in (greedy_max_coverage(A, w, k=8), ilp_max_coverage(A, w, 8, time_limit=10)):
+    for plan in (greedy_max_coverage(A, w, k=8), select_views(A, w, k=8, time_limit=10)):
         curve = coverage_curve(A, w, plan.views)
         assert np.all(np.diff(curve) >= 0)
         assert curve[-1] == pytest.approx(plan.covered_area, rel=1e-12)
@@ -129,7 +127,7 @@ def test_merge_identical_rows_keeps_the_optimum():
     for k in (2, 3):
         best = brute_max_coverage(A_big, w_big, k)
         assert brute_max_coverage(M, wm, k) == pytest.approx(best, rel=1e-12)
-        assert ilp_max_coverage(A_big, w_big, k, time_limit=10).covered_area == pytest.approx(best, rel=1e-9)
+        assert select_views(A_big, w_big, k=k, time_limit=10).covered_area == pytest.approx(best, rel=1e-9)
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -137,7 +135,7 @@ def test_set_cover_matches_brute_force(seed):
     A, w = random_instance(seed + 100)
     target = 0.85 * coverable_area(A, w)
     fewest = brute_set_cover(A, w, target)
-    ilp = ilp_set_cover(A, w, target, time_limit=10)
+    ilp = select_views(A, w, target_area=target, time_limit=10)
     greedy = greedy_max_coverage(A, w, target_area=target)
     assert len(ilp.views) == fewest
     assert ilp.optimal and ilp.gap == 0.0 and ilp.bound == fewest and ilp.objective == "set_cover"
@@ -151,13 +149,13 @@ def test_infeasible_target_raises():
     A, w = random_instance(1)
     too_much = coverable_area(A, w) * 1.01
     with pytest.raises(ValueError, match="exceeds"):
-        ilp_set_cover(A, w, too_much)
+        select_views(A, w, target_area=too_much)
     with pytest.raises(InfeasibleTargetError):
         greedy_max_coverage(A, w, target_area=too_much)
     with pytest.raises(ValueError):
         plan_views(A, w, target_fraction=1.2)
     # the whole coverable area is a feasible target
-    plan = ilp_set_cover(A, w, coverable_area(A, w), time_limit=10)
+    plan = select_views(A, w, target_area=coverable_area(A, w), time_limit=10)
     assert plan.covered_area == pytest.approx(coverable_area(A, w), rel=1e-12)
 
 
@@ -196,11 +194,11 @@ def test_plan_views_ilp_is_at_least_greedy_and_deterministic():
 
 def test_worker_process_gives_the_in_process_optimum(monkeypatch):
     A, w = random_instance(4, n_samples=120, n_views=14, density=0.15)
-    here_mc = ilp_max_coverage(A, w, 4, time_limit=20)
-    here_sc = ilp_set_cover(A, w, 0.9 * coverable_area(A, w), time_limit=20)
-    monkeypatch.setattr(sc, "_SUBPROCESS_MIN_NNZ", 0)
-    there_mc = ilp_max_coverage(A, w, 4, time_limit=20)
-    there_sc = ilp_set_cover(A, w, 0.9 * coverable_area(A, w), time_limit=20)
+    here_mc = select_views(A, w, k=4, time_limit=20)
+    here_sc = select_views(A, w, target_area=0.9 * coverable_area(A, w), time_limit=20)
+    monkeypatch.setattr(mip, "SUBPROCESS_MIN_NNZ", 0)
+    there_mc = select_views(A, w, k=4, time_limit=20)
+    there_sc = select_views(A, w, target_area=0.9 * coverable_area(A, w), time_limit=20)
     assert there_mc.optimal and there_mc.covered_area == pytest.approx(here_mc.covered_area, rel=1e-9)
     assert there_sc.optimal and len(there_sc.views) == len(here_sc.views)
 
@@ -227,10 +225,10 @@ def test_large_instance_respects_time_limit_and_reports_a_gap():
 
 def test_worker_is_killed_at_the_deadline(monkeypatch):
     A, w = spatial_instance(seed=1)
-    monkeypatch.setattr(sc, "_HIGHS_MARGIN_S", -60.0)  # HiGHS would run a minute past the deadline
+    monkeypatch.setattr(mip, "HIGHS_MARGIN_S", -60.0)  # HiGHS would run a minute past the deadline
     greedy = greedy_max_coverage(A, w, k=20)
     t0 = time.perf_counter()
-    plan = ilp_max_coverage(A, w, 20, time_limit=3.0)
+    plan = select_views(A, w, k=20, time_limit=3.0)
     wall = time.perf_counter() - t0
     assert wall <= 4.0
     assert len(plan.views) <= 20 and plan.covered_area >= greedy.covered_area

@@ -254,7 +254,7 @@ def test_the_seed_setting_masks_nothing_and_bounds_the_robot_setting(tmp_path):
     import numpy as np
 
     from vpdrake.rl.evaluation import sensor_alone_bound
-    from vpdrake.planning.set_cover import plan_views
+    from vpdrake.planning.selection import plan_views
     from vpdrake.rl.experiments import build_setup
 
     doc = yaml.safe_load(_config(tmp_path, "qlearning", {}, name="small-seed").read_text())

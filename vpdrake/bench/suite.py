@@ -108,7 +108,7 @@ def quality_figures(parts: list[tuple[str, tuple | None]], ks: tuple[int, ...], 
     from vpdrake.cell.config import CellConfig
     from vpdrake.mesh.workpieces import load_workpiece
     from vpdrake.planning.pipeline import prepare
-    from vpdrake.planning.set_cover import plan_views
+    from vpdrake.planning.selection import plan_views
     from vpdrake.cell.sensor import load_sensor_spec
 
     out = {}

@@ -1,18 +1,16 @@
 """View-selection planners (greedy / HiGHS max coverage and set cover) and view sequencing (GTSP)."""
 
 from vpdrake.planning.sequencing import Sequence, order_views, travel_time, travel_time_matrix
-from vpdrake.planning.set_cover import (
+from vpdrake.planning.cover_plan import (
     CoverPlan,
     InfeasibleTargetError,
     coverable_area,
     coverage_curve,
     covered_area,
-    greedy_max_coverage,
-    ilp_max_coverage,
-    ilp_set_cover,
     merge_identical_rows,
-    plan_views,
 )
+from vpdrake.planning.greedy import greedy_max_coverage
+from vpdrake.planning.selection import plan_views, select_views
 
 __all__ = [
     "CoverPlan",
@@ -22,11 +20,10 @@ __all__ = [
     "coverage_curve",
     "covered_area",
     "greedy_max_coverage",
-    "ilp_max_coverage",
-    "ilp_set_cover",
     "merge_identical_rows",
     "order_views",
     "plan_views",
+    "select_views",
     "travel_time",
     "travel_time_matrix",
 ]

@@ -21,7 +21,8 @@ from vpdrake.util.errors import VpdrakeError
 from vpdrake.mesh.workpieces import Workpiece
 from vpdrake.planning.motion import JointPath, plan_joint_path
 from vpdrake.planning.sequencing import Sequence, order_views
-from vpdrake.planning.set_cover import CoverPlan, InfeasibleTargetError, plan_views
+from vpdrake.planning.cover_plan import CoverPlan, InfeasibleTargetError, coverable_area
+from vpdrake.planning.selection import plan_views
 from vpdrake.views.reachability import Reach, ReachabilityChecker, count_reasons
 from vpdrake.robot.ur_kinematics import Q_HOME, UR10E, fk
 from vpdrake.cell.sensor import SensorSpec
@@ -180,7 +181,7 @@ def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, 
     weights = s.areas * basis.reachable
     t1 = time.perf_counter()
     if planner == "given":
-        from vpdrake.planning.set_cover import greedy_max_coverage
+        from vpdrake.planning.greedy import greedy_max_coverage
 
         # Every given view that adds area, largest gain first (the order only matters for the curve).
         cover = greedy_max_coverage(prep.pool_matrix, weights, k=prep.pool_matrix.shape[1])
@@ -190,7 +191,7 @@ def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, 
         cover = plan_views(prep.pool_matrix, weights, k=min(views, prep.pool_matrix.shape[1]),
                            planner=planner, time_limit=time_limit)
     else:
-        poolable = float(weights[np.asarray(prep.pool_matrix.sum(axis=1)).ravel() > 0].sum())
+        poolable = coverable_area(prep.pool_matrix, weights)
         target = coverage * areas["reachable"]
         if target > poolable * (1 + 1e-9):
             raise VpdrakeError(f"the {candidates} candidates reach {poolable / areas['reachable']:.3f} of the "

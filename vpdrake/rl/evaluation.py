@@ -111,7 +111,8 @@ def _stats(covs: list[dict[str, float]]) -> dict:
 def evaluate(setup: ExperimentSetup, model_path: Path, episodes: int = 10,
              ilp_time_limit: float = 10.0) -> tuple[dict, list]:
     """Coverage statistics of deterministic rollouts, greedy and ILP at the same budget, and the best rollout."""
-    from vpdrake.planning.set_cover import greedy_max_coverage, plan_views
+    from vpdrake.planning.greedy import greedy_max_coverage
+    from vpdrake.planning.selection import plan_views
 
     policy = load_policy(model_path, setup.env)
     rolled = [rollout(setup.env, policy, seed=k) for k in range(episodes)]
@@ -166,7 +167,7 @@ def best_checkpoint(setup: ExperimentSetup, out: Path) -> dict | None:
 def _evaluate_continuous(setup: ExperimentSetup, runs: list, inspectable: list[float]) -> tuple[dict, list]:
     """Continuous runs: rollout statistics, and greedy at the same budget over a grid of the free components."""
     from vpdrake.coverage.matrix import build_visibility_matrix
-    from vpdrake.planning.set_cover import greedy_max_coverage
+    from vpdrake.planning.greedy import greedy_max_coverage
 
     env = setup.env
     s = env.engine.samples
@@ -242,7 +243,7 @@ def sensor_alone_bound(setup: ExperimentSetup, time_limit: float = 10.0) -> dict
     from vpdrake.coverage.scoring import SEED_RAYCAST_WIDTH
     from vpdrake.rl.envs.continuous import reference_grid
     from vpdrake.rl.candidate_pool import seed_setting_engine
-    from vpdrake.planning.set_cover import plan_views
+    from vpdrake.planning.selection import plan_views
 
     prep, cfg = setup.prepared, setup.config
     grid = None

@@ -1,0 +1,129 @@
+"""Proven bounds for view selection: the greedy guarantee, the online submodular bound, a counting bound
+for set cover, and a Lagrangian (LP) bound tightened by projected subgradient while the MIP runs.
+
+Every value returned or yielded here is a valid bound, so a caller may stop at any time.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+
+import numpy as np
+import scipy.sparse as sp
+
+from vpdrake.planning.cover_plan import AREA_RTOL, coverage_curve, union_mask
+
+# Polyak step length factor to start from: 2 is the top of the range (0, 2] where the method converges.
+_STEP0 = 2.0
+# The step halves after this many iterations without a better bound, and the descent ends below _STEP_MIN.
+_STALL_ITERATIONS = 40
+_STEP_MIN = 1e-3
+# A bound must improve by this relative amount to count as progress (below it is float noise).
+_PROGRESS_RTOL = 1e-9
+# Floor of the Polyak numerator (relative to the bound) once the bound meets the target, so steps stay > 0.
+_STEP_FLOOR_RTOL = 1e-12
+
+
+def online_bound(A: sp.csc_matrix, w: np.ndarray, k: int, covered: np.ndarray, area: float,
+                 coverable_m2: float) -> float:
+    """Upper bound (m^2) on any k-view coverage from one solution: area + its k largest marginal gains."""
+    marginal = A.T @ np.where(covered, 0.0, w)
+    return min(coverable_m2, area + float(np.sort(marginal)[::-1][:k].sum()))
+
+
+def max_coverage_bound(A: sp.csc_matrix, w: np.ndarray, k: int, covered: np.ndarray, area: float,
+                       coverable_m2: float) -> float:
+    """Upper bound (m^2) on the best k-view coverage, given the greedy solution's covered mask and area.
+
+    The tighter of the classic greedy guarantee area / (1 - (1 - 1/k)^k) and the online bound
+    (coverable area, area + the k largest marginal gains w.r.t. the solution).
+    """
+    if k <= 0:
+        return 0.0
+    if area >= coverable_m2 * (1.0 - AREA_RTOL):
+        return area
+    classic = area / (1.0 - (1.0 - 1.0 / k) ** k)
+    return max(area, min(classic, online_bound(A, w, k, covered, area, coverable_m2)))
+
+
+def set_cover_lower_bound(A: sp.csc_matrix, w: np.ndarray, target: float) -> int:
+    """Fewest views whose individual areas could sum to `target` (a valid lower bound on any cover)."""
+    if target <= 0:
+        return 0
+    col_area = np.sort(A.T @ w)[::-1]
+    return int(min(np.searchsorted(np.cumsum(col_area), target) + 1, len(col_area)))
+
+
+class CoverageDual:
+    """Lagrangian bounds: for any u in [0, w], no t views cover more than sum(w - u) + top_t(A^T u).
+
+    (Relax y_i <= sum_j A_ij x_j with multipliers u_i.) Minimising over u by projected subgradient
+    approaches the LP bound in a few hundred sparse products, while the MIP's root LP may take minutes;
+    every iterate is a valid bound, so stopping early is always safe.
+    """
+
+    def __init__(self, M: sp.csc_matrix, w: np.ndarray):
+        self.w = w
+        self._At = M.T.tocsr().astype(np.float64)
+        self._A = M.tocsr().astype(np.float64)
+
+    def value(self, u: np.ndarray, t: int) -> tuple[float, np.ndarray]:
+        """(Upper bound (m^2) on any t-view coverage, the t columns attaining it)."""
+        s = self._At @ u
+        top = np.argpartition(-s, t - 1)[:t] if t < len(s) else np.arange(len(s))
+        return float((self.w - u).sum() + s[top].sum()), top
+
+    def descend(self, u: np.ndarray, t: int, target: float) -> Iterator[tuple[float, np.ndarray]]:
+        """Polyak steps towards `target` (a t-view coverage achieved): yields (best bound so far, its u)."""
+        step, stall, best, best_u = _STEP0, 0, math.inf, u
+        while step >= _STEP_MIN:
+            val, top = self.value(u, t)
+            if val < best * (1.0 - _PROGRESS_RTOL):
+                best, best_u, stall = val, u, 0
+            else:
+                stall += 1
+                if stall >= _STALL_ITERATIONS:
+                    step, stall = step * 0.5, 0
+            yield best, best_u
+            if best <= target:
+                return  # the bound meets an achieved coverage: nothing left to prove
+            ind = np.zeros(self._At.shape[0])
+            ind[top] = 1.0
+            g = self._A @ ind - 1.0  # d/du_i: (#chosen columns covering i) - 1
+            g[((u <= 0.0) & (g > 0.0)) | ((u >= self.w) & (g < 0.0))] = 0.0  # projected on the box
+            nn = float(g @ g)
+            if nn == 0.0:
+                return
+            u = np.clip(u - step * max(val - target, _STEP_FLOOR_RTOL * val) / nn * g, 0.0, self.w)
+
+
+def max_coverage_dual(dual: CoverageDual, covered: np.ndarray, k: int, area: float) -> Iterator[float]:
+    """Upper bounds (m^2) on the best k-view coverage, from the incumbent's uncovered rows as start."""
+    for val, _ in dual.descend(np.where(covered, 0.0, dual.w), k, area):
+        yield val
+
+
+def set_cover_dual(dual: CoverageDual, M: sp.csc_matrix, order: np.ndarray, target: float,
+                   lb: int) -> Iterator[int]:
+    """Lower bounds on #views: t is refuted once some u bounds every t-view coverage below target.
+
+    `order` is a cover in greedy order; its prefixes give the achieved t-view coverages to aim at.
+    """
+    curve = coverage_curve(M, dual.w, order)
+    u = None
+    t = lb
+    while 0 < t < len(order):
+        if u is None:
+            u = np.where(union_mask(M, order[:t]), 0.0, dual.w)
+        refuted = False
+        for val, u in dual.descend(u, t, float(curve[t - 1])):
+            # the margin keeps a bound equal to the target up to rounding from refuting t
+            if val < target * (1.0 - _PROGRESS_RTOL):
+                refuted = True
+                break
+            yield t
+        if not refuted:
+            return
+        t += 1
+        yield t

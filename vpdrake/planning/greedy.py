@@ -1,0 +1,139 @@
+"""Lazy greedy view selection (max coverage and partial set cover) and the local search that polishes its plan."""
+
+from __future__ import annotations
+
+import heapq
+import time
+from dataclasses import replace
+
+import numpy as np
+import scipy.sparse as sp
+
+from vpdrake.planning.bounds import max_coverage_bound, set_cover_lower_bound
+from vpdrake.planning.cover_plan import (
+    CoverPlan,
+    canonical_matrix,
+    check_target,
+    coverable,
+    finish_plan,
+    sample_weights,
+    union_mask,
+)
+from vpdrake.util.sparse import column_rows
+
+# A swap must add more than this share of the area it loses: equal-area swaps would cycle forever.
+_SWAP_GAIN_RTOL = 1e-9
+
+
+def lazy_greedy(A: sp.csc_matrix, w: np.ndarray, *, k: int | None = None, target: float | None = None,
+                candidates: np.ndarray | None = None,
+                initial: np.ndarray | None = None) -> tuple[list[int], list[float], np.ndarray]:
+    """Lazy greedy: (chosen views, their marginal gains (m^2), final covered mask (n_samples,) bool).
+
+    Stops after k views, once the covered area (counting `initial`) reaches `target`, or when no
+    candidate adds area. Stale gains in the heap are upper bounds (coverage is submodular), so a
+    recomputed gain that still beats the next stale one is the true maximum.
+    """
+    covered = np.zeros(A.shape[0], dtype=bool)
+    if initial is not None and len(initial):
+        covered |= union_mask(A, initial)
+    area = float(w[covered].sum())
+    cand = np.arange(A.shape[1]) if candidates is None else np.unique(np.asarray(candidates, dtype=np.int64))
+    gains0 = A[:, cand].T @ np.where(covered, 0.0, w) if len(cand) else np.zeros(0)
+    heap = [(-float(g), int(j)) for g, j in zip(gains0, cand) if g > 0]
+    heapq.heapify(heap)
+    views: list[int] = []
+    gains: list[float] = []
+    while heap and (k is None or len(views) < k) and (target is None or area < target):
+        _, j = heapq.heappop(heap)
+        rows = column_rows(A, j)
+        new = rows[~covered[rows]]
+        g = float(w[new].sum())
+        if g <= 0.0:
+            continue
+        if heap and g < -heap[0][0]:
+            heapq.heappush(heap, (-g, j))
+            continue
+        covered[new] = True
+        area += g
+        views.append(j)
+        gains.append(g)
+    return views, gains, covered
+
+
+def swap_search(M: sp.csc_matrix, w: np.ndarray, views: np.ndarray, deadline: float) -> np.ndarray:
+    """1-swap local search: replace a view by the best outside one while that adds area; same count.
+
+    A cheap polish of the greedy start (typically +1-3 % area) that a large MIP may not reach in time.
+    """
+    sel = [int(j) for j in views]
+    count = np.zeros(M.shape[0], dtype=np.int64)  # how many selected views see each row
+    for j in sel:
+        count[column_rows(M, j)] += 1
+    Mt = M.T.tocsr().astype(np.float64)
+    improved = True
+    while improved and time.time() < deadline:
+        improved = False
+        for pos in range(len(sel)):
+            if time.time() >= deadline:
+                break
+            j = sel[pos]
+            rows = column_rows(M, j)
+            loss = float(w[rows[count[rows] == 1]].sum())
+            count[rows] -= 1
+            gains = Mt @ np.where(count > 0, 0.0, w)
+            gains[sel] = -1.0
+            best = int(np.argmax(gains))
+            if gains[best] > loss * (1.0 + _SWAP_GAIN_RTOL):
+                sel[pos] = best
+                count[column_rows(M, best)] += 1
+                improved = True
+            else:
+                count[rows] += 1
+    return np.asarray(sel, dtype=np.int64)
+
+
+def shrink_cover(M: sp.csc_matrix, w: np.ndarray, views: np.ndarray, target: float, deadline: float) -> np.ndarray:
+    """Drop one view at a time while a swap-polished prefix of the cover (greedy order) still reaches target."""
+    best = np.asarray(lazy_greedy(M, w, candidates=views)[0], dtype=np.int64)
+    while len(best) > 1 and time.time() < deadline:
+        trial = swap_search(M, w, best[:-1], deadline)
+        if w[union_mask(M, trial)].sum() < target:
+            break
+        best = np.asarray(lazy_greedy(M, w, candidates=trial)[0], dtype=np.int64)
+    return best
+
+
+def greedy_plan(A: sp.csc_matrix, w: np.ndarray, coverable_m2: float, *, k: int | None = None,
+                target_area: float | None = None, t0: float | None = None) -> CoverPlan:
+    """`greedy_max_coverage` on a canonical A and validated w whose coverable area is known."""
+    t0 = time.perf_counter() if t0 is None else t0
+    if k is not None and target_area is None:
+        views, gains, covered = lazy_greedy(A, w, k=k)
+        bound = max_coverage_bound(A, w, k, covered, float(w[covered].sum()), coverable_m2)
+        return finish_plan(w, views, gains, covered, objective="max_coverage", bound=bound, optimal=False,
+                           solver="greedy", t0=t0)
+    target = coverable_m2 if target_area is None else float(target_area)
+    target_eff = check_target(target, coverable_m2)
+    views, gains, covered = lazy_greedy(A, w, k=k, target=target_eff)
+    plan = finish_plan(w, views, gains, covered, objective="set_cover",
+                       bound=set_cover_lower_bound(A, w, target_eff), optimal=False, solver="greedy", t0=t0)
+    if plan.covered_area < target_eff:  # stopped by k short of the target: not a cover at all
+        plan = replace(plan, optimal=False)
+    return plan
+
+
+def greedy_max_coverage(A, weights, k: int | None = None, target_area: float | None = None) -> CoverPlan:
+    """Lazy greedy view selection: stop at k views, once covered >= target_area (m^2), or when nothing adds area.
+
+    With only k: objective "max_coverage", bound = the tightest of the (1-1/e) guarantee, the coverable
+    area and the online submodular bound. With target_area (or neither: cover all coverable area):
+    objective "set_cover", bound = fewest views whose individual areas reach the target. With both,
+    it stops at whichever comes first (the plan may then fall short of the target).
+    """
+    t0 = time.perf_counter()
+    A = canonical_matrix(A)
+    w = sample_weights(weights, A.shape[0])
+    if k is not None and k < 0:
+        raise ValueError(f"k must be >= 0, got {k}")
+    return greedy_plan(A, w, coverable(A, w), k=k, target_area=target_area, t0=t0)

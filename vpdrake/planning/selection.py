@@ -1,0 +1,161 @@
+"""View selection, one driver for both objectives: k views of most coverage, or fewest views reaching a target.
+
+"greedy" is the lazy greedy plan with its proven bound. "ilp" goes on from it: merge identical
+visibility rows (what makes the MIPs tractable at 20k-60k samples), polish the greedy start by swap
+local search, run the HiGHS MIP from it (in a worker process for large models, so the time limit
+holds), and meanwhile tighten a Lagrangian bound. Every reported bound is proven; the gap is
+measured against the tightest one. Greedy runs once per call.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Iterator
+from dataclasses import replace
+
+import numpy as np
+import scipy.sparse as sp
+
+from vpdrake.planning.bounds import CoverageDual, max_coverage_dual, online_bound, set_cover_dual
+from vpdrake.planning.cover_plan import (
+    CoverPlan,
+    canonical_matrix,
+    check_target,
+    coverable,
+    finish_plan,
+    merge_identical_rows,
+    sample_weights,
+    union_mask,
+)
+from vpdrake.planning.greedy import greedy_plan, lazy_greedy, shrink_cover, swap_search
+from vpdrake.planning.mip import MipResult, MipTask, solve_mip
+
+PLANNERS = ("greedy", "ilp")
+_POLISH_SHARE = 1 / 3  # at most this share of an ILP's time goes to local search on its start
+# HiGHS's dual bound on the view count is a float within its feasibility tolerance (~1e-7) of an
+# integer: round it up only past this slack, or a bound of 4.0000001 would claim 5 views.
+_VIEW_BOUND_SLACK = 1e-6
+
+
+def select_views(A, weights, *, k: int | None = None, target_area: float | None = None, planner: str = "ilp",
+                 time_limit: float = 30.0) -> CoverPlan:
+    """k views of largest coverage, or fewest views whose union covers target_area (m^2); one of the two.
+
+    planner "greedy" or "ilp" (HiGHS from the polished greedy start, never worse than greedy; the
+    bound is the tightest of greedy's, the MIP's and the Lagrangian's). `time_limit` (s) bounds the
+    whole call. Raises InfeasibleTargetError (a ValueError) when the target exceeds the union of all views.
+    """
+    t0 = time.perf_counter()
+    if (k is None) == (target_area is None):
+        raise ValueError("give exactly one of k (view budget) or target_area (m^2)")
+    A, w = _inputs(A, weights, k, planner)
+    return _select(A, w, coverable(A, w), k=k, target_area=target_area, planner=planner, time_limit=time_limit,
+                   t0=t0)
+
+
+def plan_views(A, weights, *, k: int | None = None, target_fraction: float | None = None,
+               planner: str = "ilp", time_limit: float = 30.0) -> CoverPlan:
+    """Select views: k views of largest coverage, or fewest views covering target_fraction of the coverable area.
+
+    `select_views` with the target given as a share of what the union of all views covers.
+    """
+    t0 = time.perf_counter()
+    if (k is None) == (target_fraction is None):
+        raise ValueError("give exactly one of k (view budget) or target_fraction (of the coverable area)")
+    A, w = _inputs(A, weights, k, planner)
+    if target_fraction is not None and not 0.0 <= target_fraction <= 1.0:
+        raise ValueError(f"target_fraction must lie in [0, 1], got {target_fraction}")
+    coverable_m2 = coverable(A, w)
+    target_area = None if target_fraction is None else float(target_fraction) * coverable_m2
+    return _select(A, w, coverable_m2, k=k, target_area=target_area, planner=planner, time_limit=time_limit,
+                   t0=t0)
+
+
+def _inputs(A, weights, k: int | None, planner: str) -> tuple[sp.csc_matrix, np.ndarray]:
+    """The canonical matrix and validated weights; ValueError for a bad planner name or a negative k."""
+    if planner not in PLANNERS:
+        raise ValueError(f"planner must be 'greedy' or 'ilp', got {planner!r}")
+    if k is not None and k < 0:
+        raise ValueError(f"k must be >= 0, got {k}")
+    A = canonical_matrix(A)
+    return A, sample_weights(weights, A.shape[0])
+
+
+def _select(A: sp.csc_matrix, w: np.ndarray, coverable_m2: float, *, k: int | None, target_area: float | None,
+            planner: str, time_limit: float, t0: float) -> CoverPlan:
+    """The driver: the greedy plan, then (planner "ilp", greedy not proven optimal) the MIP from it."""
+    deadline = t0 - time.perf_counter() + time.time() + time_limit  # the limit counts from the call's start
+    greedy = greedy_plan(A, w, coverable_m2, k=k, target_area=target_area, t0=t0)
+    if planner == "greedy" or greedy.optimal:
+        return greedy
+    try:
+        return _improve_by_mip(A, w, greedy, coverable_m2, k=k, target_area=target_area, deadline=deadline, t0=t0)
+    except RuntimeError:  # HiGHS failed outright: the greedy plan and its bound still stand
+        return replace(greedy, seconds=time.perf_counter() - t0)
+
+
+def _record(values: Iterator, into: list) -> Iterator:
+    """Pass `values` through, keeping the latest in into[0]."""
+    for v in values:
+        into[0] = v
+        yield v
+
+
+def _improve_by_mip(A: sp.csc_matrix, w: np.ndarray, greedy: CoverPlan, coverable_m2: float, *, k: int | None,
+                    target_area: float | None, deadline: float, t0: float) -> CoverPlan:
+    """The HiGHS plan from greedy's polished start, never worse than the start, with the tightest proven bound."""
+    M, wm = merge_identical_rows(A, w)
+    polish_deadline = time.time() + (deadline - time.time()) * _POLISH_SHARE
+    scale = float(wm.mean())  # objective in "mean merged row" units suits HiGHS's tolerances
+    dual = CoverageDual(M, wm)
+    if k is not None:
+        start = swap_search(M, wm, greedy.views, polish_deadline)
+        covered_m = union_mask(M, start)
+        side = max_coverage_dual(dual, covered_m, k, float(wm[covered_m].sum()))
+        latest: list = [math.inf]
+        rhs = float(k)
+    else:
+        target = check_target(float(target_area), coverable_m2)
+        start = shrink_cover(M, wm, greedy.views, target, polish_deadline)
+        side = set_cover_dual(dual, M, start, target, int(greedy.bound))  # start is in greedy order
+        latest = [int(greedy.bound)]
+        rhs = target / scale
+    task = MipTask(kind=greedy.objective, indptr=M.indptr, indices=M.indices, shape=M.shape,
+                   weights=wm / scale, rhs=rhs, start=start, deadline=deadline)
+    res = solve_mip(task, _record(side, latest))
+    if k is not None:
+        chosen = _better_max_coverage(A, w, k, start, res)
+        views, gains, covered = lazy_greedy(A, w, candidates=chosen)
+        bound = min(greedy.bound, online_bound(A, w, k, covered, float(w[covered].sum()), coverable_m2),
+                    latest[0])
+        if not math.isnan(res.dual_bound):
+            bound = min(bound, res.dual_bound * scale)
+    else:
+        chosen = _better_cover(A, w, target, start, res)
+        views, gains, covered = lazy_greedy(A, w, candidates=chosen)
+        bound = max(int(greedy.bound), latest[0])
+        if not math.isnan(res.dual_bound):
+            bound = max(bound, math.ceil(res.dual_bound - _VIEW_BOUND_SLACK))
+    return finish_plan(w, views, gains, covered, objective=greedy.objective, bound=bound, optimal=res.optimal,
+                       solver="highs", t0=t0)
+
+
+def _better_max_coverage(A: sp.csc_matrix, w: np.ndarray, k: int, start: np.ndarray, res: MipResult) -> np.ndarray:
+    """HiGHS's views where they fit the budget and cover at least as much as the start, else the start."""
+    if res.views is not None and len(res.views) <= k:
+        if w[union_mask(A, res.views)].sum() >= w[union_mask(A, start)].sum():
+            return res.views
+    return start
+
+
+def _better_cover(A: sp.csc_matrix, w: np.ndarray, target: float, start: np.ndarray, res: MipResult) -> np.ndarray:
+    """HiGHS's cover where it has fewer views than the start (topped up to the target), else the start."""
+    if res.views is None or len(res.views) >= len(start):
+        return start
+    found = res.views
+    if w[union_mask(A, found)].sum() < target:
+        # HiGHS's feasibility tolerance let the cover fall short by a hair: top it up greedily
+        extra, _, _ = lazy_greedy(A, w, target=target, initial=found)
+        found = np.concatenate([found, np.asarray(extra, dtype=np.int64)])
+    return found if len(found) < len(start) else start
