@@ -18,9 +18,9 @@ import yaml
 
 from vpdrake.views.candidates import CandidateSet, SeedGridParams, seed_grid, seed_random
 from vpdrake.util.errors import VpdrakeError
-from vpdrake.util.folders import REPO_ROOT
+from vpdrake.util.folders import REPO_ROOT, package_folder
 
-CONFIG_DIR = Path(__file__).parent / "configs"
+CONFIG_DIR = package_folder("rl", "configs")  # package data, in a checkout and in a wheel alike
 ALGORITHMS = ("qlearning", "dqn", "maskable_ppo", "ppo", "sac")
 # Algorithms for the continuous box (the others take a discrete candidate set).
 CONTINUOUS_ALGORITHMS = ("ppo", "sac")
