@@ -19,10 +19,12 @@ from vpdrake.coverage.metrics import AreaBasis
 from vpdrake.coverage.reference import reference_views
 from vpdrake.util.errors import VpdrakeError
 from vpdrake.mesh.workpieces import Workpiece
-from vpdrake.planning.motion import JointPath, plan_joint_path
-from vpdrake.planning.sequencing import Sequence, order_views
+from vpdrake.planning.motion import JointPath, order_and_connect
+from vpdrake.planning.movej import MotionParams
+from vpdrake.planning.sequencing import Sequence
 from vpdrake.planning.cover_plan import CoverPlan, InfeasibleTargetError, coverable_area
 from vpdrake.planning.selection import plan_views
+from vpdrake.views.roll_search import search_rolls
 from vpdrake.views.reachability import Reach, ReachabilityChecker, count_reasons
 from vpdrake.robot.ur_kinematics import Q_HOME, UR10E, fk
 from vpdrake.cell.sensor import SensorSpec
@@ -61,8 +63,11 @@ class Prepared:
 
 
 def prepare(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, candidates: str | CandidateSet = "surface",
-            progress: Progress | None = None) -> Prepared:
+            progress: Progress | None = None, roll_search: bool = True) -> Prepared:
     """Samples, candidates (a set's name or the views themselves), reachability, one visibility build, the area basis.
+
+    `roll_search`: each surface candidate takes its reachable roll about the optical axis with the best
+    clearance (vpdrake.views.roll_search) instead of its nominal roll.
 
     The basis is the same whatever candidate set plans: measurable = the reference views with the
     sensor alone; reachable = the reachable reference and surface-candidate views with the robot.
@@ -75,12 +80,17 @@ def prepare(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, candidat
     checker = ReachabilityChecker(config, workpiece, spec)
     ref = reference_views(engine)
     surface = make_candidates("surface", engine)
+    if roll_search:
+        cb = (lambda d, n: progress("roll search", d, n)) if progress else None
+        found = search_rolls(checker, surface, progress=cb)
+        surface, surf_reach = found.candidates, found.reaches
+    else:
+        surf_reach = checker.check_many(surface.poses)
     if isinstance(candidates, CandidateSet):
         cand = candidates
     else:
         cand = surface if candidates == "surface" else make_candidates(candidates, engine)
     ref_reach = checker.check_many(ref.poses)
-    surf_reach = checker.check_many(surface.poses)
     cand_reach = surf_reach if cand is surface else checker.check_many(cand.poses)
     t1 = time.perf_counter()
     ok = lambda reaches: np.array([i for i, r in enumerate(reaches) if r.reachable], dtype=int)  # noqa: E731
@@ -163,14 +173,15 @@ def _lost_fraction(M, j: int, measured: np.ndarray) -> float:
 
 def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, *, views: int | None = None,
                     coverage: float | None = 0.95, planner: str = "ilp", candidates: str | CandidateSet = "surface",
-                    time_limit: float = 15.0, progress: Progress | None = None) -> InspectionPlan:
+                    time_limit: float = 15.0, progress: Progress | None = None,
+                    roll_search: bool = True) -> InspectionPlan:
     """Plan, order, connect and verify the views for a workpiece (K views, or coverage C of the reachable area).
 
     planner "given": `candidates` are the views to take (a policy's); the reachable ones that add coverage
     are kept, and only ordering, paths and verification run.
     """
     t0 = time.perf_counter()
-    prep = prepare(config, workpiece, spec, candidates, progress)
+    prep = prepare(config, workpiece, spec, candidates, progress, roll_search=roll_search)
     basis, s = prep.basis, prep.engine.samples
     areas = basis.areas_m2()
     if areas["reachable"] <= 1e-3 * max(areas["inspectable"], 1e-12) or len(prep.pool_index) == 0:
@@ -205,7 +216,8 @@ def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, 
     t2 = time.perf_counter()
     chosen = [int(j) for j in cover.views]
     branches = [prep.pool_reach[j].branches for j in chosen]
-    seq = order_views(Q_HOME, branches, np.asarray(UR10E.v_max), time_limit=min(5.0, time_limit))
+    motion = MotionParams.from_cell(config)
+    seq, path = order_and_connect(prep.checker, Q_HOME, branches, motion, time_limit=min(5.0, time_limit))
     # Verification: the ordered joints re-rendered in the cell, the path's collisions and the joint limits.
     replay, covered, masks = replay_views(prep.engine, basis, seq.joints)
     # The matrix was rendered with the checker's branch; another branch, picked for a shorter order,
@@ -214,9 +226,8 @@ def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, 
     if lost:
         for j in lost:
             branches[j] = prep.pool_reach[chosen[j]].q[None, :]
-        seq = order_views(Q_HOME, branches, np.asarray(UR10E.v_max), time_limit=min(5.0, time_limit))
+        seq, path = order_and_connect(prep.checker, Q_HOME, branches, motion, time_limit=min(5.0, time_limit))
         replay, covered, masks = replay_views(prep.engine, basis, seq.joints)
-    path = plan_joint_path(prep.checker, Q_HOME, seq.joints, np.asarray(UR10E.v_max))
     t3 = time.perf_counter()
     first_view = np.full(len(s), -1, dtype=np.int64)
     for i in range(len(masks) - 1, -1, -1):

@@ -63,12 +63,24 @@ class ReachabilityChecker:
         """Configuration q (6,) is collision free with the cell's margin."""
         return bool(self.checker.CheckConfigCollisionFree(np.asarray(q, dtype=float)))
 
-    def clearance(self, q: np.ndarray) -> float:
-        """Smallest signed distance (m) between the robot (with sensor) and anything it may hit, at q."""
-        c = self.checker.CalcRobotClearance(np.asarray(q, dtype=float), 1.0)
+    def clearance(self, q: np.ndarray, influence: float = 1.0) -> float:
+        """Smallest signed distance (m) between the robot (with sensor) and anything it may hit, at q;
+        inf where nothing lies within `influence` (m) of it (a smaller influence is faster)."""
+        c = self.checker.CalcRobotClearance(np.asarray(q, dtype=float), influence)
         d = c.distances()
         # Drake reports distances less the padding; add the (uniform) margin back for true distances.
         return float(d.min()) + self.margin if len(d) else float("inf")
+
+    def environment_clearance(self, q: np.ndarray, influence: float = 1.0) -> float:
+        """Smallest distance (m) between the robot (with sensor) and the cell (part, table), at q; inf beyond
+        `influence`. Self-distances are left out: the mount fixes some of them whatever the pose."""
+        from pydrake.planning import RobotCollisionType
+
+        c = self.checker.CalcRobotClearance(np.asarray(q, dtype=float), influence)
+        d = np.asarray(c.distances())
+        env = np.array([t in (RobotCollisionType.kEnvironmentCollision, RobotCollisionType.kEnvironmentAndSelfCollision)
+                        for t in c.collision_types()], dtype=bool)
+        return float(d[env].min()) + self.margin if env.any() else float("inf")
 
     def edge_free(self, q0: np.ndarray, q1: np.ndarray) -> bool:
         """The straight joint-space segment q0 -> q1 is collision free (checked every edge_step_size rad)."""

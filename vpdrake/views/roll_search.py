@@ -1,0 +1,84 @@
+"""Search the roll of each candidate view about its optical axis for the reachable pose with the best clearance.
+
+The N35 hangs 0.33 m off the flange, so rolling a view moves the flange and decides the arm's
+configuration: a view out of reach or in collision at one roll is often fine at another. What the
+sensor measures depends on the roll only through the baseline's direction in the image, and a roll of
+180 deg swaps the two cameras (principal point at the image centre): the same measurement. So each
+candidate keeps its baseline class (its nominal roll, within +-30 deg) and tries both of its
+half-turns; the kept roll is rendered, not assumed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from vpdrake.robot.ur_kinematics import Q_HOME, UR10E, ik
+from vpdrake.views.candidates import CandidateSet
+from vpdrake.views.reachability import Reach, ReachabilityChecker, flange_target, rotate_about_optical_axis
+
+# Rolls tried around each candidate's nominal roll: half-turns (same measurement) x small offsets.
+ROLL_OFFSETS_DEG = (0.0, 30.0, -30.0, 180.0, 210.0, 150.0)
+# Clearances to the part and table beyond this (5x the default collision margin) count as equal: the
+# search stops at the first roll that has it, and the distance query looks no further.
+CLEARANCE_INFLUENCE_M = 0.05
+# Clearances within this of each other tie; the roll nearest the nominal baseline direction wins.
+CLEARANCE_TIE_M = 0.002
+
+
+@dataclass(frozen=True)
+class RollSearch:
+    """One pose per input candidate (the best reachable roll, else the nominal pose) and its reachability."""
+
+    candidates: CandidateSet
+    reaches: list[Reach]
+    rolls_deg: np.ndarray       # (n,) roll kept relative to the nominal pose
+    clearance_m: np.ndarray     # (n,) clearance to the cell of the kept configuration (inf: beyond the influence)
+    poses_tried: int
+
+
+def preference(offset_deg: float) -> float:
+    """How far a roll offset turns the baseline from the nominal pose's direction (deg; 0 for 0 and 180)."""
+    return abs(((offset_deg + 90.0) % 180.0) - 90.0)
+
+
+def _first_free(checker: ReachabilityChecker, branches: np.ndarray) -> np.ndarray | None:
+    for q in branches:
+        if checker.is_free(q):
+            return q
+    return None
+
+
+def search_rolls(checker: ReachabilityChecker, cand: CandidateSet,
+                 offsets_deg: tuple[float, ...] = ROLL_OFFSETS_DEG,
+                 progress: Callable[[int, int], None] | None = None) -> RollSearch:
+    """For every pose of `cand`, the reachable roll in `offsets_deg` whose arm keeps the most clearance to the
+    cell (saturating at CLEARANCE_INFLUENCE_M; ties go to the roll nearest the nominal baseline direction)."""
+    order = sorted(offsets_deg, key=preference)   # nominal first: the tie-break and the fallback
+    poses, reaches, rolls, clear = [], [], [], []
+    tried = 0
+    for i, X in enumerate(cand.poses):
+        best = None                               # (clearance, offset, pose)
+        for off in order:
+            Xr = rotate_about_optical_axis(X, np.radians(off))
+            tried += 1
+            # Only one free branch is needed to rank a roll; the kept roll gets all of them below.
+            q = _first_free(checker, ik(flange_target(Xr, checker.X_WB, checker.X_FS), UR10E, q_ref=Q_HOME))
+            if q is None:
+                continue
+            c = checker.environment_clearance(q, CLEARANCE_INFLUENCE_M)
+            if best is None or c > best[0] + CLEARANCE_TIE_M:
+                best = (c, off, Xr)
+            if np.isinf(c):
+                break
+        off, Xk = (best[1], best[2]) if best else (order[0], X)
+        poses.append(Xk)
+        reaches.append(checker.check(Xk))
+        rolls.append(off)
+        clear.append(best[0] if best else np.nan)
+        if progress and (i % 200 == 0 or i == len(cand) - 1):
+            progress(i + 1, len(cand))
+    return RollSearch(CandidateSet(cand.name, np.array(poses).reshape(-1, 4, 4), cand.labels), reaches,
+                      np.array(rolls), np.array(clear), tried)
