@@ -46,3 +46,15 @@ mount:
   position_m: [0.329, -0.094, -0.019]
   z_axis: [0.5, -0.866, 0.0]   # optical axis
   x_axis: [0.0, 0.0, 1.0]      # baseline / image right (the seed gives only the axis; our choice)
+
+payload:
+  # What the UR10e carries (the program's set_payload): the N35 and its bracket.
+  # N35 body: 0.50 kg, its centre of mass at the housing's centre. IDS's N35 data sheet could not
+  # be consulted offline; 0.50 kg is the N35 body mass of the public ROS description
+  # beta-robots/ensenso_nx (urdf/ensenso_n35.urdf.xacro, <mass value="0.5"/>). Weigh the
+  # assembly at commissioning and correct these figures.
+  sensor_mass_kg: 0.50
+  # Bracket: the housing's bracket box (bracket_width_m square, from the flange face to the
+  # housing's back) as an aluminium square tube with this wall and density.
+  bracket_wall_m: 0.002
+  bracket_density_kg_m3: 2700.0

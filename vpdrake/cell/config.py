@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -42,6 +43,39 @@ class MotionConfig:
     blend_m: float = 0.0        # m, movej blend radius r at via-points (0 = stop at every target)
 
 
+CAPTURE_HANDSHAKES = ("digital_out", "none")
+
+
+@dataclass(frozen=True)
+class CaptureConfig:
+    """How the exported program triggers the N35 at each view (vpdrake.exports.urscript writes it).
+
+    "digital_out": pulse standard digital output `trigger_output` for `pulse_s`, then wait up to
+    `timeout_s` for standard digital input `ack_input` (the sensor PC's "captured" line); no
+    acknowledgement stops the program with an error popup. Before the pulse the input must be low,
+    so a stuck line is caught rather than taken for an acknowledgement. "none": simulation (URSim,
+    no sensor wired): the program waits the cell's motion.capture_s instead.
+    """
+
+    handshake: str = "digital_out"
+    trigger_output: int = 0     # standard digital output 0-7
+    ack_input: int = 0          # standard digital input 0-7
+    pulse_s: float = 0.05       # s, trigger pulse length (the N35's hardware trigger needs >= 1 ms)
+    timeout_s: float = 5.0      # s, longest wait for the acknowledgement before the program stops
+
+    def __post_init__(self) -> None:
+        if self.handshake not in CAPTURE_HANDSHAKES:
+            raise VpdrakeError(f"capture handshake {self.handshake!r} is unknown; use one of {CAPTURE_HANDSHAKES}")
+        for name in ("trigger_output", "ack_input"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 7:
+                raise VpdrakeError(f"capture {name} must be a standard digital I/O number 0-7, got {v!r}")
+        for name in ("pulse_s", "timeout_s"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise VpdrakeError(f"capture {name} must be a positive number of seconds, got {v!r}")
+
+
 @dataclass(frozen=True)
 class CellConfig:
     """Everything that defines a cell; the seed's setup is the default.
@@ -61,6 +95,7 @@ class CellConfig:
     noise_seed: int = 0
     collision_margin_m: float = 0.01
     motion: MotionConfig = field(default_factory=MotionConfig)
+    capture: CaptureConfig = field(default_factory=CaptureConfig)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-data copy, for saving next to every output."""
@@ -89,6 +124,12 @@ def cell_config_from_dict(raw: dict[str, Any]) -> CellConfig:
             raw["motion"] = MotionConfig(**{k: float(v) for k, v in motion_raw.items()})
         except (TypeError, ValueError):
             raise VpdrakeError(f"motion values must be numbers, got {motion_raw!r}; fix the cell file") from None
+    if "capture" in raw:
+        capture_raw = raw["capture"] or {}
+        cknown = {f.name for f in fields(CaptureConfig)}
+        if set(capture_raw) - cknown:
+            raise VpdrakeError(f"unknown capture keys {sorted(set(capture_raw) - cknown)}; known: {sorted(cknown)}")
+        raw["capture"] = CaptureConfig(**capture_raw)
     for key in ("robot_base_xyzrpy", "workpiece_pose"):
         if raw.get(key) is not None:
             raw[key] = tuple(float(v) for v in raw[key])

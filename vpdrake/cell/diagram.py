@@ -39,6 +39,7 @@ from vpdrake.cell.config import CellConfig
 from vpdrake.mesh.workpieces import Workpiece
 from vpdrake.util.folders import UR10E_URDF
 from vpdrake.cell.sensor import SensorSpec
+from vpdrake.cell.sensor_mount import bracket_box
 from vpdrake.cell.depth_noise import DepthNoise
 
 RENDERER = "vtk"
@@ -116,18 +117,13 @@ def _add_housing_geometry(plant: MultibodyPlant, body, spec: SensorSpec, with_br
     plant.RegisterCollisionGeometry(body, X_SH, housing, "n35_housing_collision", CoulombFriction(0.8, 0.6))
     if not with_bracket:
         return
-    # The bracket runs from just past the flange face (so it never touches wrist_3) to the housing.
-    X_SF = RigidTransform(spec.X_FS).inverse()
-    p_S_start = X_SF.multiply(np.array([0.0, 0.0, 0.01]))
-    p_S_end = np.asarray(spec.housing_center) - np.array([0.0, 0.0, spec.housing_size[2] / 2])
-    axis = p_S_end - p_S_start
-    length = float(np.linalg.norm(axis))
-    if length < 1e-3:
+    # One bracket for the drawing and the payload (vpdrake.cell.sensor_mount).
+    box = bracket_box(spec)
+    if box is None:
         return
-    R = RotationMatrix.MakeFromOneVector(axis / length, 2)
-    X_SBracket = RigidTransform(R, (p_S_start + p_S_end) / 2)
-    w = spec.bracket_width
-    bracket = Box(w, w, max(length - 0.002, 1e-3))
+    centre_S, axis_S, size = box
+    X_SBracket = RigidTransform(RotationMatrix.MakeFromOneVector(axis_S, 2), centre_S)
+    bracket = Box(*size)
     plant.RegisterVisualGeometry(body, X_SBracket, bracket, "n35_bracket_visual", np.array((0.6, 0.6, 0.62, 1.0)))
     plant.RegisterCollisionGeometry(body, X_SBracket, bracket, "n35_bracket_collision", CoulombFriction(0.8, 0.6))
 
