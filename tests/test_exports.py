@@ -149,8 +149,8 @@ def test_poses_csv_seed_convention_known_frame(tmp_path: Path) -> None:
     q = Rotation.from_euler("y", 90, degrees=True).as_quat()
     assert np.allclose(Rotation.from_quat(q).apply([1, 0, 0]), [0, 0, -1])
     path = tmp_path / "seed.csv"
-    path.write_text("x,y,z,qx,qy,qz,qw\n" + ",".join(str(v) for v in (0.1, 0.2, 1.0, *(2 * q))) + "\n")
-    X = read_poses_csv(path, convention="seed")[0]  # the non-unit quaternion is normalised
+    path.write_text("x,y,z,qx,qy,qz,qw\n" + ",".join(str(v) for v in (0.1, 0.2, 1.0, *(q * (1 + 5e-4)))) + "\n")
+    X = read_poses_csv(path, convention="seed")[0]  # a rounded quaternion (norm within 1e-3) is normalised
     np.testing.assert_allclose(X[:3, 2], [0, 0, -1], atol=1e-12)  # optical axis +z points down
     np.testing.assert_allclose(X[:3, :3].T @ X[:3, :3], np.eye(3), atol=1e-12)
     assert np.isclose(np.linalg.det(X[:3, :3]), 1.0)

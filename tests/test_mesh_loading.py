@@ -246,11 +246,11 @@ def test_inside_out_mesh_is_flipped(tmp_path, box, caplog):
     assert any("inside out" in r.getMessage() for r in caplog.records)
 
 
-def test_tiny_part_warns_about_units(tmp_path, box, caplog):
-    with caplog.at_level(logging.WARNING, logger="vpdrake.mesh.loading"):
-        mesh = load_mesh(write_obj(tmp_path / "box_m.obj", *box), units="mm")
-    assert mesh.extents.max() == pytest.approx(3e-4)
-    assert any("--units mm" in r.getMessage() for r in caplog.records)
+def test_tiny_part_is_refused_with_the_units_hint(tmp_path, box):
+    path = write_obj(tmp_path / "box_m.obj", *box)
+    with pytest.raises(VpdrakeError, match=r"only 0\.0003 m across.*do not pass --units mm"):
+        load_mesh(path, units="mm")
+    assert load_mesh(path).extents.max() == pytest.approx(0.3)
 
 
 def parse_obj(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

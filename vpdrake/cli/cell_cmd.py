@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from vpdrake.cli.common import add_cell_args, add_workpiece_args, load_setup, parse_floats
+from vpdrake.cli.escape import printable
 from vpdrake.util.errors import VpdrakeError
 
 
@@ -25,13 +26,23 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vpdrake.exports.cell_outputs import write_measurement
-    from vpdrake.views.reachability import default_view_of_part, reachable_joints
     from vpdrake.cell.diagram import Cell, xyzrpy_to_transform
-
     from vpdrake.cell.sanity import check_cell
+    from vpdrake.cli.checks import check_output_folder
+    from vpdrake.exports.cell_outputs import write_measurement
+    from vpdrake.exports.urscript import sanitize_name
+    from vpdrake.robot.ur_kinematics import UR10E
+    from vpdrake.views.reachability import default_view_of_part, reachable_joints
 
+    q = None
+    if args.joints is not None:
+        q = np.asarray(parse_floats(args.joints, "--joints"))
+        if np.any(q < np.array(UR10E.q_lower)) or np.any(q > np.array(UR10E.q_upper)):
+            raise VpdrakeError(f"--joints {q.tolist()} outside the UR10e joint limits; elbow within +-pi, others +-2pi")
+    elif args.view is not None:
+        X_WS = xyzrpy_to_transform(parse_floats(args.view, "--view")).GetAsMatrix4()
     config, workpiece, spec = load_setup(args)
+    out = check_output_folder(Path(args.out) if args.out else Path("out") / sanitize_name(workpiece.name) / "cell")
     check_cell(config, workpiece, spec)
     meshcat = None
     if args.meshcat:
@@ -40,12 +51,7 @@ def run(args: argparse.Namespace) -> int:
         meshcat = StartMeshcat()
         print(f"Meshcat: {meshcat.web_url()}")
 
-    q = None
-    if args.joints is not None:
-        q = np.asarray(parse_floats(args.joints, "--joints"))
-    elif args.view is not None:
-        X_WS = xyzrpy_to_transform(parse_floats(args.view, "--view")).GetAsMatrix4()
-    else:
+    if args.joints is None and args.view is None:
         X_WS = default_view_of_part(workpiece, spec)
         found = reachable_joints(config, workpiece, spec, X_WS)
         if found is not None:
@@ -54,28 +60,24 @@ def run(args: argparse.Namespace) -> int:
     cell = Cell(config, workpiece, spec, mode=mode, meshcat=meshcat)
     context = cell.new_context()
     if q is not None:
-        from vpdrake.robot.ur_kinematics import UR10E
-
-        if np.any(q < np.array(UR10E.q_lower)) or np.any(q > np.array(UR10E.q_upper)):
-            raise VpdrakeError(f"--joints {q.tolist()} outside the UR10e joint limits; elbow within +-pi, others +-2pi")
         cell.set_joints(context, q)
     else:
         cell.set_sensor_pose(context, X_WS)
     cell.publish(context)
 
-    out = Path(args.out) if args.out else Path("out") / workpiece.name / "cell"
     files = write_measurement(cell, context, out)
     X = cell.X_WS()
     from pydrake.math import RigidTransform, RollPitchYaw
 
     rpy = RollPitchYaw(RigidTransform(X).rotation()).vector()
-    print(f"workpiece {workpiece.name}; mode {mode}; camera model {cell.camera_model}; noise {'on' if cell.noise else 'off'}")
+    print(f"workpiece {printable(workpiece.name)}; mode {mode}; camera model {cell.camera_model}; "
+          f"noise {'on' if cell.noise else 'off'}")
     if q is not None:
         print("joints (rad): " + " ".join(f"{v:.4f}" for v in q))
     print("sensor pose X_WS: xyz " + " ".join(f"{v:.4f}" for v in X[:3, 3])
           + "  rpy " + " ".join(f"{v:.4f}" for v in rpy))
     for f in files:
-        print(f"wrote {f}")
+        print(f"wrote {printable(f)}")
     if meshcat is not None:
         input("Meshcat is running; press Enter to quit.")
     return 0

@@ -8,19 +8,31 @@ import sys
 from collections.abc import Sequence
 
 from vpdrake import __version__
+from vpdrake.cli.escape import printable
 from vpdrake.util.errors import VpdrakeError
+
+
+# Commands that only read bundled data; every other one may read and write the cache.
+_NO_CACHE = ("workpieces",)
 
 
 class _OneLineFormatter(logging.Formatter):
     def format(self, record: logging.LogRecord) -> str:
-        return f"vpdrake: {record.levelname.lower()}: {record.getMessage()}"
+        return f"vpdrake: {record.levelname.lower()}: {printable(record.getMessage())}"
+
+
+class _OneLineParser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line (what is wrong, where to look) and exit status 2."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {printable(message)} (see {self.prog} --help)\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser, one subcommand per module in vpdrake.cli."""
     from vpdrake.cli import bench_cmd, cell_cmd, plan_cmd, score_cmd, train_cmd, verify_cmd, workpieces_cmd
 
-    parser = argparse.ArgumentParser(
+    parser = _OneLineParser(
         prog="vpdrake",
         description="View planning for robot-held 3D inspection: UR10e + Ensenso N35 cell in Drake.",
     )
@@ -44,9 +56,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 0
     try:
+        if args.command not in _NO_CACHE:
+            from vpdrake.cli.checks import check_cache_folder
+
+            check_cache_folder()
         return int(args.func(args) or 0)
     except VpdrakeError as e:
-        print(f"vpdrake: error: {e}", file=sys.stderr)
+        print(f"vpdrake: error: {printable(e)}", file=sys.stderr)
+        return 2
+    except OSError as e:
+        # What the up-front checks could not foresee (a disk filling up, a folder removed under us).
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"vpdrake: error: {printable(where)}{printable(e.strerror or e)}; check the path, its permissions "
+              "and free space", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("vpdrake: interrupted", file=sys.stderr)

@@ -5,7 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from vpdrake.cli.common import add_cell_args, add_workpiece_args, load_setup
+from vpdrake.cli.common import (add_cell_args, add_workpiece_args, load_setup, positive_int, positive_seconds,
+                                unit_fraction)
+from vpdrake.cli.escape import printable
 from vpdrake.util.errors import VpdrakeError
 
 
@@ -16,14 +18,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_workpiece_args(p, positional=True)
     add_cell_args(p)
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--views", type=int, default=None, metavar="K", help="most coverage with K views")
-    g.add_argument("--coverage", type=float, default=None, metavar="C",
+    g.add_argument("--views", type=positive_int, default=None, metavar="K", help="most coverage with K views")
+    g.add_argument("--coverage", type=unit_fraction, default=None, metavar="C",
                    help="fewest views covering C of the reachable area (default 0.95)")
     p.add_argument("--planner", default="ilp", metavar="greedy|ilp|MODEL",
                    help="greedy, ilp (HiGHS from the greedy start; default), or a trained runs/NAME/model.zip "
                         "whose views become the program")
     p.add_argument("--candidates", choices=CANDIDATE_SETS, default="surface", help="candidate view set")
-    p.add_argument("--time-limit", type=float, default=10.0, metavar="S", help="planner time limit (s)")
+    p.add_argument("--time-limit", type=positive_seconds, default=10.0, metavar="S", help="planner time limit (s)")
     p.add_argument("--out", default=None, metavar="DIR", help="output folder (default programs/<workpiece>)")
     p.add_argument("--meshcat", action="store_true", help="show the planned views in Meshcat")
     p.set_defaults(func=run)
@@ -45,10 +47,11 @@ def run(args: argparse.Namespace) -> int:
         if args.views or args.coverage is not None:
             raise VpdrakeError("--views and --coverage do not apply to a policy: it plans its own budget of views")
         policy = _policy_views(args)
+    from vpdrake.cli.checks import check_output_folder
+
     coverage = args.coverage if args.coverage is not None else (None if args.views else 0.95)
-    if coverage is not None and not 0 < coverage <= 1:
-        raise VpdrakeError(f"--coverage {coverage} must lie in (0, 1]")
     config, workpiece, spec = load_setup(args)
+    out = check_output_folder(Path(args.out) if args.out else PROGRAMS_DIR / sanitize_name(workpiece.name))
     progress, close = stage_progress()
     try:
         plan = plan_inspection(config, workpiece, spec, views=args.views, coverage=coverage,
@@ -58,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
         close()
     if policy:
         dropped = len(policy) - len(plan.views)
-        print(f"policy {args.planner}: {len(policy)} views; {len(plan.views)} reachable and adding coverage"
+        print(f"policy {printable(args.planner)}: {len(policy)} views; {len(plan.views)} reachable and adding coverage"
               + (f", {dropped} dropped (unreachable or seeing nothing new)" if dropped else ""))
     if not all(plan.verified.values()):
         failed = [k for k, v in plan.verified.items() if not v]
@@ -70,14 +73,13 @@ def run(args: argparse.Namespace) -> int:
 
     seed_voxel = seed_voxel_coverage(plan.prepared.engine, np.array(poses))
     points = simulated_view_clouds(config, workpiece, spec, np.array(joints))
-    out = Path(args.out) if args.out else PROGRAMS_DIR / sanitize_name(workpiece.name)
     files = write_plan_outputs(out, plan, workpiece, spec, config, candidates=policy.name if policy else args.candidates,
                                planner=args.planner, seed_voxel=seed_voxel, view_points=points)
     if args.meshcat:
-        _show(config, workpiece, spec, joints)
+        _show(plan, workpiece, spec, config, out)
     a = plan.prepared.basis.areas_m2()
     c = plan.coverage
-    print(f"workpiece {workpiece.name}: area {a['total_area']:.4f} m2, inspectable {a['inspectable']:.4f}, "
+    print(f"workpiece {printable(workpiece.name)}: area {a['total_area']:.4f} m2, inspectable {a['inspectable']:.4f}, "
           f"measurable {a['measurable']:.4f}, reachable {a['reachable']:.4f} "
           f"({a['reachable'] / a['inspectable']:.1%} of the inspectable surface is reachable at all)")
     r = plan.prepared.candidate_reasons
@@ -88,10 +90,13 @@ def run(args: argparse.Namespace) -> int:
     print(f"views: {len(plan.views)} ({args.planner}, {gap}); coverage {c['reachable']:.4f} of reachable, "
           f"{c['inspectable']:.4f} of inspectable, {c['total_area']:.4f} of the whole mesh (seed's normalisation), "
           f"seed voxel method {seed_voxel:.4f}")
-    print(f"path: {plan.path.duration:.1f} s of joint motion, min clearance {plan.path.min_clearance * 1000:.1f} mm, "
+    cyc = plan.path.timeline.cycle
+    print(f"cycle: {cyc['total_s']:.1f} s ({cyc['motion_s']:.1f} s motion, {cyc['settle_s']:.1f} s settle, "
+          f"{cyc['capture_s']:.1f} s capture; movej a={config.motion.accel:g} rad/s2, v={config.motion.speed:g} rad/s)")
+    print(f"path: min clearance {plan.path.min_clearance * 1000:.1f} mm, "
           f"{sum(w.kind == 'via' for w in plan.path.waypoints)} via-points; verified reachable and collision free")
     for f in files:
-        print(f"wrote {f}")
+        print(f"wrote {printable(f)}")
     return 0
 
 
@@ -106,16 +111,15 @@ def _policy_views(args: argparse.Namespace):
     return found.candidates
 
 
-def _show(config, workpiece, spec, joints) -> None:
-    from pydrake.geometry import StartMeshcat
+def _show(plan, workpiece, spec, config, out: Path) -> None:
+    """Play the program in a live Meshcat; wait for Enter only on a terminal (never block a pipe or a job)."""
+    import sys
 
-    from vpdrake.cell.diagram import Cell
+    from vpdrake.exports.review_html import show_plan
 
-    meshcat = StartMeshcat()
-    cell = Cell(config, workpiece, spec.scaled(160), mode="robot", meshcat=meshcat)
-    context = cell.new_context()
-    print(f"Meshcat: {meshcat.web_url()}  (Enter steps through the views)")
-    for q in joints:
-        cell.set_joints(context, q)
-        cell.publish(context)
-        input()
+    meshcat = show_plan(plan, workpiece, spec, config)
+    if sys.stdin is not None and sys.stdin.isatty():
+        input(f"Meshcat: {meshcat.web_url()}  (the program plays there; Enter closes it) ")
+    else:
+        print(f"Meshcat: {meshcat.web_url()} closes now (stdin is not a terminal); "
+              f"{out / 'review.html'} holds the same recording")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from vpdrake.cli.common import add_cell_args, add_workpiece_args, load_setup
+from vpdrake.cli.escape import printable
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -26,8 +27,12 @@ def run(args: argparse.Namespace) -> int:
     from vpdrake.exports.poses_csv import read_poses_csv
     from vpdrake.planning.pipeline import prepare
 
-    config, workpiece, spec = load_setup(args)
+    from vpdrake.cli.checks import check_output_file
+
     poses = read_poses_csv(args.poses, convention=args.convention)
+    if args.json:
+        check_output_file(args.json)
+    config, workpiece, spec = load_setup(args)
     progress, close = stage_progress()
     try:
         prep = prepare(config, workpiece, spec, "surface", progress=progress)
@@ -47,5 +52,5 @@ def run(args: argparse.Namespace) -> int:
           f"seed voxel method {c['seed_voxel']:.4f}")
     if args.json:
         write_json_atomic(args.json, result.to_json())
-        print(f"wrote {args.json}")
+        print(f"wrote {printable(args.json)}")
     return 0

@@ -1,33 +1,87 @@
-"""`vpdrake verify`: replay an exported program in the Drake cell and check it."""
+"""`vpdrake verify`: replay an exported program in the Drake cell and check it.
+
+Exit status 0: verified; 1: a check failed; 2: the input is not a program and plan that `vpdrake plan`
+wrote (refused before any work).
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
+from pathlib import Path
+
+from vpdrake.cli.escape import printable
+from vpdrake.util.errors import VpdrakeError
+
+# What verification reads from plan.json: (path of keys, the type the value must have).
+PLAN_KEYS: tuple[tuple[tuple[str, ...], type | tuple[type, ...]], ...] = (
+    (("cell",), dict), (("workpiece",), dict), (("workpiece", "source"), str), (("workpiece", "sha256"), str),
+    (("workpiece", "pose_xyzrpy"), list), (("candidates",), dict), (("candidates", "set"), str),
+    (("coverage",), dict), (("coverage", "reachable"), (int, float)),
+)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("verify", help="replay program.script in the cell: coverage, clearance, joint limits")
+    p = sub.add_parser("verify", help="replay program.script in the cell: coverage, clearance, joint limits "
+                                      "(exit 1: a check failed, 2: bad input)")
     p.add_argument("program", metavar="PROGRAM", help="programs/<name>/program.script (plan.json beside it)")
     p.add_argument("--json", default=None, metavar="OUT", help="write the result as JSON")
     p.set_defaults(func=run)
 
 
+def check_program_files(program: Path) -> None:
+    """Refuse (VpdrakeError) a program that is not a text file, or a plan.json beside it that lacks what verify reads."""
+    fix = "pass the program.script that `vpdrake plan` wrote, with its plan.json"
+    if not program.is_file():
+        raise VpdrakeError(f"program {program} not found; {fix}")
+    data = program.read_bytes()
+    try:
+        data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise VpdrakeError(f"{program} is not a URScript text file (binary content); {fix}") from None
+    if b"\0" in data:
+        raise VpdrakeError(f"{program} is not a URScript text file (NUL bytes); {fix}")
+    plan_path = program.with_name("plan.json")
+    if not plan_path.is_file():
+        raise VpdrakeError(f"{plan_path} not found; {fix}")
+    try:
+        doc = json.loads(plan_path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, ValueError) as e:
+        raise VpdrakeError(f"{plan_path} is not JSON ({type(e).__name__}); re-run `vpdrake plan`") from None
+    for keys, kind in PLAN_KEYS:
+        value = doc
+        for k in keys:
+            value = value.get(k) if isinstance(value, dict) else None
+        if value is None or not isinstance(value, kind) or isinstance(value, bool):
+            found = "missing" if value is None else f"a {type(value).__name__}"
+            raise VpdrakeError(f"{plan_path}: {'.'.join(keys)} is {found}, not a complete vpdrake plan; "
+                               "re-run `vpdrake plan`")
+
+
 def run(args: argparse.Namespace) -> int:
-    from vpdrake.util.atomic import write_json_atomic
+    from vpdrake.cli.checks import check_output_file
     from vpdrake.cli.progress import stage_progress
     from vpdrake.planning.verification import verify_program
+    from vpdrake.util.atomic import write_json_atomic
 
+    check_program_files(Path(args.program))
+    if args.json:
+        check_output_file(args.json)
     progress, close = stage_progress()
     try:
         result, doc = verify_program(args.program, progress)
     finally:
         close()
-    c = result.coverage
-    print(f"coverage {c['reachable']:.4f} of reachable (plan: {doc['coverage']['reachable']:.4f}), "
-          f"{c['inspectable']:.4f} of inspectable, {c['total_area']:.4f} of the whole mesh")
-    print(f"min clearance {result.min_clearance_m * 1000:.1f} mm, joint-limit margin {result.joint_limit_margin_rad:.3f} rad")
-    for p in result.problems:
-        print(f"FAILED: {p}")
+    for check in result.checks:
+        print(f"{'ok' if check.ok else 'FAILED'}: {check.name}: {printable(check.detail)}")
+    if result.replayed:
+        c = result.coverage
+        print(f"coverage {c['reachable']:.4f} of reachable (plan: {doc['coverage']['reachable']:.4f}), "
+              f"{c['inspectable']:.4f} of inspectable, {c['total_area']:.4f} of the whole mesh")
+        print(f"cycle {result.cycle_s:.2f} s, min clearance {result.min_clearance_m * 1000:.1f} mm, "
+              f"joint-limit margin {result.joint_limit_margin_rad:.3f} rad")
+    else:
+        print("not replayed: the program is not the one vpdrake writes for its plan.json")
     print("ok" if result.ok else "verification failed")
     if args.json:
         write_json_atomic(args.json, result.to_json())

@@ -23,6 +23,9 @@ R_ES = np.array([[0.0, 0.0, 1.0],
                  [0.0, -1.0, 0.0]])
 
 _ORTHO_TOL = 1e-6
+# A quaternion written with 4 decimals is off unit norm by at most ~1e-4: accept that, refuse what
+# is no rotation at all, like (2, 0, 0, 0) or a zero row.
+QUAT_NORM_TOL = 1e-3
 
 
 def write_poses_csv(path: str | Path, X_WS: np.ndarray) -> None:
@@ -92,8 +95,11 @@ def read_poses_csv(path: str | Path, convention: str = "optical") -> np.ndarray:
             values[i, j] = v
         norm = float(np.linalg.norm(values[i, 3:]))
         if norm < 1e-9:
-            raise VpdrakeError(f"{path} line {n}: quaternion (qx,qy,qz,qw) has zero norm")
-        values[i, 3:] /= norm  # non-unit quaternions (rounded files) are accepted and normalised
+            raise VpdrakeError(f"{path} line {n}: quaternion (qx,qy,qz,qw) has zero norm; write unit quaternions")
+        if abs(norm - 1.0) > QUAT_NORM_TOL:
+            raise VpdrakeError(f"{path} line {n}: quaternion (qx,qy,qz,qw) has norm {norm:.6g}, not 1 "
+                               f"(within {QUAT_NORM_TOL:g}); write unit quaternions")
+        values[i, 3:] /= norm  # rounded files (norm within the tolerance) are accepted and normalised
 
     X = np.tile(np.eye(4), (len(rows), 1, 1))
     X[:, :3, :3] = Rotation.from_quat(values[:, 3:]).as_matrix()

@@ -108,7 +108,8 @@ def load_mesh(path: str | Path, units: str = "m") -> trimesh.Trimesh:
     """Load, validate and clean a user STL/OBJ/PLY; returns a mesh in metres (vertices (N,3) m).
 
     Raises VpdrakeError for missing/unreadable/empty files, non-finite vertices, all-degenerate
-    faces, parts over 3 m across (likely millimetres) and meshes over 2M triangles.
+    faces, parts over 3 m across (likely millimetres) or under 1 cm (likely metres read as mm) and
+    meshes over 2M triangles.
     """
     path = Path(path).expanduser()
     if units not in UNIT_SCALES:
@@ -154,8 +155,9 @@ def load_mesh(path: str | Path, units: str = "m") -> trimesh.Trimesh:
         hint = "pass --units mm if the file is in millimetres" if units == "m" else "check the units of the file"
         raise _fail(path, f"part is {extent:.3g} m across (limit {MAX_EXTENT_M:g} m)", hint)
     if extent < MIN_EXTENT_M:
+        # At 4 mm between samples such a part is a handful of points: a coverage figure would mean nothing.
         hint = "if the file is in metres do not pass --units mm" if units == "mm" else "check the file's units"
-        log.warning("%s: part is only %.3g m across; %s", path, extent, hint)
+        raise _fail(path, f"part is only {extent:.3g} m across (minimum {MIN_EXTENT_M:g} m)", hint)
     _warn_topology(path, mesh)
     return mesh
 
