@@ -1,4 +1,4 @@
-"""View sequencing: exact DP against brute force, OR-Tools against nearest-neighbour + 2-opt, travel-time basics."""
+"""View sequencing on cycle time: exact DP against brute force, OR-Tools against nearest-neighbour + 2-opt, detours."""
 
 from __future__ import annotations
 
@@ -8,9 +8,18 @@ import numpy as np
 import pytest
 
 from vpdrake.planning import sequencing as sq
-from vpdrake.planning.sequencing import Sequence, order_views, travel_time, travel_time_matrix
+from vpdrake.planning.movej import MotionParams
+from vpdrake.planning.sequencing import Sequence, order_views
 
-V_MAX = np.radians([120, 120, 180, 180, 180, 180])  # UR10e joint speed limits (rad/s)
+PARAMS = MotionParams(speed=2.0, accel=4.0, settle_s=0.3, capture_s=0.1)
+DWELL = PARAMS.settle_s + PARAMS.capture_s
+
+
+def travel_time(a: np.ndarray, b: np.ndarray, params: MotionParams = PARAMS) -> float:
+    """movej time written out independently: trapezoid D/v + v/a, or triangle 2 sqrt(D/a) below D = v^2/a."""
+    D = float(np.max(np.abs(np.asarray(b) - np.asarray(a))))
+    v, acc = params.speed, params.accel
+    return D / v + v / acc if D >= v * v / acc else 2.0 * np.sqrt(D / acc)
 
 
 def random_views(seed: int, n: int, n_branches: int = 2) -> tuple[np.ndarray, list[np.ndarray]]:
@@ -31,9 +40,9 @@ def random_views(seed: int, n: int, n_branches: int = 2) -> tuple[np.ndarray, li
 
 
 def tour_time(home: np.ndarray, joints: np.ndarray) -> float:
-    """Independent home -> joints -> home travel time."""
+    """Independent home -> joints -> home cycle time: movej times plus settle and capture at each view."""
     path = [home, *joints, home]
-    return sum(travel_time(a, b, V_MAX) for a, b in zip(path[:-1], path[1:]))
+    return sum(travel_time(a, b) for a, b in zip(path[:-1], path[1:])) + DWELL * len(joints)
 
 
 def check_consistent(seq: Sequence, home: np.ndarray, views: list[np.ndarray]) -> None:
@@ -60,12 +69,12 @@ def two_opt_reference(home: np.ndarray, views: list[np.ndarray]) -> float:
     cur, tour = home, []
     while todo:
         v, b = min(((v, b) for v in todo for b in range(len(views[v]))),
-                   key=lambda vb: travel_time(cur, views[vb[0]][vb[1]], V_MAX))
+                   key=lambda vb: travel_time(cur, views[vb[0]][vb[1]]))
         tour.append(views[v][b])
         cur = views[v][b]
         todo.remove(v)
     path = [home, *tour, home]
-    d = lambda a, b: travel_time(a, b, V_MAX)  # noqa: E731
+    d = lambda a, b: travel_time(a, b)  # noqa: E731
     improved = True
     while improved:
         improved = False
@@ -78,36 +87,10 @@ def two_opt_reference(home: np.ndarray, views: list[np.ndarray]) -> float:
     return tour_time(home, np.array(path[1:-1]))
 
 
-def test_travel_time_of_known_moves():
-    q = np.zeros(6)
-    base = q.copy()
-    base[0] = np.radians(120)
-    assert travel_time(q, base, V_MAX) == pytest.approx(1.0)
-    wrist = q.copy()
-    wrist[5] = -np.radians(90)
-    assert travel_time(q, wrist, V_MAX) == pytest.approx(0.5)
-    both = base + wrist
-    assert travel_time(q, both, V_MAX) == pytest.approx(1.0)  # synchronous: the slowest joint sets the time
-    assert travel_time(both, q, V_MAX) == travel_time(q, both, V_MAX)
-
-
-def test_travel_time_matrix_matches_pairwise():
-    rng = np.random.default_rng(0)
-    Q = rng.uniform(-np.pi, np.pi, (25, 6))
-    T = travel_time_matrix(Q, V_MAX)
-    assert T.shape == (25, 25)
-    np.testing.assert_allclose(np.diag(T), 0.0)
-    np.testing.assert_allclose(T, T.T)
-    for i, j in [(0, 1), (3, 17), (24, 5)]:
-        assert T[i, j] == pytest.approx(travel_time(Q[i], Q[j], V_MAX), rel=1e-15)
-    with pytest.raises(ValueError):
-        travel_time_matrix(Q, V_MAX[:5])
-
-
 @pytest.mark.parametrize("seed", range(4))
 def test_exact_equals_brute_force(seed):
     home, views = random_views(seed, 5, n_branches=2)
-    seq = order_views(home, views, V_MAX)
+    seq = order_views(home, views, PARAMS)
     assert seq.method == "exact" and seq.optimal
     check_consistent(seq, home, views)
     assert seq.duration == pytest.approx(brute_force(home, views), rel=1e-12)
@@ -117,7 +100,7 @@ def test_exact_with_uneven_branch_counts():
     home, views = random_views(9, 4, n_branches=3)
     views[1] = views[1][:1]  # a view with a single branch
     views[2] = views[2][0]  # ... given as a plain (6,) configuration
-    seq = order_views(home, views, V_MAX)
+    seq = order_views(home, views, PARAMS)
     as_2d = [np.atleast_2d(v) for v in views]
     check_consistent(seq, home, as_2d)
     assert seq.duration == pytest.approx(brute_force(home, as_2d), rel=1e-12)
@@ -125,10 +108,10 @@ def test_exact_with_uneven_branch_counts():
 
 def test_ortools_never_worse_than_nearest_two_opt():
     home, views = random_views(42, 30, n_branches=2)
-    seq = order_views(home, views, V_MAX, time_limit=2.0)
+    seq = order_views(home, views, PARAMS, time_limit=2.0)
     assert seq.method == "ortools" and not seq.optimal
     check_consistent(seq, home, views)
-    g = sq._graph(home, views, V_MAX)
+    g = sq._graph(home, views, PARAMS, None)
     internal = sq._tour_cost(g.T, sq._nearest_two_opt(g))
     assert seq.duration <= internal + 1e-9
     assert seq.duration <= two_opt_reference(home, views) * 1.03
@@ -137,8 +120,8 @@ def test_ortools_never_worse_than_nearest_two_opt():
 def test_ortools_is_repeatable_when_the_solution_cap_stops_it(monkeypatch):
     monkeypatch.setattr(sq, "_SOLUTIONS_PER_S", 25)  # cap far below what even a loaded machine reaches
     home, views = random_views(7, 25, n_branches=2)
-    a = order_views(home, views, V_MAX, time_limit=2.0)
-    b = order_views(home, views, V_MAX, time_limit=2.0)
+    a = order_views(home, views, PARAMS, time_limit=2.0)
+    b = order_views(home, views, PARAMS, time_limit=2.0)
     assert a.method == b.method == "ortools"
     np.testing.assert_array_equal(a.order, b.order)
     np.testing.assert_array_equal(a.branches, b.branches)
@@ -146,8 +129,8 @@ def test_ortools_is_repeatable_when_the_solution_cap_stops_it(monkeypatch):
 
 def test_heuristics_agree_with_exact_on_few_views():
     home, views = random_views(5, 7, n_branches=2)
-    exact = order_views(home, views, V_MAX)
-    heur = order_views(home, views, V_MAX, exact_max=0, time_limit=1.0)
+    exact = order_views(home, views, PARAMS)
+    heur = order_views(home, views, PARAMS, exact_max=0, time_limit=1.0)
     check_consistent(heur, home, views)
     assert exact.duration <= heur.duration + 1e-9
     assert heur.duration <= exact.duration * 1.05
@@ -156,7 +139,7 @@ def test_heuristics_agree_with_exact_on_few_views():
 def test_fallback_when_ortools_fails(monkeypatch):
     home, views = random_views(3, 12)
     monkeypatch.setattr(sq, "_ortools", lambda *args, **kwargs: None)
-    seq = order_views(home, views, V_MAX, exact_max=4)
+    seq = order_views(home, views, PARAMS, exact_max=4)
     assert seq.method == "nearest"
     check_consistent(seq, home, views)
     assert seq.duration <= two_opt_reference(home, views) * 1.03
@@ -164,13 +147,51 @@ def test_fallback_when_ortools_fails(monkeypatch):
 
 def test_seeded_multi_start_and_edge_cases():
     home, views = random_views(8, 15)
-    a = order_views(home, views, V_MAX, exact_max=0, time_limit=0.5, seed=3)
+    a = order_views(home, views, PARAMS, exact_max=0, time_limit=0.5, seed=3)
     check_consistent(a, home, views)
-    empty = order_views(home, [], V_MAX)
+    empty = order_views(home, [], PARAMS)
     assert empty.duration == 0.0 and empty.order.shape == (0,) and empty.joints.shape == (0, 6)
-    one = order_views(home, views[:1], V_MAX)
-    assert one.duration == pytest.approx(min(2 * travel_time(home, q, V_MAX) for q in views[0]))
+    one = order_views(home, views[:1], PARAMS)
+    assert one.duration == pytest.approx(min(2 * travel_time(home, q) + DWELL for q in views[0]))
     with pytest.raises(ValueError):
-        order_views(home, [np.zeros((0, 6))], V_MAX)
+        order_views(home, [np.zeros((0, 6))], PARAMS)
     with pytest.raises(ValueError):
-        order_views(home, [np.zeros((1, 5))], V_MAX)
+        order_views(home, [np.zeros((1, 5))], PARAMS)
+
+
+def brute_force_with_detours(home: np.ndarray, views: list[np.ndarray], detours: dict) -> float:
+    """Best cycle over all orders and branches when some moves take their detour's time (either direction)."""
+    def move(a, b, qa, qb):
+        t = travel_time(qa, qb)
+        return max(t, detours.get((*a, *b), detours.get((*b, *a), t)))
+
+    best = np.inf
+    for perm in itertools.permutations(range(len(views))):
+        for choice in itertools.product(*(range(len(views[v])) for v in perm)):
+            nodes = [(-1, -1)] + list(zip(perm, choice)) + [(-1, -1)]
+            qs = [home] + [views[v][b] for v, b in zip(perm, choice)] + [home]
+            t = sum(move(a, b, qa, qb) for a, b, qa, qb in zip(nodes[:-1], nodes[1:], qs[:-1], qs[1:]))
+            best = min(best, t + DWELL * len(views))
+    return best
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_detours_price_moves_and_exact_still_equals_brute_force(seed):
+    home, views = random_views(seed + 20, 5, n_branches=2)
+    rng = np.random.default_rng(seed)
+    nodes = [(-1, -1)] + [(v, b) for v in range(5) for b in range(2)]
+    detours = {}
+    for _ in range(8):  # some moves (home ones included) collide and cost 1-4 s more through vias
+        a, b = (nodes[i] for i in rng.choice(len(nodes), 2, replace=False))
+        if a[0] != b[0]:
+            qa = home if a[0] < 0 else views[a[0]][a[1]]
+            qb = home if b[0] < 0 else views[b[0]][b[1]]
+            detours[(*a, *b)] = travel_time(qa, qb) + rng.uniform(1.0, 4.0)
+    plain = order_views(home, views, PARAMS)
+    seq = order_views(home, views, PARAMS, detours=detours)
+    assert seq.duration == pytest.approx(brute_force_with_detours(home, views, detours), rel=1e-12)
+    assert seq.duration >= plain.duration - 1e-12  # detours only add time
+    heur = order_views(home, views, PARAMS, exact_max=0, time_limit=0.5, detours=detours)
+    assert seq.duration <= heur.duration + 1e-9
+    with pytest.raises(ValueError):
+        order_views(home, views, PARAMS, detours={(0, 7, 1, 0): 1.0})  # view 0 has no branch 7

@@ -1,6 +1,6 @@
 """View-selection planners (greedy / HiGHS max coverage and set cover) and view sequencing (GTSP)."""
 
-from vpdrake.planning.sequencing import Sequence, order_views, travel_time, travel_time_matrix
+from vpdrake.planning.sequencing import Sequence, order_views
 from vpdrake.planning.cover_plan import (
     CoverPlan,
     InfeasibleTargetError,
@@ -24,6 +24,4 @@ __all__ = [
     "order_views",
     "plan_views",
     "select_views",
-    "travel_time",
-    "travel_time_matrix",
 ]

@@ -1,15 +1,28 @@
-"""Collision-free joint paths between consecutive configurations: straight moves, else via-points."""
+"""Collision-free joint paths between consecutive configurations: OMPL RRT-Connect on Drake's collision checker.
+
+A straight joint move that is free (Drake's SceneGraphCollisionChecker, the cell's margin) is kept.
+Otherwise OMPL's RRT-Connect plans in the UR10e's joint box with that checker as the state validity
+and motion checker; OMPL's simplifier and then a shortcut that minimises the movej time of the via
+chain (every via is a stop, so fewer and nearer vias are faster) shorten the path. The best of a few
+seeded restarts is kept. Timing always comes from vpdrake.planning.movej.
+"""
 
 from __future__ import annotations
 
+import functools
+import time
 from dataclasses import dataclass
 
 import numpy as np
 
-from vpdrake.planning.sequencing import travel_time
+from vpdrake.planning.movej import MotionParams, Timeline, movej_time, program_timeline
+from vpdrake.planning.sequencing import Sequence, order_views
 from vpdrake.robot.ur_kinematics import UR10E
 
 CLEARANCE_STEP_RAD = 0.05
+RESTARTS = 4              # seeded RRT-Connect runs per colliding move; the fastest after shortcutting is kept
+SEGMENT_TIME_LIMIT = 5.0  # s of OMPL search per run before the move counts as failed
+_REFINE_ROUNDS = 30       # random shrink moves of the vias towards the straight line, per via
 
 
 @dataclass(frozen=True)
@@ -21,32 +34,128 @@ class Waypoint:
 
 @dataclass(frozen=True)
 class JointPath:
-    """Home -> (via...) -> view -> ... -> home, with its timing (synchronous joint moves) and clearance."""
+    """Home -> (via...) -> view -> ... -> home, its controller timeline and clearance."""
 
     waypoints: list[Waypoint]
-    times: np.ndarray         # arrival time (s) at each waypoint
-    duration: float
+    timeline: Timeline
     min_clearance: float      # m, over the densely sampled path
     collision_free: bool
+    planning_s: float         # s spent connecting the moves
+
+    @property
+    def times(self) -> np.ndarray:
+        """Arrival time (s) at each waypoint."""
+        return self.timeline.arrival_times
+
+    @property
+    def duration(self) -> float:
+        """Program cycle time (s): moves, settles and captures."""
+        return self.timeline.total_s
 
 
-def _via_points(checker, qa: np.ndarray, qb: np.ndarray, rng: np.random.Generator, tries: int = 300) -> list[np.ndarray] | None:
-    """One or two via-points that make qa -> qb collision free, or None."""
+def _chain_time(qs: list[np.ndarray], params: MotionParams) -> float:
+    """movej time (s) through the configurations qs, stopping at each."""
+    return sum(movej_time(a, b, params.speed, params.accel) for a, b in zip(qs[:-1], qs[1:]))
+
+
+def _shortcut(checker, qs: list[np.ndarray]) -> list[np.ndarray]:
+    """Drop vias: from each kept point jump to the farthest later point reachable by a free straight move."""
+    out, i = [qs[0]], 0
+    while i < len(qs) - 1:
+        j = len(qs) - 1
+        while j > i + 1 and not checker.edge_free(qs[i], qs[j]):
+            j -= 1
+        out.append(qs[j])
+        i = j
+    return out
+
+
+def _refine(checker, qs: list[np.ndarray], params: MotionParams, rng: np.random.Generator) -> list[np.ndarray]:
+    """Pull each via towards the midpoint of its neighbours (random steps) while its moves stay free and faster."""
+    qs = [q.copy() for q in qs]
     lo, hi = np.asarray(UR10E.q_lower), np.asarray(UR10E.q_upper)
-    mid = (qa + qb) / 2
-    # First the natural detour: raise the arm (shoulder up, elbow folded) halfway.
-    lifts = [mid + np.array([0, -d, d, 0, 0, 0]) for d in (0.3, 0.6, 0.9)]
-    for q in lifts + [mid + rng.normal(0, s, 6) for s in np.linspace(0.2, 1.2, tries) ]:
-        q = np.clip(q, lo, hi)
-        if checker.is_free(q) and checker.edge_free(qa, q) and checker.edge_free(q, qb):
-            return [q]
-    for _ in range(tries):
-        q1 = np.clip(qa + rng.normal(0, 0.6, 6), lo, hi)
-        q2 = np.clip(qb + rng.normal(0, 0.6, 6), lo, hi)
-        if all(checker.is_free(q) for q in (q1, q2)) and checker.edge_free(qa, q1) and \
-                checker.edge_free(q1, q2) and checker.edge_free(q2, qb):
-            return [q1, q2]
-    return None
+    for k in range(1, len(qs) - 1):
+        best = _chain_time(qs[k - 1:k + 2], params)
+        for _ in range(_REFINE_ROUNDS):
+            target = 0.5 * (qs[k - 1] + qs[k + 1])
+            trial = np.clip(qs[k] + rng.uniform(0.1, 0.6) * (target - qs[k]) + rng.normal(0, 0.05, 6), lo, hi)
+            t = _chain_time([qs[k - 1], trial, qs[k + 1]], params)
+            if t < best - 1e-9 and checker.is_free(trial) and checker.edge_free(qs[k - 1], trial) \
+                    and checker.edge_free(trial, qs[k + 1]):
+                qs[k], best = trial, t
+    return qs
+
+
+def _rrt_connect(checker, qa: np.ndarray, qb: np.ndarray, seed: int, time_limit: float) -> list[np.ndarray] | None:
+    """One seeded OMPL RRT-Connect run plus OMPL's simplifier; the configurations from qa to qb, or None."""
+    from ompl import base as ob
+    from ompl import geometric as og
+    from ompl import util as ou
+
+    ou.setLogLevel(ou.LOG_NONE)  # OMPL warns on every reseed; the result is checked here instead
+    # OMPL seeds every planner's and sampler's generator from one global sequence: reseeding it
+    # before each run makes a run depend on its own seed only, not on what ran before in the process.
+    ou.RNG.setSeed(int(seed) + 1)
+    space = ob.RealVectorStateSpace(6)
+    bounds = ob.RealVectorBounds(6)
+    for i, (lo, hi) in enumerate(zip(UR10E.q_lower, UR10E.q_upper)):
+        bounds.setLow(i, lo)
+        bounds.setHigh(i, hi)
+    space.setBounds(bounds)
+    setup = og.SimpleSetup(space)
+    as_q = lambda s: np.array([s[i] for i in range(6)])  # noqa: E731
+    setup.setStateValidityChecker(lambda s: checker.is_free(as_q(s)))
+    si = setup.getSpaceInformation()
+    validator = _edge_validator_class()(si, checker, as_q)  # kept referenced until the search ends
+    si.setMotionValidator(validator)
+    start, goal = space.allocState(), space.allocState()
+    for i in range(6):
+        start[i], goal[i] = float(qa[i]), float(qb[i])
+    setup.setStartAndGoalStates(start, goal)
+    setup.setPlanner(og.RRTConnect(si))
+    setup.solve(ob.timedPlannerTerminationCondition(time_limit))
+    if not setup.haveExactSolutionPath():
+        return None
+    path = setup.getSolutionPath()
+    og.PathSimplifier(si).reduceVertices(path, 100, 20)
+    return [as_q(s) for s in path.getStates()]
+
+
+@functools.cache
+def _edge_validator_class():
+    """ompl.base.MotionValidator subclass checking straight moves with Drake (built on first use: OMPL loads late)."""
+    from ompl import base as ob
+
+    class EdgeValidator(ob.MotionValidator):
+        def __init__(self, si, checker, as_q) -> None:
+            super().__init__(si)
+            self._checker, self._as_q = checker, as_q
+
+        def checkMotion(self, s1, s2) -> bool:  # noqa: N802 (OMPL's name)
+            return self._checker.edge_free(self._as_q(s1), self._as_q(s2))
+
+    return EdgeValidator
+
+
+def connect(checker, qa: np.ndarray, qb: np.ndarray, params: MotionParams, *, seed: int = 0,
+            restarts: int = RESTARTS, time_limit: float = SEGMENT_TIME_LIMIT) -> list[np.ndarray] | None:
+    """Via-points making qa -> qb collision free ([] if the straight move is free), or None if none was found."""
+    qa, qb = np.asarray(qa, dtype=float), np.asarray(qb, dtype=float)
+    if checker.edge_free(qa, qb):
+        return []
+    if tuple(qb) < tuple(qa):  # plan every move in one direction, so b -> a is a -> b reversed
+        back = connect(checker, qb, qa, params, seed=seed, restarts=restarts, time_limit=time_limit)
+        return None if back is None else back[::-1]
+    best, best_t = None, np.inf
+    for r in range(restarts):
+        qs = _rrt_connect(checker, qa, qb, seed * 1000 + r, time_limit)
+        if qs is None:
+            continue
+        qs = _refine(checker, _shortcut(checker, qs), params, np.random.default_rng(seed * 1000 + r))
+        t = _chain_time(qs, params)
+        if t < best_t:
+            best, best_t = qs[1:-1], t
+    return best
 
 
 def path_clearance(checker, qs: list[np.ndarray], step: float = CLEARANCE_STEP_RAD) -> float:
@@ -59,24 +168,72 @@ def path_clearance(checker, qs: list[np.ndarray], step: float = CLEARANCE_STEP_R
     return float(best)
 
 
-def plan_joint_path(checker, q_home: np.ndarray, view_joints: np.ndarray, v_max: np.ndarray,
-                    seed: int = 0) -> JointPath:
-    """Connect home, the views in order, and home again; via-points where a straight move collides."""
-    rng = np.random.default_rng(seed)
+def _cached_connect(cache: dict, checker, qa: np.ndarray, qb: np.ndarray, params: MotionParams,
+                    seed: int) -> list[np.ndarray] | None:
+    """connect(), remembered per pair of configurations; a move planned the other way is reused reversed."""
+    key, back = (qa.tobytes(), qb.tobytes()), (qb.tobytes(), qa.tobytes())
+    if key not in cache:
+        if back in cache:
+            return None if cache[back] is None else cache[back][::-1]
+        cache[key] = connect(checker, qa, qb, params, seed=seed)
+    return cache[key]
+
+
+def plan_joint_path(checker, q_home: np.ndarray, view_joints: np.ndarray, params: MotionParams, *, seed: int = 0,
+                    vias: dict | None = None) -> JointPath:
+    """Connect home, the views in order, and home again; planned via-points where a straight move collides.
+
+    `vias` (optional) caches connect() results keyed by the two configurations' bytes.
+    """
+    t0 = time.perf_counter()
     stops = [Waypoint("home", np.asarray(q_home, float))] + \
             [Waypoint("view", np.asarray(q, float), i) for i, q in enumerate(view_joints)] + \
             [Waypoint("home", np.asarray(q_home, float))]
+    cache = {} if vias is None else vias
     waypoints = [stops[0]]
     ok = True
     for a, b in zip(stops[:-1], stops[1:]):
-        if not checker.edge_free(a.q, b.q):
-            vias = _via_points(checker, a.q, b.q, rng)
-            if vias is None:
-                ok = False
-            else:
-                waypoints += [Waypoint("via", q) for q in vias]
+        found = _cached_connect(cache, checker, a.q, b.q, params, seed)
+        if found is None:
+            ok = False
+        else:
+            waypoints += [Waypoint("via", q) for q in found]
         waypoints.append(b)
     qs = [w.q for w in waypoints]
-    seg = [travel_time(qa, qb, v_max) for qa, qb in zip(qs[:-1], qs[1:])]
-    times = np.concatenate([[0.0], np.cumsum(seg)])
-    return JointPath(waypoints, times, float(times[-1]), path_clearance(checker, qs), ok)
+    return JointPath(waypoints, program_timeline(waypoints, params), path_clearance(checker, qs), ok,
+                     time.perf_counter() - t0)
+
+
+_NO_PATH_S = 1e4  # s: the cost of a move no path was found for, so the ordering avoids it
+
+
+def order_and_connect(checker, q_home: np.ndarray, branches: list[np.ndarray], params: MotionParams, *,
+                      time_limit: float = 5.0, seed: int = 0, max_rounds: int = 12) -> tuple[Sequence, JointPath]:
+    """Order the views (branch per view) for the least cycle time, with every colliding move at its planned time.
+
+    Straight movej times are lower bounds of any via chain's (movej time is subadditive), so ordering
+    on them, planning the tour's colliding moves, pricing those at their via chain's time and
+    re-ordering until the tour has no unpriced colliding move ends at the best tour for these paths
+    (exactly so when the ordering is exact).
+    """
+    q_home = np.asarray(q_home, dtype=float)
+    detours: dict[tuple[int, int, int, int], float] = {}
+    cache: dict = {}
+    for _ in range(max_rounds):
+        seq = order_views(q_home, branches, params, time_limit=time_limit, seed=seed, detours=detours)
+        nodes = [(-1, -1)] + [(int(v), int(b)) for v, b in zip(seq.order, seq.branches)] + [(-1, -1)]
+        qs = [q_home, *seq.joints, q_home]
+        priced = True
+        for a, b, qa, qb in zip(nodes[:-1], nodes[1:], qs[:-1], qs[1:]):
+            if (*a, *b) in detours or (*b, *a) in detours:
+                continue
+            found = _cached_connect(cache, checker, qa, qb, params, seed)
+            if found:
+                detours[(*a, *b)] = _chain_time([qa, *found, qb], params)
+                priced = False
+            elif found is None:
+                detours[(*a, *b)] = _NO_PATH_S
+                priced = False
+        if priced:
+            break
+    return seq, plan_joint_path(checker, q_home, seq.joints, params, seed=seed, vias=cache)

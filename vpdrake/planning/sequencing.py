@@ -1,47 +1,26 @@
-"""View sequencing: choose one IK branch per view and an order, home -> views -> home, minimising travel time.
+"""View sequencing: choose one IK branch per view and an order, home -> views -> home, minimising cycle time.
 
-This is a generalized TSP (one node per (view, branch), visit exactly one node per view) on the
-synchronous joint-move time max_i |dq_i| / v_max_i. Few views: exact Held-Karp DP. More: OR-Tools
-routing (guided local search) started from nearest-neighbour + 2-opt + branch DP, which is also the
-fallback when OR-Tools is unavailable or fails.
+This is a generalized TSP (one node per (view, branch), visit exactly one node per view) whose arc
+cost is the controller's movej time (vpdrake.planning.movej) plus, on arriving at a view, its settle
+and capture time, so a tour's cost is the program's cycle time. Arcs whose straight move collides
+can be given their planned (via-point) time in `detours`. Few views: exact Held-Karp DP. More:
+OR-Tools routing (guided local search) started from nearest-neighbour + 2-opt + branch DP, which is
+also the fallback when OR-Tools is unavailable or fails.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
+
+from vpdrake.planning.movej import MotionParams, movej_time_matrix
 
 _MS = 1000.0  # OR-Tools needs integer arc costs: milliseconds
 _EPS = 1e-12  # seconds: improvements below this are float noise
 _SOLUTIONS_PER_S = 200  # OR-Tools stops after this many local-search solutions per second of time limit
 _DP_MAX_CELLS = 1 << 24  # Held-Karp table (2^views x nodes) size above which the heuristics run instead
-
-
-def travel_time(q_a: np.ndarray, q_b: np.ndarray, v_max: np.ndarray) -> float:
-    """Synchronous joint move time (s): max_i |q_b - q_a|_i / v_max_i, joints in rad, v_max in rad/s."""
-    dq = np.abs(np.asarray(q_b, dtype=np.float64) - np.asarray(q_a, dtype=np.float64))
-    return float(np.max(dq / np.asarray(v_max, dtype=np.float64)))
-
-
-def travel_time_matrix(Q: np.ndarray, v_max) -> np.ndarray:
-    """(m, m) pairwise travel times (s) between the (m, dof) configurations Q (rad)."""
-    Q = np.asarray(Q, dtype=np.float64)
-    inv_v = 1.0 / _check_v_max(v_max, Q.shape[1])
-    m = len(Q)
-    out = np.empty((m, m))
-    chunk = max(1, (1 << 22) // max(1, m * Q.shape[1]))  # bounds the (chunk, m, dof) temporary to ~32 MB
-    for s in range(0, m, chunk):
-        out[s:s + chunk] = np.max(np.abs(Q[s:s + chunk, None, :] - Q[None, :, :]) * inv_v, axis=2)
-    return out
-
-
-def _check_v_max(v_max, dof: int) -> np.ndarray:
-    """(dof,) positive finite joint speed limits (rad/s)."""
-    v = np.asarray(v_max, dtype=np.float64).reshape(-1)
-    if v.shape != (dof,) or not np.all(np.isfinite(v)) or np.any(v <= 0):
-        raise ValueError(f"v_max must be {dof} positive finite joint speeds (rad/s), got {v_max!r}")
-    return v
 
 
 @dataclass(frozen=True)
@@ -51,7 +30,7 @@ class Sequence:
     order: np.ndarray  # (n,) view indices (into the list given) in execution order
     branches: np.ndarray  # (n,) chosen IK branch index per view, aligned with `order`
     joints: np.ndarray  # (n, dof) chosen configurations (rad) in execution order
-    duration: float  # home -> views -> home travel time (s), excluding dwell
+    duration: float  # home -> views -> home cycle time (s): movej times (detours where given), settle + capture
     optimal: bool  # proven optimal (exact DP)
     method: str  # "exact" | "ortools" | "nearest"
 
@@ -60,14 +39,18 @@ class Sequence:
 class _Graph:
     """Node 0 is home; nodes 1..N are the (view, branch) pairs with their pairwise travel times."""
 
-    T: np.ndarray  # (N+1, N+1) travel times (s)
+    T: np.ndarray  # (N+1, N+1) arc costs (s): movej time, plus settle + capture when arriving at a view
     view_of: np.ndarray  # (N+1,) view of each node (-1 for home)
     branch_of: np.ndarray  # (N+1,) branch of each node (-1 for home)
     nodes_of: list[np.ndarray]  # per view, its node indices
     Q: np.ndarray  # (N+1, dof) configurations
 
 
-def _graph(q_home: np.ndarray, branches: list[np.ndarray], v_max: np.ndarray) -> _Graph:
+# (view_a, branch_a, view_b, branch_b) -> time (s) of the planned move between them; home is view -1, branch -1
+Detours = Mapping[tuple[int, int, int, int], float]
+
+
+def _graph(q_home: np.ndarray, branches: list[np.ndarray], params: MotionParams, detours: Detours | None) -> _Graph:
     """The GTSP graph of home plus every (view, branch) configuration."""
     q_home = np.asarray(q_home, dtype=np.float64).reshape(-1)
     dof = len(q_home)
@@ -88,12 +71,24 @@ def _graph(q_home: np.ndarray, branches: list[np.ndarray], v_max: np.ndarray) ->
     Q = np.concatenate(blocks)
     if not np.all(np.isfinite(Q)):
         raise ValueError("joint configurations must be finite")
-    return _Graph(T=travel_time_matrix(Q, v_max), view_of=np.asarray(view_of), branch_of=np.asarray(branch_of),
-                  nodes_of=nodes_of, Q=Q)
+    view_of, branch_of = np.asarray(view_of), np.asarray(branch_of)
+    T = movej_time_matrix(Q, params.speed, params.accel)
+    if detours:
+        node = {(int(v), int(b)): k for k, (v, b) in enumerate(zip(view_of, branch_of))}
+        for (va, ba, vb, bb), t in detours.items():
+            i, j = node.get((va, ba)), node.get((vb, bb))
+            if i is None or j is None:
+                raise ValueError(f"detour ({va}, {ba}, {vb}, {bb}) names a (view, branch) that is not given")
+            # The same via chain runs backwards in the same time; a detour is never faster than the straight move.
+            T[i, j] = T[j, i] = max(T[i, j], float(t))
+    # Arriving at a view costs its settle and capture too (the same for every branch and order).
+    T[:, 1:] += params.settle_s + params.capture_s
+    np.fill_diagonal(T, 0.0)
+    return _Graph(T=T, view_of=view_of, branch_of=branch_of, nodes_of=nodes_of, Q=Q)
 
 
 def _tour_cost(T: np.ndarray, nodes: np.ndarray) -> float:
-    """Travel time (s) of home -> nodes -> home."""
+    """Cost (s) of home -> nodes -> home."""
     path = np.concatenate([[0], nodes, [0]]).astype(np.int64)
     return float(T[path[:-1], path[1:]].sum())
 
@@ -148,7 +143,11 @@ def _nearest_neighbour(g: _Graph, first: int | None = None) -> np.ndarray:
 
 
 def _two_opt(T: np.ndarray, nodes: np.ndarray) -> np.ndarray:
-    """Best-improvement 2-opt on home -> nodes -> home (T symmetric) until no reversal helps."""
+    """Best-improvement 2-opt on home -> nodes -> home until no reversal helps.
+
+    The reversal delta assumes symmetric arcs: moves and detours are, and the dwell added on arriving
+    at a view is the same for every view, so it cancels.
+    """
     path = np.concatenate([[0], nodes, [0]]).astype(np.int64)
     n = len(nodes)
     if n < 2:
@@ -245,9 +244,9 @@ def _sequence(g: _Graph, nodes: np.ndarray, optimal: bool, method: str) -> Seque
                     joints=g.Q[nodes].copy(), duration=_tour_cost(g.T, nodes), optimal=optimal, method=method)
 
 
-def order_views(q_home: np.ndarray, branches: list[np.ndarray], v_max: np.ndarray, *, exact_max: int = 8,
-                time_limit: float = 5.0, seed: int = 0) -> Sequence:
-    """Order views and pick an IK branch for each, home -> views -> home, minimising travel time (s).
+def order_views(q_home: np.ndarray, branches: list[np.ndarray], params: MotionParams, *, exact_max: int = 8,
+                time_limit: float = 5.0, seed: int = 0, detours: Detours | None = None) -> Sequence:
+    """Order views and pick an IK branch for each, home -> views -> home, minimising cycle time (s).
 
     branches[i] is a (k_i, dof) array of alternative configurations (rad) for view i. Up to
     `exact_max` views (and a DP table of at most 2^24 cells): exact Held-Karp DP. More: OR-Tools guided local search for up to `time_limit` s
@@ -255,7 +254,7 @@ def order_views(q_home: np.ndarray, branches: list[np.ndarray], v_max: np.ndarra
     nearest-neighbour tour at the view nearest home; other seeds at a view drawn with the seed (for
     multi-start); OR-Tools's own search is deterministic.
     """
-    g = _graph(q_home, branches, v_max)
+    g = _graph(q_home, branches, params, detours)
     n = len(g.nodes_of)
     if n == 0:
         return _sequence(g, np.zeros(0, dtype=np.int64), optimal=True, method="exact")
