@@ -8,7 +8,7 @@ import numpy as np
 
 from vpdrake.coverage.engine import CoverageEngine
 from vpdrake.coverage.metrics import AreaBasis
-from vpdrake.coverage.seed_voxel import SeedVoxelCoverage
+from vpdrake.coverage.seed_voxel import SeedVoxelCoverage, SurfaceDistance
 
 SEED_RAYCAST_WIDTH = 256  # the seed simulated the N35 with 256 x 205 rays
 
@@ -42,14 +42,15 @@ class ScoreResult:
 
 
 def seed_voxel_coverage(engine: CoverageEngine, poses: np.ndarray, seed: int = 0) -> float:
-    """The seed's measure of a pose list: noisy 256-px clouds, MLS, 2 mm voxels, over the whole mesh area."""
+    """The seed's measure of a pose list: noisy 256-px clouds, points on the part, MLS, 2 mm voxels, over the mesh area."""
     from vpdrake.coverage.measurement import measured_points
     from vpdrake.cell.diagram import Cell
 
     spec = engine.spec.scaled(SEED_RAYCAST_WIDTH)
     cell = Cell(engine.config, engine.workpiece, spec, mode="sensor", camera_model=engine.camera_model, noise=True)
     context = cell.new_context()
-    voxels = SeedVoxelCoverage()
+    mesh_W = engine.workpiece.mesh_in_world()
+    voxels = SeedVoxelCoverage(surface=SurfaceDistance(mesh_W.vertices, mesh_W.faces))
     for k, X in enumerate(poses):
         cell.set_sensor_pose(context, X)
         cell.set_noise_seed(context, seed + k)

@@ -3,7 +3,8 @@
 Each scan is smoothed by moving least squares (radius 3.5 mm, first order: each point is projected
 onto the plane fitted to its neighbours), the cumulative cloud is voxelised with Open3D, and the
 covered area is voxels x voxel^2 (SEED_SETUP.md). It is not vpdrake's measure: voxel counting
-over-counts slanted and noisy surfaces and under-counts thin ones.
+over-counts slanted and noisy surfaces and under-counts thin ones. Given the part's surface, only
+points on it count (a comparison figure must not count the table).
 """
 
 from __future__ import annotations
@@ -13,6 +14,30 @@ from scipy.spatial import cKDTree
 
 SEED_VOXEL_M = 0.002
 SEED_MLS_RADIUS_M = 0.0035
+# A measured point belongs to the part within this distance of its surface: about 4 sigma of the
+# N35's depth noise at its far range (0.26 mm there), so the part's own points all count and the
+# table only in a 1 mm band along the part's outline.
+ON_PART_TOLERANCE_M = 0.001
+
+
+class SurfaceDistance:
+    """Unsigned distance (m) from points to a triangle mesh (Open3D's BVH), for the on-part test."""
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray) -> None:
+        import open3d as o3d
+
+        self._scene = o3d.t.geometry.RaycastingScene()
+        self._scene.add_triangles(o3d.core.Tensor(np.asarray(vertices, dtype=np.float32)),
+                                  o3d.core.Tensor(np.asarray(faces, dtype=np.uint32)))
+
+    def __call__(self, points: np.ndarray) -> np.ndarray:
+        """Distance (n,) from each point (n, 3) to the nearest point of the surface."""
+        import open3d as o3d
+
+        if len(points) == 0:
+            return np.zeros(0)
+        query = o3d.core.Tensor(np.asarray(points, dtype=np.float32))
+        return self._scene.compute_distance(query).numpy().astype(float)
 
 
 def mls_smooth(points: np.ndarray, radius: float = SEED_MLS_RADIUS_M, max_neighbours: int = 16) -> np.ndarray:
@@ -41,15 +66,20 @@ def mls_smooth(points: np.ndarray, radius: float = SEED_MLS_RADIUS_M, max_neighb
 class SeedVoxelCoverage:
     """Cumulative voxel-grid area of the measured clouds, as the seed computes its reward."""
 
-    def __init__(self, voxel: float = SEED_VOXEL_M, smooth: bool = True) -> None:
+    def __init__(self, voxel: float = SEED_VOXEL_M, smooth: bool = True, surface: SurfaceDistance | None = None,
+                 tolerance: float = ON_PART_TOLERANCE_M) -> None:
         self.voxel = voxel
         self.smooth = smooth
+        self.surface = surface
+        self.tolerance = tolerance
         self._keys = np.zeros(0, dtype=np.int64)
 
     def add(self, points: np.ndarray) -> float:
-        """Merge one scan (n, 3 world points); returns the newly covered area (m^2)."""
+        """Merge one scan (n, 3 world points; with a surface, only those on it); returns the newly covered area (m^2)."""
         import open3d as o3d
 
+        if self.surface is not None and len(points):
+            points = points[self.surface(points) <= self.tolerance]
         if len(points) == 0:
             return 0.0
         pts = mls_smooth(points) if self.smooth else points
