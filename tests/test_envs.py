@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import types
 
-import gymnasium
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
@@ -81,15 +80,6 @@ def test_bad_actions_are_rejected(prepared):
     for bad in (np.nan, -1, len(prepared.candidates), 1.5):
         with pytest.raises(ValueError, match="view index"):
             env.step(bad)
-
-
-def test_registered_id_makes_the_env(prepared):
-    env = gymnasium.make("vpdrake/DiscreteViews-v0", matrix=prepared.pool_matrix, sample_area=1e-4,
-        count_mask=np.ones(prepared.pool_matrix.shape[0], bool), region=prepared.engine.samples.region,
-        num_regions=prepared.engine.samples.num_regions, poses=prepared.candidates.poses[prepared.pool_index],
-        bounds_W=prepared.engine.workpiece.mesh_in_world().bounds, budget=3)
-    obs, _ = env.reset(seed=3)
-    assert env.observation_space.contains(obs)
 
 
 def test_q_learning_beats_random(prepared):

@@ -1,3 +1,9 @@
 """vpdrake: view planning for robot-held 3D inspection on a Drake model of a UR10e + Ensenso N35 cell."""
 
+from vpdrake.util import gym_ids as _gym_ids
+
 __version__ = "0.1.0"
+
+# `gymnasium.make("vpdrake/DiscreteViews-v0", ...)` works after `import vpdrake`, without importing
+# Gymnasium here (see vpdrake.util.gym_ids).
+_gym_ids.install()

@@ -1,6 +1,11 @@
-"""Gymnasium environments built with Drake's adapter (pydrake.gym.DrakeGymEnv)."""
+"""Gymnasium environments built with Drake's adapter (pydrake.gym.DrakeGymEnv).
+
+`import vpdrake` registers the ids `vpdrake/DiscreteViews-v0` and `vpdrake/ContinuousViews-v0`
+(vpdrake.util.gym_ids); `gymnasium.make` builds them by part name through vpdrake.rl.envs.by_name.
+"""
 
 import gymnasium
 
-gymnasium.register(id="vpdrake/DiscreteViews-v0", entry_point="vpdrake.rl.envs.discrete:DiscreteViewEnv")
-gymnasium.register(id="vpdrake/ContinuousViews-v0", entry_point="vpdrake.rl.envs.continuous:ContinuousViewEnv")
+from vpdrake.util.gym_ids import register_envs
+
+register_envs(gymnasium)  # already done by `import vpdrake`'s hook; explicit for readers of this package

@@ -19,6 +19,7 @@ from vpdrake.coverage.matrix import build_visibility_matrix
 from vpdrake.coverage.samples import DEFAULT_REGIONS, assign_regions, sample_surface
 from vpdrake.coverage.scoring import SEED_RAYCAST_WIDTH
 from vpdrake.rl.envs.discrete import _check_target, episode_end
+from vpdrake.rl.envs.layout import observation_layout
 from vpdrake.mesh.workpieces import Workpiece
 from vpdrake.views.reachability import REASONS, ReachabilityChecker
 from vpdrake.cell.sensor import SensorSpec
@@ -84,6 +85,11 @@ class ContinuousViewEnv(gymnasium.Env):
     `setting` "seed" is the seed paper's training setting: the sensor put straight at each pose (no robot
     drawn, nothing masked, every view measured), one viewpoint, its ray caster's 256 x 205 rays;
     `info["reachable"]` still says whether the robot could take the view.
+
+    `observation_layout` names the observation's slices: `action` (the last commanded action, one entry
+    per free component), `last_gain` (1), `coverage` (1: of the inspectable area), `region_coverage`
+    (regions: the covered fraction of each surface region), with `observe_left` also `region_left`
+    (regions: each region's share of the area still uncovered), and `budget_used` (1: views / budget).
     """
 
     metadata = {"render_modes": []}
@@ -163,6 +169,12 @@ class ContinuousViewEnv(gymnasium.Env):
         simulator.set_monitor(lambda c: EventStatus.ReachedTermination(diagram, "view budget used")
                               if c.get_time() >= self.budget - 0.5 else EventStatus.Succeeded())
         k = int(free_mask.sum())
+        self.observation_layout = observation_layout(
+            [("action", k), ("last_gain", 1), ("coverage", 1), ("region_coverage", s.num_regions)]
+            + ([("region_left", s.num_regions)] if observe_left else []) + [("budget_used", 1)])
+        if self.observation_layout["budget_used"].stop != obs.size:
+            raise AssertionError(f"observation layout covers {self.observation_layout['budget_used'].stop} "
+                                 f"of the {obs.size} entries _Observation outputs")
         self.action_space = gymnasium.spaces.Box(-1.0, 1.0, shape=(k,), dtype=np.float32)
         self.observation_space = gymnasium.spaces.Box(-1.0, 1.0, shape=(obs.size,), dtype=np.float64)
 

@@ -10,6 +10,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 
 from vpdrake.rl.envs.cached_coverage import CachedCoverageSystem
+from vpdrake.rl.envs.layout import observation_layout
 
 
 def view_features(poses: np.ndarray, bounds_W: np.ndarray) -> np.ndarray:
@@ -42,8 +43,15 @@ class DiscreteViewEnv(gymnasium.Env):
     Reward: the view's gain of coverage (newly covered area / the normalising area, by default the
     inspectable area). Observation: the last view's pose features, last gain, cumulative coverage,
     coverage of each surface region, and the fraction of the budget used. Unreachable candidates and
-    views already taken are masked (`action_masks()`, as sb3-contrib's MaskablePPO expects).
-    The Drake diagram is a `CachedCoverageSystem` wrapped by `pydrake.gym.DrakeGymEnv`.
+    views already taken are masked (`action_masks()`, as sb3-contrib's MaskablePPO expects; through
+    `gymnasium.make`'s wrappers use `env.get_wrapper_attr("action_masks")()` or sb3-contrib's
+    `get_action_masks(env)`). The Drake diagram is a `CachedCoverageSystem` wrapped by `pydrake.gym.DrakeGymEnv`.
+
+    `observation_layout` names the observation's slices: `view_position` (3: the last view's sensor
+    position relative to the part's bounding-box centre in half-extents, divided by 5 and clipped to
+    [-1, 1]), `view_axis_z` and `view_axis_x` (3 each: its optical axis and image x axis in the world),
+    `last_gain` (1), `coverage` (1), `region_coverage` (num_regions: the covered fraction of each
+    surface region) and `budget_used` (1: views taken / budget). Before the first view the view slices are 0.
     """
 
     metadata = {"render_modes": []}
@@ -76,6 +84,12 @@ class DiscreteViewEnv(gymnasium.Env):
 
         simulator.set_monitor(monitor)
         n_obs = system.obs_size
+        self.observation_layout = observation_layout([
+            ("view_position", 3), ("view_axis_z", 3), ("view_axis_x", 3), ("last_gain", 1), ("coverage", 1),
+            ("region_coverage", int(num_regions)), ("budget_used", 1)])
+        if self.observation_layout["budget_used"].stop != n_obs:
+            raise AssertionError(f"observation layout covers {self.observation_layout['budget_used'].stop} "
+                                 f"of the {n_obs} entries CachedCoverageSystem outputs")
         self.observation_space = gymnasium.spaces.Box(-1.0, 1.0, shape=(n_obs,), dtype=np.float64)
         self.action_space = gymnasium.spaces.Discrete(m)
         self._drake = DrakeGymEnv(simulator, time_step=1.0,

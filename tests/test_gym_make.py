@@ -1,0 +1,178 @@
+"""Gymnasium by name: ids registered by `import vpdrake`, envs built from a part's name or mesh file,
+masks through wrappers, the named observation slices, and the README's SB3 examples as written."""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import trimesh
+from gymnasium.utils.env_checker import check_env
+from sb3_contrib.common.maskable.utils import get_action_masks
+
+import vpdrake  # noqa: F401  (registers the ids)
+from vpdrake.cell.config import CellConfig
+from vpdrake.cell.sensor import load_sensor_spec
+from vpdrake.mesh.workpieces import load_workpiece
+from vpdrake.rl.envs import by_name
+from vpdrake.util.errors import VpdrakeError
+from vpdrake.views.reachability import ReachabilityChecker
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+BOX_MM = (120.0, 80.0, 50.0)  # a small part: quick to sample and render
+
+
+@pytest.fixture(scope="module")
+def discrete():
+    return gym.make("vpdrake/DiscreteViews-v0", workpiece="flange", budget=4)
+
+
+@pytest.fixture(scope="module")
+def part_mm(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("part") / "box_mm.stl"
+    trimesh.creation.box(BOX_MM).export(path)
+    return path
+
+
+def test_import_vpdrake_registers_the_ids_in_either_order_without_importing_gymnasium():
+    code = ("import json, sys\n"
+            "import vpdrake\n"
+            "before = 'gymnasium' in sys.modules\n"
+            "import gymnasium\n"
+            "print(json.dumps([before, sorted(k for k in gymnasium.registry if k.startswith('vpdrake/'))]))\n")
+    ids = sorted(["vpdrake/DiscreteViews-v0", "vpdrake/ContinuousViews-v0"])
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True)
+    assert json.loads(out.stdout) == [False, ids]
+    code = ("import json, gymnasium, vpdrake, sys\n"
+            "print(json.dumps(['vpdrake.rl' in sys.modules, "
+            "sorted(k for k in gymnasium.registry if k.startswith('vpdrake/'))]))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True)
+    assert json.loads(out.stdout) == [False, ids]  # registered, and the RL wing still not imported
+
+
+def test_discrete_by_name_passes_check_env(discrete):
+    check_env(discrete.unwrapped, skip_render_check=True)
+    a, _ = discrete.reset(seed=7)
+    b, _ = discrete.reset(seed=7)
+    assert np.array_equal(a, b) and discrete.observation_space.contains(a)
+
+
+def test_masks_reach_through_the_wrappers_and_match_a_fresh_reachability_check(discrete):
+    env = discrete.unwrapped
+    discrete.reset(seed=0)
+    mask = get_action_masks(discrete)
+    assert np.array_equal(mask, discrete.get_wrapper_attr("action_masks")())
+    # Independently of the env's pool: check every candidate pose again with a new checker.
+    checker = ReachabilityChecker(CellConfig(noise=False), load_workpiece("flange"), load_sensor_spec())
+    assert np.array_equal(mask, [checker.check(X).reachable for X in env.poses])
+    a = int(np.flatnonzero(mask)[0])
+    discrete.step(a)
+    after = get_action_masks(discrete)
+    assert not after[a] and after.sum() == mask.sum() - 1
+
+
+def test_the_observation_layout_names_what_each_slice_holds(discrete):
+    env = discrete.unwrapped
+    layout = env.observation_layout
+    assert sum(s.stop - s.start for s in layout.values()) == env.observation_space.shape[0]
+    discrete.reset(seed=0)
+    order = np.flatnonzero(discrete.get_wrapper_attr("action_masks")())[[0, 3]]
+    total = 0.0
+    for t, a in enumerate(order, start=1):
+        obs, reward, _, _, info = discrete.step(int(a))
+        total += reward
+        X = env.poses[a]
+        lo, hi = load_workpiece("flange").mesh_in_world().bounds
+        expected_position = np.clip((X[:3, 3] - (lo + hi) / 2) / ((hi - lo) / 2), -5, 5) / 5
+        np.testing.assert_allclose(obs[layout["view_position"]], expected_position, atol=1e-12)
+        np.testing.assert_allclose(obs[layout["view_axis_z"]], X[:3, 2], atol=1e-12)
+        np.testing.assert_allclose(obs[layout["view_axis_x"]], X[:3, 0], atol=1e-12)
+        assert obs[layout["last_gain"]][0] == pytest.approx(reward)
+        assert obs[layout["coverage"]][0] == pytest.approx(info["coverage"]) == pytest.approx(total)
+        assert obs[layout["budget_used"]][0] == pytest.approx(t / env.budget)
+    # Region coverage, weighted by each region's inspectable samples, adds up to the coverage.
+    s = by_name._prepared("flange", "m", None, "seed-square", "robot", 0).engine.samples
+    weights = np.bincount(s.region[s.inspectable & (s.region >= 0)], minlength=s.num_regions)
+    regions = obs[layout["region_coverage"]]
+    assert len(regions) == s.num_regions
+    assert (weights * regions).sum() / weights.sum() == pytest.approx(info["coverage"], rel=1e-9)
+
+
+def test_coverage_by_name_equals_rendering_the_views_again(discrete):
+    """The env's coverage against the engine measuring the same views afresh with the robot at their IK."""
+    env = discrete.unwrapped
+    discrete.reset(seed=0)
+    views = np.flatnonzero(discrete.get_wrapper_attr("action_masks")())[[1, 2, 5]]
+    for a in views:
+        _, _, _, _, info = discrete.step(int(a))
+    prep = by_name._prepared("flange", "m", None, "seed-square", "robot", 0)
+    checker = ReachabilityChecker(CellConfig(noise=False), load_workpiece("flange"), load_sensor_spec())
+    s = prep.engine.samples
+    covered = np.zeros(len(s), dtype=bool)
+    for a in views:
+        covered |= prep.engine.measure(env.poses[a], checker.check(env.poses[a]).q)
+    assert info["coverage"] == pytest.approx(s.areas[covered & s.inspectable].sum() / s.inspectable_area, rel=1e-9)
+
+
+def test_a_second_make_reuses_the_prepared_candidates(discrete):
+    hits = by_name._prepared.cache_info().hits
+    again = gym.make("vpdrake/DiscreteViews-v0", workpiece="flange", budget=6)
+    assert by_name._prepared.cache_info().hits == hits + 1
+    assert again.unwrapped.budget == 6 and again.unwrapped.poses is not None
+
+
+def test_continuous_by_name_from_a_mm_file(part_mm):
+    env = gym.make("vpdrake/ContinuousViews-v0", workpiece=str(part_mm), units="mm")
+    check_env(env.unwrapped, skip_render_check=True)
+    wp = env.unwrapped.engine.workpiece
+    np.testing.assert_allclose(wp.mesh.extents, np.array(BOX_MM) / 1000, atol=1e-12)
+    layout = env.unwrapped.observation_layout
+    assert list(layout) == ["action", "last_gain", "coverage", "region_coverage", "budget_used"]
+    env.reset(seed=0)
+    action = np.array([0.2, -0.3], dtype=np.float32)
+    obs, reward, _, _, info = env.step(action)
+    np.testing.assert_allclose(obs[layout["action"]], action, atol=1e-6)
+    assert obs[layout["coverage"]][0] == pytest.approx(info["coverage"])
+    assert info["reachable"] and obs[layout["last_gain"]][0] == pytest.approx(reward) and reward > 0
+    assert obs[layout["budget_used"]][0] == pytest.approx(1 / 3)
+
+
+def test_unknown_names_are_one_line_errors(part_mm):
+    with pytest.raises(VpdrakeError, match="unknown workpiece"):
+        gym.make("vpdrake/DiscreteViews-v0", workpiece="no-such-part")
+    with pytest.raises(VpdrakeError, match="candidates 'grid' is not one of"):
+        gym.make("vpdrake/DiscreteViews-v0", workpiece="flange", candidates="grid")
+    with pytest.raises(VpdrakeError, match="setting 'sim' is not one of"):
+        gym.make("vpdrake/ContinuousViews-v0", workpiece=str(part_mm), units="mm", setting="sim")
+
+
+def readme_examples() -> list[str]:
+    """The README's Python blocks that make a vpdrake environment."""
+    blocks = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
+    return [b for b in blocks if "gym.make(" in b]
+
+
+def test_the_readme_has_both_sb3_examples():
+    examples = readme_examples()
+    assert any("MaskablePPO" in b and "DiscreteViews" in b for b in examples)
+    assert any("SAC" in b and "ContinuousViews" in b and "path/to/part.stl" in b for b in examples)
+
+
+@pytest.mark.parametrize("index", [0, 1])
+def test_the_readme_sb3_examples_run_as_written(index, tmp_path, part_mm):
+    """Each example as written, but learning for 256 steps, in a folder holding path/to/part.stl."""
+    code = readme_examples()[index]
+    short, n = re.subn(r"\.learn\([\d_]+\)", ".learn(256)", code)
+    assert n == 1, "each example trains once"
+    (tmp_path / "path" / "to").mkdir(parents=True)
+    (tmp_path / "path" / "to" / "part.stl").write_bytes(part_mm.read_bytes())
+    r = subprocess.run([sys.executable, "-c", short], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    coverage = float(re.search(r"coverage ([0-9.]+)", r.stdout).group(1))
+    assert 0 < coverage <= 1
