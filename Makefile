@@ -4,7 +4,7 @@ PYTHON ?= python3.11
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.vpdrake-installed
-SYSTEM_PACKAGES := libusb-1.0-0 libegl1 libgl1 libgomp1
+SYSTEM_PACKAGES := libusb-1.0-0 libegl1 libgl1 libgomp1 chromium
 MAIN_JOB ?= plan
 
 .PHONY: run test

@@ -191,20 +191,33 @@ def test_poses_csv_missing_file_and_convention(tmp_path: Path) -> None:
 
 # --- MCAP -----------------------------------------------------------------------------------------
 
+CREATED = "2025-01-02T03:04:05+00:00"
+
+
 def _log_inputs(rng: np.random.Generator) -> dict:
+    """A small cell: a box part, 3 views at random joints (X_WS by DH FK), the movej timeline through them."""
+    from vpdrake.cell.sensor import load_sensor_spec
+    from vpdrake.mesh.workpieces import pose_to_matrix
+    from vpdrake.planning.movej import CAPTURE, MotionParams, program_timeline
+    from vpdrake.robot.ur_kinematics import Q_HOME, fk
+
     box = trimesh.creation.box(extents=(0.2, 0.1, 0.05))
     box.apply_translation((0.6, 0.0, 0.025))
-    k, m = 3, 31
-    views = _random_poses(rng, k)
+    spec = load_sensor_spec()
+    X_WB = pose_to_matrix((0.5, -0.6, 1.02, 0.0, 0.0, 0.3))
+    view_q = Q_HOME + rng.uniform(-0.8, 0.8, (3, 6))
+    waypoints = ([("home", Q_HOME, None), ("via", Q_HOME + rng.uniform(-0.5, 0.5, 6), None)]
+                 + [("view", q, i) for i, q in enumerate(view_q)] + [("home", Q_HOME, None)])
+    timeline = program_timeline(waypoints, MotionParams(speed=1.05, accel=1.4, settle_s=0.3, capture_s=0.2))
+    t, q = timeline.sample(1.0 / mcap_log.LOG_RATE_HZ)
+    views = np.array([X_WB @ fk(v) @ spec.X_FS for v in view_q])
     samples = rng.uniform(-0.1, 0.1, (50, 3))
-    first = rng.integers(-1, k, 50)
-    times = np.linspace(0.0, 3.0, m)
     return dict(workpiece_mesh_W=box, table_box=(np.array([0.6, 0.0, -0.02]), np.array([1.0, 0.8, 0.04])),
                 views_X_WS=views, view_points=[rng.uniform(-0.1, 0.1, (n, 3)) for n in (10, 0, 25)],
-                sample_points=samples, sample_first_view=first, joint_times=times,
-                joint_path=rng.uniform(-np.pi, np.pi, (m, 6)),
-                link_poses={"tool0": _random_poses(rng, m), "wrist_3_link": _random_poses(rng, m)},
-                view_times=np.array([0.5, 1.5, 2.5]), start_ns=1_700_000_000_000_000_000)
+                sample_points=samples, sample_first_view=rng.integers(-1, 3, 50),
+                motion=mcap_log.RobotMotion(t, q, X_WB, spec.X_FS),
+                capture_times=np.array([s.t0 for s in timeline.segments if s.kind == CAPTURE]),
+                sensor=spec, camera_offsets=spec.camera_offsets("stereo"), start_ns=mcap_log.created_ns(CREATED))
 
 
 def _decoder(schema):
@@ -216,85 +229,174 @@ def _decoder(schema):
     return message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
 
 
-def test_mcap_log_contents(tmp_path: Path) -> None:
+def _read_log(path: Path) -> tuple[dict, dict, list]:
+    """(topic -> schema name, topic -> [(log_time, decoded message)], attachments) of an MCAP file."""
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        schemas = {c.topic: summary.schemas[c.schema_id] for c in summary.channels.values()}
+        classes = {t: _decoder(s) for t, s in schemas.items()}
+        decoded: dict[str, list] = {t: [] for t in schemas}
+        for _, ch, msg in reader.iter_messages(log_time_order=True):
+            decoded[ch.topic].append((msg.log_time, classes[ch.topic].FromString(msg.data)))
+        attachments = list(reader.iter_attachments())
+    return {t: s.name for t, s in schemas.items()}, decoded, attachments
+
+
+def _X(translation, rotation) -> np.ndarray:
+    X = np.eye(4)
+    X[:3, :3] = Rotation.from_quat([rotation.x, rotation.y, rotation.z, rotation.w]).as_matrix()
+    X[:3, 3] = [translation.x, translation.y, translation.z]
+    return X
+
+
+def _world_poses(tf_msg) -> dict[str, np.ndarray]:
+    """Every frame's pose in `world`, composed from one FrameTransforms message's parent -> child links."""
+    rel = {t.child_frame_id: (t.parent_frame_id, _X(t.translation, t.rotation)) for t in tf_msg.transforms}
+    out = {"world": np.eye(4)}
+
+    def pose(frame: str) -> np.ndarray:
+        if frame not in out:
+            parent, X = rel[frame]
+            out[frame] = pose(parent) @ X
+        return out[frame]
+
+    for frame in rel:
+        pose(frame)
+    return out
+
+
+def _drake_link_poses(X_WB: np.ndarray, q: np.ndarray) -> dict[str, np.ndarray]:
+    """Each UR10e link's pose in the world by Drake's own URDF parser and kinematics (independent of the log)."""
+    from pydrake.math import RigidTransform
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from vpdrake.util.folders import UR10E_URDF
+
+    plant = MultibodyPlant(0.0)
+    Parser(plant).AddModels(str(UR10E_URDF))
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base_link"), RigidTransform(X_WB))
+    plant.Finalize()
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositions(ctx, q)
+    names = ("base_link", "shoulder_link", "upper_arm_link", "forearm_link", "wrist_1_link", "wrist_2_link",
+             "wrist_3_link", "tool0")
+    return {n: plant.GetFrameByName(n).CalcPoseInWorld(ctx).GetAsMatrix4() for n in names}
+
+
+def test_mcap_log_robot_follows_the_timeline(tmp_path: Path) -> None:
+    """Joint states and link transforms over the whole timeline at >= 30 Hz, from `created`, matching Drake's FK."""
+    import calendar
+
     inputs = _log_inputs(np.random.default_rng(3))
     path = tmp_path / "plan.mcap"
     write_mcap_log(path, **inputs)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["plan.mcap"]  # no temp file left
-
-    with open(path, "rb") as f:
-        reader = make_reader(f)
-        summary = reader.get_summary()
-        channels = {c.topic: c for c in summary.channels.values()}
-        assert set(channels) == {"/cell", "/tf", "/views/points", "/coverage", "/robot/joints"}
-        schema_of = {t: summary.schemas[c.schema_id] for t, c in channels.items()}
-        assert {t: (s.name, s.encoding, channels[t].message_encoding) for t, s in schema_of.items()} == {
-            "/cell": ("foxglove.SceneUpdate", "protobuf", "protobuf"),
-            "/tf": ("foxglove.FrameTransform", "protobuf", "protobuf"),
-            "/views/points": ("foxglove.PointCloud", "protobuf", "protobuf"),
-            "/coverage": ("foxglove.PointCloud", "protobuf", "protobuf"),
-            "/robot/joints": ("vpdrake.JointPositions", "jsonschema", "json"),
-        }
-        counts = {channels_t: summary.statistics.channel_message_counts[c.id] for channels_t, c in channels.items()}
-        assert counts == {"/cell": 1, "/tf": 3 + 2 * 31, "/views/points": 3, "/coverage": 3, "/robot/joints": 31}
-        msgs = [(ch.topic, msg) for _, ch, msg in reader.iter_messages(log_time_order=True)]
-
-    start = inputs["start_ns"]
-    classes = {t: _decoder(s) for t, s in schema_of.items() if s.encoding == "protobuf"}
-    decoded = {t: [] for t in channels}
-    for topic, msg in msgs:
-        body = json.loads(msg.data) if topic == "/robot/joints" else classes[topic].FromString(msg.data)
-        decoded[topic].append((msg.log_time, body))
-
-    (t_cell, cell), = decoded["/cell"]
-    assert t_cell == start
-    ents = {e.id: e for e in cell.entities}
-    assert ents["table"].cubes[0].size.x == pytest.approx(1.0)
-    tri = ents["workpiece"].triangles[0]
-    assert len(tri.points) == 8 and len(tri.indices) == 3 * 12
-
-    sensor = [(t, m) for t, m in decoded["/tf"] if m.child_frame_id == "sensor"]
-    assert [t - start for t, _ in sensor] == [500_000_000, 1_500_000_000, 2_500_000_000]
-    for (_, m), X in zip(sensor, inputs["views_X_WS"]):
-        assert m.parent_frame_id == "world"
-        q = [m.rotation.x, m.rotation.y, m.rotation.z, m.rotation.w]
-        np.testing.assert_allclose(Rotation.from_quat(q).as_matrix(), X[:3, :3], atol=1e-9)
-        np.testing.assert_allclose([m.translation.x, m.translation.y, m.translation.z], X[:3, 3], atol=1e-12)
-    assert {m.child_frame_id for _, m in decoded["/tf"]} == {"sensor", "tool0", "wrist_3_link"}
-
-    for (t, pc), pts, vt in zip(decoded["/views/points"], inputs["view_points"], inputs["view_times"]):
-        assert pc.frame_id == "world" and pc.point_stride == 12 and t == start + round(vt * 1e9)
-        np.testing.assert_allclose(np.frombuffer(pc.data, "<f4").reshape(-1, 3), pts, atol=1e-6)
-
-    first = inputs["sample_first_view"]
-    for i, (_, pc) in enumerate(decoded["/coverage"]):
-        assert [f.name for f in pc.fields] == ["x", "y", "z", "red", "green", "blue", "alpha"]
-        rgba = np.frombuffer(pc.data, np.uint8).reshape(-1, pc.point_stride)[:, 12:16]
-        covered = (first >= 0) & (first <= i)
-        assert np.all(rgba[covered, 1] > 100) and np.all(rgba[covered, 0] == 0)
-        assert np.all(rgba[~covered, 0] > 200) and np.all(rgba[~covered, 1] < 100)
-    # Greener for earlier views: grading tells the views apart.
-    rgba_last = np.frombuffer(decoded["/coverage"][-1][1].data, np.uint8).reshape(-1, 16)[:, 12:16]
-    assert rgba_last[first == 0, 1].min() > rgba_last[first == 2, 1].max()
-
-    t0, j0 = decoded["/robot/joints"][0]
-    assert j0["names"][0] == "shoulder_pan_joint" and len(j0["names"]) == 6
-    np.testing.assert_allclose(j0["positions"], inputs["joint_path"][0])
-    assert j0["timestamp"] == {"sec": start // 10**9, "nsec": start % 10**9} and t0 == start
-    log_times = [m.log_time for _, m in msgs]
-    assert log_times == sorted(log_times)
+    names, decoded, attachments = _read_log(path)
+    assert names == {"/cell": "foxglove.SceneUpdate", "/robot/model": "foxglove.SceneUpdate",
+                     "/tf": "foxglove.FrameTransforms", "/robot/joints": "foxglove.JointStates",
+                     "/sensor/frustums": "foxglove.SceneUpdate", "/views/points": "foxglove.PointCloud",
+                     "/coverage": "foxglove.PointCloud", "/sensor/camera_0/calibration": "foxglove.CameraCalibration",
+                     "/sensor/camera_1/calibration": "foxglove.CameraCalibration"}
+    start = calendar.timegm((2025, 1, 2, 3, 4, 5)) * 10**9
+    motion = inputs["motion"]
+    end = start + round(motion.times[-1] * 1e9)
+    for topic in ("/tf", "/robot/joints"):
+        times = np.array([t for t, _ in decoded[topic]])
+        assert times[0] == start and times[-1] == end, topic
+        assert np.diff(times).max() <= 10**9 / 30 and np.all(np.diff(times) > 0), topic
+    # The joint states are the movej timeline's positions, in the URDF's joint order.
+    for (t, js), q in zip(decoded["/robot/joints"], motion.joints):
+        assert [j.name for j in js.joints] == ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
+                                               "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
+        assert js.timestamp.seconds * 10**9 + js.timestamp.nanos == t
+        np.testing.assert_allclose([j.position for j in js.joints], q, atol=1e-12)
+    # Link poses composed from the logged transforms = Drake's FK of the URDF at the logged joints.
+    by_time = dict(decoded["/tf"])
+    for j in range(0, len(motion.times), 7):
+        t = start + round(motion.times[j] * 1e9)
+        logged = _world_poses(by_time[t])
+        for link, X in _drake_link_poses(motion.X_WB, motion.joints[j]).items():
+            np.testing.assert_allclose(logged[link], X, atol=1e-9, err_msg=link)
+        X_WS = logged["tool0"] @ motion.X_FS
+        np.testing.assert_allclose(logged["sensor"], X_WS, atol=1e-9)
+        for i, p in enumerate(inputs["camera_offsets"]):
+            np.testing.assert_allclose(logged[f"camera_{i}"][:3, 3], X_WS[:3, :3] @ p + X_WS[:3, 3], atol=1e-9)
+    # At each capture the logged sensor frame stands at the view's pose (the views came from DH FK).
+    for tc, X in zip(inputs["capture_times"], inputs["views_X_WS"]):
+        tf = min(by_time, key=lambda t: abs(t - (start + tc * 1e9)))
+        np.testing.assert_allclose(_world_poses(by_time[tf])["sensor"], X, atol=1e-9)
+    # The robot is drawn: every link's visuals locked to its frame, and the URDF rides along.
+    (_, model), = decoded["/robot/model"]
+    ents = {e.id: e for e in model.entities}
+    assert {e.frame_id for e in ents.values()} == {"base_link", "shoulder_link", "upper_arm_link", "forearm_link",
+                                                   "wrist_1_link", "wrist_2_link", "wrist_3_link", "sensor"}
+    assert all(e.frame_locked for e in ents.values())
+    assert sum(len(e.cylinders) for e in ents.values()) == 14 and len(ents["robot/sensor"].cubes) == 1
+    (att,) = attachments
+    assert att.name == "ur10e.urdf" and att.data.startswith(b"<?xml") and b'<robot name="ur10e">' in att.data
 
 
-def test_mcap_log_default_times_and_no_links(tmp_path: Path) -> None:
+def test_mcap_log_frustums_and_calibration_at_each_capture(tmp_path: Path) -> None:
+    """At capture i: frustum i (both cameras' measured volumes) whose far/near corners project to the image corners."""
     inputs = _log_inputs(np.random.default_rng(4))
-    del inputs["view_times"], inputs["link_poses"], inputs["start_ns"]
     path = tmp_path / "plan.mcap"
     write_mcap_log(path, **inputs)
-    write_mcap_log(path, **inputs)  # overwriting an existing log is fine
-    with open(path, "rb") as f:
-        msgs = [(ch.topic, msg.log_time) for _, ch, msg in make_reader(f).iter_messages()]
-    assert sorted(t for topic, t in msgs if topic == "/tf") == [0, 1_000_000_000, 2_000_000_000]
-    assert sorted(t for topic, t in msgs if topic == "/coverage") == [0, 1_000_000_000, 2_000_000_000]
+    _, decoded, _ = _read_log(path)
+    spec, start = inputs["sensor"], inputs["start_ns"]
+    capture_ns = [start + round(t * 1e9) for t in inputs["capture_times"]]
+    assert [t for t, _ in decoded["/sensor/frustums"]] == capture_ns
+    K = np.array([[spec.fx, 0, spec.cx], [0, spec.fy, spec.cy], [0, 0, 1]])
+    corners = np.array([[-0.5, -0.5], [spec.width - 0.5, -0.5], [spec.width - 0.5, spec.height - 0.5],
+                        [-0.5, spec.height - 0.5]])
+    for i, ((_, upd), X_WS) in enumerate(zip(decoded["/sensor/frustums"], inputs["views_X_WS"])):
+        ents = {e.id: e for e in upd.entities}
+        assert set(ents) == ({"frustum/0"} if i == 0 else {f"frustum/{i}", f"frustum/{i - 1}"})
+        now = ents[f"frustum/{i}"].lines[0]
+        assert now.color.a == 1.0 and ents[f"frustum/{i}"].frame_id == "world"
+        P_W = np.array([[p.x, p.y, p.z] for p in now.points])
+        assert len(P_W) == 2 * 16 * 2  # 16 segments per camera, 2 cameras, 2 ends each
+        for c, p_SC in enumerate(inputs["camera_offsets"]):
+            P_C = (P_W[64 * c // 2: 64 * (c + 1) // 2] - X_WS[:3, 3]) @ X_WS[:3, :3] - p_SC
+            depths = np.round(P_C[:, 2], 9)
+            assert set(depths) == {0.0, spec.depth_min, spec.depth_max}
+            for z in (spec.depth_min, spec.depth_max):
+                pts = np.unique(np.round(P_C[depths == round(z, 9)], 12), axis=0)
+                uv = (pts @ K.T)[:, :2] / z
+                assert len(pts) == 4
+                assert sorted(map(tuple, np.round(uv, 6))) == sorted(map(tuple, corners))
+    for c in (0, 1):
+        cals = decoded[f"/sensor/camera_{c}/calibration"]
+        assert [t for t, _ in cals] == capture_ns
+        cal = cals[0][1]
+        assert cal.frame_id == f"camera_{c}" and (cal.width, cal.height) == (spec.width, spec.height)
+        np.testing.assert_allclose(np.reshape(cal.K, (3, 3)), K)
+    # Points and coverage after each view at its capture; coverage graded by the covering view.
+    for (t, pc), pts, tc in zip(decoded["/views/points"], inputs["view_points"], capture_ns):
+        assert pc.frame_id == "world" and pc.point_stride == 12 and t == tc
+        np.testing.assert_allclose(np.frombuffer(pc.data, "<f4").reshape(-1, 3), pts, atol=1e-6)
+    cov = decoded["/coverage"]
+    assert [t for t, _ in cov] == [start, *capture_ns]
+    first = inputs["sample_first_view"]
+    for i, (_, pc) in enumerate(cov):
+        rgba = np.frombuffer(pc.data, np.uint8).reshape(-1, pc.point_stride)[:, 12:16]
+        covered = (first >= 0) & (first <= i - 1)
+        assert np.all(rgba[covered, 1] > 100) and np.all(rgba[covered, 0] == 0)
+        assert np.all(rgba[~covered, 0] > 200) and np.all(rgba[~covered, 1] < 100)
+    rgba_last = np.frombuffer(cov[-1][1].data, np.uint8).reshape(-1, 16)[:, 12:16]
+    assert rgba_last[first == 0, 1].min() > rgba_last[first == 2, 1].max()
+    (_, cell), = decoded["/cell"]
+    ents = {e.id: e for e in cell.entities}
+    assert ents["table"].cubes[0].size.x == pytest.approx(1.0)
+    assert len(ents["workpiece"].triangles[0].points) == 8 and len(ents["workpiece"].triangles[0].indices) == 36
+
+
+def test_created_ns_reads_plan_json_time() -> None:
+    assert mcap_log.created_ns("1970-01-01T00:00:01+00:00") == 10**9
+    assert mcap_log.created_ns("2025-01-02T04:04:05.5+01:00") == mcap_log.created_ns(CREATED) + 5 * 10**8
+    with pytest.raises(ValueError):
+        mcap_log.created_ns("2025-01-02T03:04:05")
 
 
 def test_mcap_log_failure_leaves_no_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -324,10 +426,16 @@ def test_mcap_log_failure_leaves_no_file(tmp_path: Path, monkeypatch: pytest.Mon
     assert path.read_bytes() == before and sorted(p.name for p in tmp_path.iterdir()) == ["plan.mcap"]
 
 
-def test_mcap_log_rejects_bad_shapes(tmp_path: Path) -> None:
+def test_mcap_log_rejects_bad_input(tmp_path: Path) -> None:
     inputs = _log_inputs(np.random.default_rng(6))
-    with pytest.raises(ValueError):
-        write_mcap_log(tmp_path / "x.mcap", **{**inputs, "view_points": inputs["view_points"][:2]})
-    with pytest.raises(ValueError):
-        write_mcap_log(tmp_path / "x.mcap", **{**inputs, "sample_first_view": np.full(50, 3)})
+    m = inputs["motion"]
+    bad = [{"view_points": inputs["view_points"][:2]}, {"sample_first_view": np.full(50, 3)},
+           {"capture_times": inputs["capture_times"][:2]},
+           {"capture_times": inputs["capture_times"] + 100.0},
+           # 10 Hz is too coarse for a log that shows the robot move.
+           {"motion": mcap_log.RobotMotion(m.times[::5], m.joints[::5], m.X_WB, m.X_FS)},
+           {"motion": mcap_log.RobotMotion(m.times, m.joints[:, :5], m.X_WB, m.X_FS)}]
+    for change in bad:
+        with pytest.raises(ValueError):
+            write_mcap_log(tmp_path / "x.mcap", **{**inputs, **change})
     assert list(tmp_path.iterdir()) == []

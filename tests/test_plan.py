@@ -115,7 +115,7 @@ def test_mcap_log_has_the_foxglove_channels(planned):
         topics = {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
         counts = {summary.channels[cid].topic: n for cid, n in summary.statistics.channel_message_counts.items()}
     assert topics["/cell"] == "foxglove.SceneUpdate"
-    assert topics["/tf"] == "foxglove.FrameTransform"
+    assert topics["/tf"] == "foxglove.FrameTransforms"
     assert topics["/views/points"] == "foxglove.PointCloud"
     assert topics["/coverage"] == "foxglove.PointCloud"
     assert "/robot/joints" in topics

@@ -1,8 +1,17 @@
-"""MCAP log of an inspection plan for Foxglove: cell, sensor views, measured points, coverage, joint path."""
+"""MCAP log of an inspection plan for Foxglove: the robot moving along the executed timeline, the cell,
+the sensor's frustum and calibration at each capture, measured points and coverage.
+
+Frames: `world`; the URDF's links (`base_link` ... `wrist_3_link`, `tool0`) as robot_state_publisher
+would publish them (parent -> child), so Foxglove's URDF layer can draw models/ur10e/ur10e.urdf on
+them; `sensor` (the N35's optical frame, child of `tool0`) and `camera_i` (each camera, child of `sensor`).
+The robot is drawn without the URDF layer too: its visuals as SceneUpdate primitives locked to the
+link frames. The URDF itself is attached to the file (attachment `ur10e.urdf`).
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -18,39 +27,54 @@ try:
 except ImportError:  # foxglove-sdk before the rename of `schemas` to `messages`
     from foxglove import schemas as fm  # type: ignore[no-redef]
 
+from vpdrake.cell.sensor import SensorSpec
+from vpdrake.exports.frustum import frustum_segments
+from vpdrake.robot.urdf_tree import UrdfTree, Visual, load_urdf_tree
 from vpdrake.util.atomic import atomic_path
+from vpdrake.util.folders import UR10E_URDF
 
 TOPIC_CELL = "/cell"
+TOPIC_ROBOT = "/robot/model"
 TOPIC_TF = "/tf"
+TOPIC_JOINTS = "/robot/joints"
+TOPIC_FRUSTUMS = "/sensor/frustums"
 TOPIC_VIEW_POINTS = "/views/points"
 TOPIC_COVERAGE = "/coverage"
-TOPIC_JOINTS = "/robot/joints"
-TOPICS = (TOPIC_CELL, TOPIC_TF, TOPIC_VIEW_POINTS, TOPIC_COVERAGE, TOPIC_JOINTS)
 
 WORLD_FRAME = "world"
 SENSOR_FRAME = "sensor"
-UR_JOINT_NAMES = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
-                  "wrist_1_joint", "wrist_2_joint", "wrist_3_joint")
-
-JOINTS_SCHEMA: dict[str, Any] = {
-    "title": "vpdrake.JointPositions",
-    "description": "UR10e joint positions (rad) along the planned path",
-    "type": "object",
-    "properties": {
-        "timestamp": {
-            "type": "object",
-            "title": "time",
-            "properties": {"sec": {"type": "integer", "minimum": 0},
-                           "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}},
-        },
-        "names": {"type": "array", "items": {"type": "string"}},
-        "positions": {"type": "array", "items": {"type": "number"}},
-    },
-}
+URDF_ATTACHMENT = "ur10e.urdf"
+# Foxglove plays a log in real time; below ~30 Hz the arm visibly jumps between samples.
+MIN_JOINT_RATE_HZ = 30.0
+LOG_RATE_HZ = 50.0   # what `plan` logs at
 
 _TABLE_COLOR = (0.55, 0.45, 0.35, 1.0)
 _WORKPIECE_COLOR = (0.7, 0.72, 0.75, 1.0)
+_SENSOR_COLOR = (0.15, 0.15, 0.18, 1.0)
+_FRUSTUM_NOW = (1.0, 0.85, 0.1, 1.0)     # the capture under way
+_FRUSTUM_DONE = (0.3, 0.6, 1.0, 0.45)    # earlier captures
 _RED = (230, 40, 40, 255)
+
+
+def camera_topic(i: int) -> str:
+    """Topic of camera i's CameraCalibration."""
+    return f"/sensor/camera_{i}/calibration"
+
+
+def camera_frame(i: int) -> str:
+    """Frame id of camera i (a child of `sensor`)."""
+    return f"camera_{i}"
+
+
+@dataclass(frozen=True)
+class RobotMotion:
+    """The robot along the executed timeline: times (m,) s from the start, joints (m,6) rad (URDF order),
+    its base X_WB in the world and the sensor's optical frame X_FS in the flange frame tool0 (4x4 each)."""
+
+    times: np.ndarray
+    joints: np.ndarray
+    X_WB: np.ndarray
+    X_FS: np.ndarray
 
 
 def _ns(t_s: float, start_ns: int) -> int:
@@ -76,11 +100,21 @@ def _identity_pose() -> Any:
     return _pose(np.eye(4))
 
 
-def _frame_transform(ns: int, child: str, X_WC: np.ndarray) -> Any:
-    """FrameTransform world -> child at absolute time ns."""
-    qx, qy, qz, qw = Rotation.from_matrix(X_WC[:3, :3]).as_quat()
-    p = X_WC[:3, 3]
-    return fm.FrameTransform(timestamp=_stamp(ns), parent_frame_id=WORLD_FRAME, child_frame_id=child,
+def _color(rgba: Sequence[float]) -> Any:
+    """Foxglove Color of an RGBA tuple in [0, 1]."""
+    return fm.Color(r=float(rgba[0]), g=float(rgba[1]), b=float(rgba[2]), a=float(rgba[3]))
+
+
+def _point(p: np.ndarray) -> Any:
+    """Foxglove Point3 of a 3-vector."""
+    return fm.Point3(x=float(p[0]), y=float(p[1]), z=float(p[2]))
+
+
+def _transform(ns: int, parent: str, child: str, X_PC: np.ndarray) -> Any:
+    """FrameTransform parent -> child at absolute time ns."""
+    qx, qy, qz, qw = Rotation.from_matrix(X_PC[:3, :3]).as_quat()
+    p = X_PC[:3, 3]
+    return fm.FrameTransform(timestamp=_stamp(ns), parent_frame_id=parent, child_frame_id=child,
                              translation=fm.Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
                              rotation=fm.Quaternion(x=float(qx), y=float(qy), z=float(qz), w=float(qw)))
 
@@ -119,35 +153,111 @@ def coverage_colors(sample_first_view: np.ndarray, after_view: int, n_views: int
     return rgba
 
 
-def _cell_update(workpiece_mesh_W: trimesh.Trimesh, table_box: tuple[np.ndarray, np.ndarray]) -> Any:
+def _cell_update(ns: int, workpiece_mesh_W: trimesh.Trimesh, table_box: tuple[np.ndarray, np.ndarray]) -> Any:
     """SceneUpdate with the table (CubePrimitive) and the workpiece (TriangleListPrimitive), world frame."""
     center, size = (np.asarray(a, dtype=float).reshape(3) for a in table_box)
     X_table = np.eye(4)
     X_table[:3, 3] = center
     table = fm.SceneEntity(
-        timestamp=_stamp(0), frame_id=WORLD_FRAME, id="table",
+        timestamp=_stamp(ns), frame_id=WORLD_FRAME, id="table",
         cubes=[fm.CubePrimitive(pose=_pose(X_table),
                                 size=fm.Vector3(x=float(size[0]), y=float(size[1]), z=float(size[2])),
                                 color=_color(_TABLE_COLOR))])
     vertices = np.asarray(workpiece_mesh_W.vertices, dtype=float)
     faces = np.asarray(workpiece_mesh_W.faces, dtype=np.int64)
     triangles = fm.TriangleListPrimitive(
-        pose=_identity_pose(),
-        points=[fm.Point3(x=float(x), y=float(y), z=float(z)) for x, y, z in vertices],
-        color=_color(_WORKPIECE_COLOR),
+        pose=_identity_pose(), points=[_point(v) for v in vertices], color=_color(_WORKPIECE_COLOR),
         indices=[int(i) for i in faces.reshape(-1)])
-    workpiece = fm.SceneEntity(timestamp=_stamp(0), frame_id=WORLD_FRAME, id="workpiece", triangles=[triangles])
+    workpiece = fm.SceneEntity(timestamp=_stamp(ns), frame_id=WORLD_FRAME, id="workpiece", triangles=[triangles])
     return fm.SceneUpdate(entities=[table, workpiece])
 
 
-def _color(rgba: tuple[float, float, float, float]) -> Any:
-    """Foxglove Color of an RGBA tuple in [0, 1]."""
-    return fm.Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
+def _primitive(v: Visual) -> dict[str, list[Any]]:
+    """The SceneEntity primitive lists (cylinders / cubes / spheres) drawing one URDF visual in its link frame."""
+    if v.kind == "cylinder":
+        r, length = v.size
+        return {"cylinders": [fm.CylinderPrimitive(pose=_pose(v.X_LG), size=fm.Vector3(x=2 * r, y=2 * r, z=length),
+                                                   bottom_scale=1.0, top_scale=1.0, color=_color(v.rgba))]}
+    if v.kind == "box":
+        return {"cubes": [fm.CubePrimitive(pose=_pose(v.X_LG), size=fm.Vector3(x=v.size[0], y=v.size[1], z=v.size[2]),
+                                           color=_color(v.rgba))]}
+    d = 2 * v.size[0]
+    return {"spheres": [fm.SpherePrimitive(pose=_pose(v.X_LG), size=fm.Vector3(x=d, y=d, z=d), color=_color(v.rgba))]}
+
+
+def _robot_update(ns: int, tree: UrdfTree, sensor: SensorSpec) -> Any:
+    """SceneUpdate drawing every link's visuals and the sensor housing, each locked to its moving frame."""
+    by_link: dict[str, dict[str, list[Any]]] = {}
+    for v in tree.visuals:
+        lists = by_link.setdefault(v.link, {})
+        for key, prims in _primitive(v).items():
+            lists.setdefault(key, []).extend(prims)
+    X_SH = np.eye(4)
+    X_SH[:3, 3] = sensor.housing_center
+    size = sensor.housing_size
+    by_link[SENSOR_FRAME] = {"cubes": [fm.CubePrimitive(pose=_pose(X_SH), size=fm.Vector3(x=size[0], y=size[1], z=size[2]),
+                                                        color=_color(_SENSOR_COLOR))]}
+    return fm.SceneUpdate(entities=[fm.SceneEntity(timestamp=_stamp(ns), frame_id=link, id=f"robot/{link}",
+                                                   frame_locked=True, **prims) for link, prims in by_link.items()])
+
+
+def _tf_message(ns: int, joint_X: dict[str, np.ndarray], j: int, tree: UrdfTree, motion: RobotMotion,
+                camera_offsets: Sequence[np.ndarray]) -> Any:
+    """FrameTransforms of the whole tree at sample j: world -> base -> ... -> tool0 -> sensor -> cameras."""
+    tfs = [_transform(ns, WORLD_FRAME, tree.root, motion.X_WB)]
+    tfs += [_transform(ns, jt.parent, jt.child, joint_X[jt.child][j]) for jt in tree.joints]
+    tfs.append(_transform(ns, "tool0", SENSOR_FRAME, motion.X_FS))
+    for i, p in enumerate(camera_offsets):
+        X = np.eye(4)
+        X[:3, 3] = p
+        tfs.append(_transform(ns, SENSOR_FRAME, camera_frame(i), X))
+    return fm.FrameTransforms(transforms=tfs)
+
+
+def _joint_states(ns: int, names: Sequence[str], q: np.ndarray) -> Any:
+    """foxglove.JointStates of one sample."""
+    return fm.JointStates(timestamp=_stamp(ns),
+                          joints=[fm.JointState(name=n, position=float(v)) for n, v in zip(names, q)])
+
+
+def _calibration(ns: int, i: int, sensor: SensorSpec) -> Any:
+    """CameraCalibration of camera i (pinhole, no distortion; pixel centres at integers like the sensor file)."""
+    fx, fy, cx, cy = sensor.fx, sensor.fy, sensor.cx, sensor.cy
+    return fm.CameraCalibration(timestamp=_stamp(ns), frame_id=camera_frame(i), width=sensor.width,
+                                height=sensor.height, distortion_model="plumb_bob", D=[0.0] * 5,
+                                K=[fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
+                                R=[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+                                P=[fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0])
+
+
+def frustum_lines_W(sensor: SensorSpec, camera_offsets: Sequence[np.ndarray], X_WS: np.ndarray) -> np.ndarray:
+    """(n, 2, 3) world segments (m) of every camera's measured volume with the sensor at X_WS."""
+    segs = []
+    for p in camera_offsets:
+        a, b = frustum_segments(sensor, np.asarray(p, dtype=float))
+        segs.append(np.stack([a, b], axis=1))
+    S = np.concatenate(segs)
+    return S @ X_WS[:3, :3].T + X_WS[:3, 3]
+
+
+def _frustum_entity(ns: int, i: int, segments_W: np.ndarray, rgba: Sequence[float]) -> Any:
+    """SceneEntity `frustum/i`: the segments (n,2,3) as a LINE_LIST in the world frame."""
+    line = fm.LinePrimitive(type=fm.LinePrimitiveLineType.LineList, pose=_identity_pose(), thickness=2.0,
+                            scale_invariant=True, points=[_point(p) for p in segments_W.reshape(-1, 3)],
+                            color=_color(rgba))
+    return fm.SceneEntity(timestamp=_stamp(ns), frame_id=WORLD_FRAME, id=f"frustum/{i}", lines=[line])
+
+
+def _frustum_update(ns: int, i: int, frusta_W: list[np.ndarray]) -> Any:
+    """At capture i: its frustum highlighted, the previous capture's dimmed (earlier ones stay dimmed)."""
+    entities = [_frustum_entity(ns, i, frusta_W[i], _FRUSTUM_NOW)]
+    if i > 0:
+        entities.append(_frustum_entity(ns, i - 1, frusta_W[i - 1], _FRUSTUM_DONE))
+    return fm.SceneUpdate(entities=entities)
 
 
 def _check(views_X_WS: np.ndarray, view_points: list[np.ndarray], sample_points: np.ndarray,
-           sample_first_view: np.ndarray, joint_times: np.ndarray, joint_path: np.ndarray,
-           link_poses: dict[str, np.ndarray] | None, view_times: np.ndarray) -> None:
+           sample_first_view: np.ndarray, motion: RobotMotion, capture_times: np.ndarray, n_joints: int) -> None:
     """Validate shapes and values before anything is written (caller bugs -> ValueError)."""
     k = len(views_X_WS)
     if views_X_WS.ndim != 3 or views_X_WS.shape[1:] != (4, 4):
@@ -160,75 +270,124 @@ def _check(views_X_WS: np.ndarray, view_points: list[np.ndarray], sample_points:
         raise ValueError(f"sample_first_view must be ({len(sample_points)},), got {sample_first_view.shape}")
     if np.any((sample_first_view < -1) | (sample_first_view >= k)):
         raise ValueError(f"sample_first_view values must be -1 or a view index in [0, {k})")
-    if joint_times.ndim != 1 or joint_path.shape != (len(joint_times), 6):
-        raise ValueError(f"joint_times (m,) and joint_path (m,6) disagree: {joint_times.shape}, {joint_path.shape}")
-    if view_times.shape != (k,):
-        raise ValueError(f"view_times must be ({k},), got {view_times.shape}")
-    for name, arr in (("joint_times", joint_times), ("view_times", view_times)):
-        if not np.all(np.isfinite(arr)) or np.any(arr < 0):
-            raise ValueError(f"{name} must be finite seconds >= 0")
-    for name, X in (link_poses or {}).items():
-        if np.asarray(X).shape != (len(joint_times), 4, 4):
-            raise ValueError(f"link_poses[{name!r}] must be ({len(joint_times)},4,4), got {np.asarray(X).shape}")
+    t, q = motion.times, motion.joints
+    if t.ndim != 1 or len(t) < 2 or q.shape != (len(t), n_joints):
+        raise ValueError(f"motion needs times (m>=2,) and joints (m,{n_joints}), got {t.shape} and {q.shape}")
+    if np.asarray(motion.X_WB).shape != (4, 4) or np.asarray(motion.X_FS).shape != (4, 4):
+        raise ValueError("motion.X_WB and motion.X_FS must be 4x4")
+    if not np.all(np.isfinite(t)) or t[0] < 0 or np.any(np.diff(t) <= 0):
+        raise ValueError("motion.times must be finite, >= 0 and increasing")
+    if np.max(np.diff(t)) > 1.0 / MIN_JOINT_RATE_HZ + 1e-9:
+        raise ValueError(f"motion must be sampled at >= {MIN_JOINT_RATE_HZ:g} Hz, got a {np.max(np.diff(t)):.3f} s step")
+    if capture_times.shape != (k,) or not np.all(np.isfinite(capture_times)):
+        raise ValueError(f"capture_times must be ({k},) finite seconds, got {capture_times.shape}")
+    if k and (capture_times.min() < t[0] or capture_times.max() > t[-1]):
+        raise ValueError("capture_times must lie within the motion's time span")
 
 
 def write_mcap_log(path: str | Path, *, workpiece_mesh_W: trimesh.Trimesh,
                    table_box: tuple[np.ndarray, np.ndarray], views_X_WS: np.ndarray,
                    view_points: list[np.ndarray], sample_points: np.ndarray, sample_first_view: np.ndarray,
-                   joint_times: np.ndarray, joint_path: np.ndarray,
-                   link_poses: dict[str, np.ndarray] | None = None, start_ns: int = 0,
-                   view_times: np.ndarray | None = None) -> None:
-    """Write a Foxglove MCAP (world frame, m, s after start_ns; view i at view_times[i], default i s); atomic."""
+                   motion: RobotMotion, capture_times: np.ndarray, sensor: SensorSpec,
+                   camera_offsets: Sequence[np.ndarray], start_ns: int = 0,
+                   urdf_path: str | Path = UR10E_URDF) -> None:
+    """Write a Foxglove MCAP (world frame, m; log time = start_ns + the timeline's seconds); atomic.
+
+    View i is captured at capture_times[i] (s): its frustum, calibration, measured points and the
+    coverage after it are logged then. The robot's transforms and joint states follow `motion`.
+    """
+    tree = load_urdf_tree(urdf_path)
     views_X_WS = np.asarray(views_X_WS, dtype=float)
     sample_points = np.asarray(sample_points, dtype=float)
     sample_first_view = np.asarray(sample_first_view).astype(np.int64)
-    joint_times = np.asarray(joint_times, dtype=float).reshape(-1)
-    joint_path = np.asarray(joint_path, dtype=float)
+    motion = RobotMotion(np.asarray(motion.times, dtype=float).reshape(-1), np.asarray(motion.joints, dtype=float),
+                         np.asarray(motion.X_WB, dtype=float), np.asarray(motion.X_FS, dtype=float))
+    capture_times = np.asarray(capture_times, dtype=float).reshape(-1)
+    _check(views_X_WS, view_points, sample_points, sample_first_view, motion, capture_times, len(tree.movable))
     k = len(views_X_WS)
-    vt = np.arange(k, dtype=float) if view_times is None else np.asarray(view_times, dtype=float).reshape(-1)
-    _check(views_X_WS, view_points, sample_points, sample_first_view, joint_times, joint_path, link_poses, vt)
+    joint_X = tree.joint_transforms(motion.joints)
+    frusta_W = [frustum_lines_W(sensor, camera_offsets, X) for X in views_X_WS]
 
     # Each event: (time ns, order within a time, topic, message factory); logged in time order so the
     # file is log-time ordered for any reader. Factories defer building big messages until logging.
-    events: list[tuple[int, int, str, Callable[[], Any]]] = []
-    events.append((_ns(0.0, start_ns), 0, TOPIC_CELL, lambda: _cell_update(workpiece_mesh_W, table_box)))
-    for i in range(k):
-        ns = _ns(vt[i], start_ns)
-        events.append((ns, 1, TOPIC_TF, lambda ns=ns, i=i: _frame_transform(ns, SENSOR_FRAME, views_X_WS[i])))
-        events.append((ns, 2, TOPIC_VIEW_POINTS,
-                       lambda ns=ns, i=i: _point_cloud(ns, np.asarray(view_points[i], dtype=float).reshape(-1, 3))))
-        events.append((ns, 3, TOPIC_COVERAGE,
-                       lambda ns=ns, i=i: _point_cloud(ns, sample_points, coverage_colors(sample_first_view, i, k))))
-    if k == 0:  # still say what is uncovered
-        ns0 = _ns(0.0, start_ns)
-        events.append((ns0, 3, TOPIC_COVERAGE,
-                       lambda: _point_cloud(ns0, sample_points, coverage_colors(sample_first_view, -1, 0))))
-    for j, t in enumerate(joint_times):
+    ns0 = _ns(motion.times[0], start_ns)
+    events: list[tuple[int, int, str, Callable[[], Any]]] = [
+        (ns0, 0, TOPIC_CELL, lambda: _cell_update(ns0, workpiece_mesh_W, table_box)),
+        (ns0, 0, TOPIC_ROBOT, lambda: _robot_update(ns0, tree, sensor)),
+    ]
+    for j, t in enumerate(motion.times):
         ns = _ns(t, start_ns)
-        events.append((ns, 4, TOPIC_JOINTS, lambda ns=ns, j=j: {
-            "timestamp": {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000},
-            "names": list(UR_JOINT_NAMES),
-            "positions": [float(v) for v in joint_path[j]]}))
-        for name, X in (link_poses or {}).items():
-            events.append((ns, 5, TOPIC_TF, lambda ns=ns, j=j, name=name, X=X:
-                           _frame_transform(ns, name, np.asarray(X[j], dtype=float))))
+        events.append((ns, 1, TOPIC_TF, lambda ns=ns, j=j: _tf_message(ns, joint_X, j, tree, motion, camera_offsets)))
+        events.append((ns, 2, TOPIC_JOINTS, lambda ns=ns, j=j: _joint_states(ns, tree.movable, motion.joints[j])))
+    for i in range(k):
+        ns = _ns(capture_times[i], start_ns)
+        events.append((ns, 3, TOPIC_FRUSTUMS, lambda ns=ns, i=i: _frustum_update(ns, i, frusta_W)))
+        for c in range(len(camera_offsets)):
+            events.append((ns, 3, camera_topic(c), lambda ns=ns, c=c: _calibration(ns, c, sensor)))
+        events.append((ns, 4, TOPIC_VIEW_POINTS,
+                       lambda ns=ns, i=i: _point_cloud(ns, np.asarray(view_points[i], dtype=float).reshape(-1, 3))))
+        events.append((ns, 5, TOPIC_COVERAGE,
+                       lambda ns=ns, i=i: _point_cloud(ns, sample_points, coverage_colors(sample_first_view, i, k))))
+    # Before the first capture nothing is covered: say so from the start.
+    events.append((ns0, 5, TOPIC_COVERAGE,
+                   lambda: _point_cloud(ns0, sample_points, coverage_colors(sample_first_view, -1, max(k, 1)))))
     events.sort(key=lambda e: (e[0], e[1]))
 
     # A private context keeps this log independent of the SDK's global context (and of other logs).
     ctx = foxglove.Context()
     with atomic_path(path) as tmp:
         # The writer must be closed (footer written) before atomic_path renames or removes the file.
-        with foxglove.open_mcap(tmp, allow_overwrite=True, context=ctx):
+        with foxglove.open_mcap(tmp, allow_overwrite=True, context=ctx) as writer:
+            writer.attach(log_time=ns0, create_time=ns0, name=URDF_ATTACHMENT, media_type="application/xml",
+                          data=Path(urdf_path).read_bytes())
+            writer.write_metadata("vpdrake", {"urdf": URDF_ATTACHMENT, "root_frame": tree.root,
+                                              "sensor_frame": SENSOR_FRAME, "world_frame": WORLD_FRAME})
             chans: dict[str, Any] = {
                 TOPIC_CELL: fch.SceneUpdateChannel(TOPIC_CELL, context=ctx),
-                TOPIC_TF: fch.FrameTransformChannel(TOPIC_TF, context=ctx),
+                TOPIC_ROBOT: fch.SceneUpdateChannel(TOPIC_ROBOT, context=ctx),
+                TOPIC_TF: fch.FrameTransformsChannel(TOPIC_TF, context=ctx),
+                TOPIC_JOINTS: fch.JointStatesChannel(TOPIC_JOINTS, context=ctx),
+                TOPIC_FRUSTUMS: fch.SceneUpdateChannel(TOPIC_FRUSTUMS, context=ctx),
                 TOPIC_VIEW_POINTS: fch.PointCloudChannel(TOPIC_VIEW_POINTS, context=ctx),
                 TOPIC_COVERAGE: fch.PointCloudChannel(TOPIC_COVERAGE, context=ctx),
-                TOPIC_JOINTS: foxglove.Channel(TOPIC_JOINTS, schema=JOINTS_SCHEMA, context=ctx),
             }
+            for c in range(len(camera_offsets)):
+                chans[camera_topic(c)] = fch.CameraCalibrationChannel(camera_topic(c), context=ctx)
             try:
                 for ns, _, topic, make in events:
                     chans[topic].log(make(), log_time=ns)
             finally:
                 for ch in chans.values():
                     ch.close()
+
+
+def created_ns(created: str) -> int:
+    """Nanoseconds since the Unix epoch of plan.json's `created` (ISO 8601 with a UTC offset)."""
+    import datetime as dt
+
+    stamp = dt.datetime.fromisoformat(created)
+    if stamp.tzinfo is None:
+        raise ValueError(f"created {created!r} needs a UTC offset")
+    # Exact integer arithmetic: a float timestamp() would round away the microseconds.
+    d = stamp - dt.datetime(1970, 1, 1, tzinfo=dt.timezone.utc)
+    return (d.days * 86_400 + d.seconds) * 1_000_000_000 + d.microseconds * 1000
+
+
+def write_plan_log(path: str | Path, plan, workpiece, spec: SensorSpec, config, *, view_points: list[np.ndarray],
+                   created: str) -> None:
+    """log.mcap of a verified plan: the program's movej timeline (vpdrake.planning.movej) from `created` on."""
+    from vpdrake.mesh.workpieces import pose_to_matrix
+    from vpdrake.planning.movej import CAPTURE, MotionParams, program_timeline
+
+    timeline = program_timeline(plan.path.waypoints, MotionParams.from_cell(config))
+    times, joints = timeline.sample(1.0 / LOG_RATE_HZ)
+    captures = {s.view_index: s.t0 for s in timeline.segments if s.kind == CAPTURE}
+    t = config.table
+    table = (np.array([t.center_xy[0], t.center_xy[1], t.top_z - t.thickness / 2]),
+             np.array([t.size_xy[0], t.size_xy[1], t.thickness]))
+    write_mcap_log(path, workpiece_mesh_W=workpiece.mesh_in_world(), table_box=table,
+                   views_X_WS=np.array([v.X_WS for v in plan.views]).reshape(-1, 4, 4), view_points=view_points,
+                   sample_points=plan.prepared.engine.samples.points, sample_first_view=plan.first_view,
+                   motion=RobotMotion(times, joints, pose_to_matrix(config.robot_base_xyzrpy), spec.X_FS),
+                   capture_times=np.array([captures[i] for i in range(len(plan.views))]), sensor=spec,
+                   camera_offsets=spec.camera_offsets(config.camera_model), start_ns=created_ns(created))

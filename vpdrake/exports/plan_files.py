@@ -1,4 +1,5 @@
-"""Write a verified plan's files together: plan.json, program.script, poses.csv, log.mcap, report.png.
+"""Write a verified plan's files together: plan.json, program.script, poses.csv, log.mcap, report.png,
+review.html.
 
 Everything is written into a temporary folder first and moved into place only when all of it
 succeeded, so a failed run leaves no partial program.
@@ -17,12 +18,13 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from vpdrake import __version__
-from vpdrake.exports.mcap_log import write_mcap_log
+from vpdrake.exports.mcap_log import write_plan_log
 from vpdrake.exports.poses_csv import write_poses_csv
+from vpdrake.exports.review_html import write_review_html
 from vpdrake.exports.urscript import ProgramStep, sanitize_name, write_urscript
 from vpdrake.robot.ur_kinematics import Q_HOME
 
-PLAN_FILES = ("plan.json", "program.script", "poses.csv", "log.mcap", "report.png")
+PLAN_FILES = ("plan.json", "program.script", "poses.csv", "log.mcap", "report.png", "review.html")
 
 
 def plan_document(plan, workpiece, spec, config, candidates: str, planner: str, seed_voxel: float) -> dict:
@@ -62,16 +64,6 @@ def _program_steps(plan) -> list[ProgramStep]:
     for w in plan.path.waypoints[1:-1]:
         steps.append(ProgramStep("view" if w.kind == "view" else "via", w.q, w.view_index))
     return steps
-
-
-def _joint_samples(plan, rate_hz: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
-    """The joint path sampled in time (straight synchronous moves between waypoints)."""
-    qs = np.array([w.q for w in plan.path.waypoints])
-    t = plan.path.times
-    ts = np.arange(0.0, t[-1] + 1e-9, 1.0 / rate_hz)
-    if ts[-1] < t[-1]:
-        ts = np.append(ts, t[-1])
-    return ts, np.column_stack([np.interp(ts, t, qs[:, j]) for j in range(6)])
 
 
 def write_report_png(path: Path, plan, workpiece) -> None:
@@ -122,21 +114,13 @@ def write_plan_outputs(out_dir: Path, plan, workpiece, spec, config, *, candidat
         write_urscript(tmp / "program.script", _program_steps(plan), q_home=Q_HOME, workpiece=workpiece.name,
                        sha256=workpiece.sha256, version=__version__, created=doc["created"])
         write_poses_csv(tmp / "poses.csv", np.array([v.X_WS for v in plan.views]))
-        ts, qs = _joint_samples(plan)
-        view_times = np.array([plan.path.times[i] for i, w in enumerate(plan.path.waypoints) if w.kind == "view"])
-        mesh_W = workpiece.mesh_in_world()
-        t = config.table
-        table = (np.array([t.center_xy[0], t.center_xy[1], t.top_z - t.thickness / 2]),
-                 np.array([t.size_xy[0], t.size_xy[1], t.thickness]))
-        s = plan.prepared.engine.samples
-        write_mcap_log(tmp / "log.mcap", workpiece_mesh_W=mesh_W, table_box=table,
-                       views_X_WS=np.array([v.X_WS for v in plan.views]), view_points=view_points,
-                       sample_points=s.points, sample_first_view=plan.first_view, joint_times=ts, joint_path=qs,
-                       view_times=view_times)
+        write_plan_log(tmp / "log.mcap", plan, workpiece, spec, config, view_points=view_points,
+                       created=doc["created"])
         write_report_png(tmp / "report.png", plan, workpiece)
+        write_review_html(tmp / "review.html", plan, workpiece, spec, config)
         out_dir.mkdir(parents=True, exist_ok=True)
         # The program goes last: a reader that sees program.script sees a complete plan beside it.
-        for name in ("plan.json", "poses.csv", "log.mcap", "report.png", "program.script"):
+        for name in ("plan.json", "poses.csv", "log.mcap", "report.png", "review.html", "program.script"):
             os.replace(tmp / name, out_dir / name)
         return [out_dir / n for n in PLAN_FILES]
     finally:

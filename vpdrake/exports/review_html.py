@@ -1,0 +1,193 @@
+"""review.html: a Meshcat recording of the robot running the program, the part coloured by coverage.
+
+The cell (the same plant description as every other Drake model here) is posed along the program's
+movej timeline and recorded with MeshcatVisualizer's StartRecording / PublishRecording; Meshcat's
+StaticHtml() then holds the scene and the animation in one self-contained file (three.js inlined)
+that opens offline. The part's surface samples are drawn over it, each in the colour of the view that first measures
+it (a hue per view, appearing at that view's capture; red where no view measures it), and each
+capture shows both cameras' measured volume while the sensor stands still.
+"""
+
+from __future__ import annotations
+
+import colorsys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from vpdrake.cell.config import CellConfig
+from vpdrake.cell.sensor import SensorSpec
+from vpdrake.exports.frustum import frustum_segments
+from vpdrake.mesh.workpieces import Workpiece
+from vpdrake.util.atomic import write_text_atomic
+
+FPS = 30.0                       # animation frames per second (the recording's publish rate)
+ROOT = "/review"
+UNCOVERED_RGB = (0.85, 0.12, 0.12)
+FRUSTUM_RGBA = (0.05, 0.05, 0.05, 1.0)  # black: no hue to mistake for a view, the robot or the table
+# Hue bands (HSV, [0,1)) for the views' colours: yellow to cyan and violet to magenta, leaving out red
+# (uncovered), the table's brown (~0.08) and the robot's blue (~0.58), so no view reads as any of them.
+HUES = ((0.14, 0.48), (0.70, 0.92))
+# Samples sit this far off the surface (m, along their normals) so the grey part never hides them.
+_LIFT = 0.0005
+
+
+@dataclass(frozen=True)
+class Capture:
+    """One capture of the program: the view it takes, when the sensor stands still there (s) and its pose."""
+
+    view: int
+    t_start: float
+    t_end: float
+    X_WS: np.ndarray
+
+
+def view_colors(k: int) -> np.ndarray:
+    """(k,3) RGB in [0,1], one hue per view in golden-ratio steps over HUES, so neighbours in time differ."""
+    u = (np.arange(k) * 0.6180339887) % 1.0
+    width = np.array([b - a for a, b in HUES])
+    pos = u * width.sum()
+    band = np.minimum(np.searchsorted(np.cumsum(width), pos, side="right"), len(HUES) - 1)
+    h = np.array([a for a, _ in HUES])[band] + pos - np.concatenate([[0.0], np.cumsum(width)])[band]
+    return np.array([colorsys.hsv_to_rgb(x, 0.8, 0.95) for x in h]).reshape(k, 3)
+
+
+def _set_points(meshcat, path: str, points: np.ndarray, rgb: Sequence[float], size: float) -> None:
+    """A point cloud of one colour at `path` (points (n,3) m, squares `size` m wide)."""
+    from pydrake.perception import BaseField, Fields, PointCloud
+
+    cloud = PointCloud(len(points), Fields(BaseField.kXYZs | BaseField.kRGBs))
+    cloud.mutable_xyzs()[:] = points.T
+    cloud.mutable_rgbs()[:] = np.tile(np.round(255 * np.asarray(rgb, dtype=float)).astype(np.uint8)[:, None],
+                                      (1, len(points)))
+    meshcat.SetObject(path, cloud, size)
+
+
+def _frame(t: float) -> int:
+    """Animation frame of time t (s)."""
+    return int(round(t * FPS))
+
+
+def record_review(meshcat, config: CellConfig, workpiece: Workpiece, spec: SensorSpec, times: np.ndarray,
+                  joints: np.ndarray, captures: Sequence[Capture], sample_points: np.ndarray,
+                  sample_normals: np.ndarray, sample_first_view: np.ndarray, n_views: int,
+                  point_size: float) -> None:
+    """Load the cell into `meshcat` and publish the recorded animation of the robot along (times (m,) s,
+    joints (m,6) rad); samples (n,3) m with unit normals, coloured by their first view (-1: none)."""
+    from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Rgba, SceneGraph
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.systems.framework import DiagramBuilder
+
+    from vpdrake.cell.diagram import populate_plant
+
+    builder = DiagramBuilder()
+    scene_graph = builder.AddSystem(SceneGraph())
+    plant = builder.AddSystem(MultibodyPlant(0.0))
+    plant.RegisterAsSourceForSceneGraph(scene_graph)
+    populate_plant(plant, config, workpiece, spec, "robot")
+    plant.Finalize()
+    builder.Connect(plant.get_geometry_pose_output_port(), scene_graph.get_source_pose_port(plant.get_source_id()))
+    visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat,
+                                                MeshcatVisualizerParams(publish_period=1.0 / FPS))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+
+    points = np.asarray(sample_points, dtype=float) + _LIFT * np.asarray(sample_normals, dtype=float)
+    first_view = np.asarray(sample_first_view)
+    colors = view_colors(n_views)
+    uncovered = first_view < 0
+    _set_points(meshcat, f"{ROOT}/part/uncovered", points[uncovered], UNCOVERED_RGB, point_size)
+    for i in range(n_views):
+        if np.any(first_view == i):
+            _set_points(meshcat, f"{ROOT}/part/view_{i}", points[first_view == i], colors[i], point_size)
+    offsets = spec.camera_offsets(config.camera_model)
+    for c in captures:
+        segs = [frustum_segments(spec, np.asarray(p, dtype=float)) for p in offsets]
+        start = np.vstack([s[0] for s in segs]) @ c.X_WS[:3, :3].T + c.X_WS[:3, 3]
+        end = np.vstack([s[1] for s in segs]) @ c.X_WS[:3, :3].T + c.X_WS[:3, 3]
+        meshcat.SetLineSegments(f"{ROOT}/frustum/{c.view}", start.T.copy(order="F"), end.T.copy(order="F"),
+                                2.0, Rgba(*FRUSTUM_RGBA))
+    meshcat.SetProperty("/Grid", "visible", False)
+    meshcat.SetProperty("/Axes", "visible", False)
+
+    recording = visualizer.StartRecording()
+    for t, q in zip(times, joints):
+        context.SetTime(float(t))
+        plant.SetPositions(plant_context, q)
+        diagram.ForcedPublish(context)
+    visualizer.StopRecording()
+    last = _frame(times[-1])
+    for i in range(n_views):
+        if np.any(first_view == i):
+            t_cap = next((c.t_start for c in captures if c.view == i), None)
+            f_cap = last + 1 if t_cap is None else _frame(t_cap)
+            for f, shown in ((0, False), (f_cap, True)):
+                recording.SetProperty(f, f"{ROOT}/part/view_{i}", "visible", shown)
+    for c in captures:
+        path = f"{ROOT}/frustum/{c.view}"
+        for f, shown in ((0, False), (_frame(c.t_start), True), (_frame(c.t_end), False)):
+            recording.SetProperty(f, path, "visible", shown)
+    visualizer.PublishRecording()
+    _aim_camera(meshcat, config, workpiece)
+
+
+def _aim_camera(meshcat, config: CellConfig, workpiece: Workpiece) -> None:
+    """Look at the cell from the front-left, above: the robot base and the part both in view."""
+    part = workpiece.mesh_in_world().bounds.mean(axis=0)
+    base = np.asarray(config.robot_base_xyzrpy[:3], dtype=float)
+    target = 0.5 * (part + base) + np.array([0.0, 0.0, 0.3])
+    reach = max(float(np.linalg.norm(part - base)), 0.5)
+    direction = np.array([0.45, -1.0, 0.6]) / np.linalg.norm([0.45, -1.0, 0.6])
+    meshcat.SetCameraPose(target + direction * (0.9 + 1.2 * reach), target)
+
+
+def plan_captures(timeline, views_X_WS: np.ndarray) -> list[Capture]:
+    """The captures of a movej Timeline (vpdrake.planning.movej): each view's still time, settle to capture end."""
+    from vpdrake.planning.movej import CAPTURE, SETTLE
+
+    still: dict[int, list[float]] = {}
+    for s in timeline.segments:
+        if s.kind in (SETTLE, CAPTURE):
+            span = still.setdefault(s.view_index, [s.t0, s.t0 + s.duration])
+            span[0], span[1] = min(span[0], s.t0), max(span[1], s.t0 + s.duration)
+    return [Capture(i, a, b, np.asarray(views_X_WS[i])) for i, (a, b) in sorted(still.items())]
+
+
+def review_plan(meshcat, plan, workpiece: Workpiece, spec: SensorSpec, config: CellConfig) -> None:
+    """Record the plan's program (its movej timeline) into `meshcat`, the part coloured by plan.first_view."""
+    from vpdrake.planning.movej import MotionParams, program_timeline
+
+    # The path's own timeline when it carries one; else the same model run on its waypoints.
+    timeline = getattr(plan.path, "timeline", None) or program_timeline(plan.path.waypoints,
+                                                                        MotionParams.from_cell(config))
+    times, joints = timeline.sample(1.0 / FPS)
+    s = plan.prepared.engine.samples
+    views = np.array([v.X_WS for v in plan.views]).reshape(-1, 4, 4)
+    # Squares a little wider than the sample spacing close the gaps between neighbours.
+    record_review(meshcat, config, workpiece, spec, times, joints, plan_captures(timeline, views), s.points,
+                  s.normals, plan.first_view, len(plan.views), point_size=1.5 * s.spacing)
+
+
+def write_review_html(path: str | Path, plan, workpiece: Workpiece, spec: SensorSpec, config: CellConfig) -> None:
+    """Write review.html (self-contained, opens offline) of the plan's program; atomic."""
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    # A private server on a free port: it only builds the page, nobody connects to it.
+    meshcat = Meshcat(MeshcatParams(port=0, host="localhost"))
+    try:
+        review_plan(meshcat, plan, workpiece, spec, config)
+        write_text_atomic(path, meshcat.StaticHtml())
+    finally:
+        del meshcat
+
+
+def show_plan(plan, workpiece: Workpiece, spec: SensorSpec, config: CellConfig):
+    """The plan's recording in a live Meshcat server (returned: it serves as long as it lives)."""
+    from pydrake.geometry import StartMeshcat
+
+    meshcat = StartMeshcat()
+    review_plan(meshcat, plan, workpiece, spec, config)
+    return meshcat
