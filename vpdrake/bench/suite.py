@@ -99,8 +99,10 @@ def plan_figure() -> dict:
                 os.environ.pop("VPDRAKE_CACHE", None)
             else:
                 os.environ["VPDRAKE_CACHE"] = old
+    # The program's cycle by the controller's movej profile at the cell's speed and acceleration (#15).
     return {"plan_seconds_default": seconds, "plan_views_default": len(plan.views),
-            "plan_coverage_default": plan.coverage}
+            "plan_coverage_default": plan.coverage, "cycle_seconds_default": plan.path.timeline.cycle["total_s"],
+            "cycle_default": plan.path.timeline.cycle}
 
 
 def quality_figures(parts: list[tuple[str, tuple | None]], ks: tuple[int, ...], time_limit: float) -> dict:

@@ -22,7 +22,7 @@ from vpdrake.robot.ur_kinematics import UR10E
 CLEARANCE_STEP_RAD = 0.05
 RESTARTS = 4              # seeded RRT-Connect runs per colliding move; the fastest after shortcutting is kept
 SEGMENT_TIME_LIMIT = 5.0  # s of OMPL search per run before the move counts as failed
-_REFINE_ROUNDS = 30       # random shrink moves of the vias towards the straight line, per via
+_REFINE_ROUNDS = 60       # local-search trials per via
 
 
 @dataclass(frozen=True)
@@ -71,18 +71,28 @@ def _shortcut(checker, qs: list[np.ndarray]) -> list[np.ndarray]:
 
 
 def _refine(checker, qs: list[np.ndarray], params: MotionParams, rng: np.random.Generator) -> list[np.ndarray]:
-    """Pull each via towards the midpoint of its neighbours (random steps) while its moves stay free and faster."""
+    """Move each via to lower the chain's movej time while it and its two moves stay free.
+
+    A (1+1) evolution strategy per via: a Gaussian step or a pull towards its neighbours' midpoint,
+    kept when faster and free; the step grows on success and shrinks on failure (0.3 to 0.01 rad).
+    """
     qs = [q.copy() for q in qs]
     lo, hi = np.asarray(UR10E.q_lower), np.asarray(UR10E.q_upper)
     for k in range(1, len(qs) - 1):
         best = _chain_time(qs[k - 1:k + 2], params)
-        for _ in range(_REFINE_ROUNDS):
-            target = 0.5 * (qs[k - 1] + qs[k + 1])
-            trial = np.clip(qs[k] + rng.uniform(0.1, 0.6) * (target - qs[k]) + rng.normal(0, 0.05, 6), lo, hi)
+        step = 0.3
+        for i in range(_REFINE_ROUNDS):
+            if i % 3 == 0:
+                trial = qs[k] + rng.uniform(0.1, 0.6) * (0.5 * (qs[k - 1] + qs[k + 1]) - qs[k])
+            else:
+                trial = qs[k] + rng.normal(0.0, step, 6)
+            trial = np.clip(trial, lo, hi)
             t = _chain_time([qs[k - 1], trial, qs[k + 1]], params)
             if t < best - 1e-9 and checker.is_free(trial) and checker.edge_free(qs[k - 1], trial) \
                     and checker.edge_free(trial, qs[k + 1]):
-                qs[k], best = trial, t
+                qs[k], best, step = trial, t, min(0.3, step * 1.5)
+            else:
+                step = max(0.01, step * 0.85)
     return qs
 
 
