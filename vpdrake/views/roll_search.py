@@ -21,9 +21,9 @@ from vpdrake.views.reachability import Reach, ReachabilityChecker, flange_target
 
 # Rolls tried around each candidate's nominal roll: half-turns (same measurement) x small offsets.
 ROLL_OFFSETS_DEG = (0.0, 30.0, -30.0, 180.0, 210.0, 150.0)
-# Clearances to the part and table beyond this (5x the default collision margin) count as equal: the
+# Clearances to the part and table beyond this (3x the default collision margin) count as equal: the
 # search stops at the first roll that has it, and the distance query looks no further.
-CLEARANCE_INFLUENCE_M = 0.05
+CLEARANCE_INFLUENCE_M = 0.03
 # Clearances within this of each other tie; the roll nearest the nominal baseline direction wins.
 CLEARANCE_TIE_M = 0.002
 
@@ -44,13 +44,6 @@ def preference(offset_deg: float) -> float:
     return abs(((offset_deg + 90.0) % 180.0) - 90.0)
 
 
-def _first_free(checker: ReachabilityChecker, branches: np.ndarray) -> np.ndarray | None:
-    for q in branches:
-        if checker.is_free(q):
-            return q
-    return None
-
-
 def search_rolls(checker: ReachabilityChecker, cand: CandidateSet,
                  offsets_deg: tuple[float, ...] = ROLL_OFFSETS_DEG,
                  progress: Callable[[int, int], None] | None = None) -> RollSearch:
@@ -60,24 +53,25 @@ def search_rolls(checker: ReachabilityChecker, cand: CandidateSet,
     poses, reaches, rolls, clear = [], [], [], []
     tried = 0
     for i, X in enumerate(cand.poses):
-        best = None                               # (clearance, offset, pose)
+        best = None                               # (clearance, offset, pose, free branches)
         for off in order:
             Xr = rotate_about_optical_axis(X, np.radians(off))
             tried += 1
-            # Only one free branch is needed to rank a roll; the kept roll gets all of them below.
-            q = _first_free(checker, ik(flange_target(Xr, checker.X_WB, checker.X_FS), UR10E, q_ref=Q_HOME))
-            if q is None:
+            branches = ik(flange_target(Xr, checker.X_WB, checker.X_FS), UR10E, q_ref=Q_HOME)
+            free = branches[[checker.is_free(q) for q in branches]] if len(branches) else branches
+            if len(free) == 0:
                 continue
-            c = checker.environment_clearance(q, CLEARANCE_INFLUENCE_M)
+            # Ranked by the branch the checker would pick (the free one closest to home).
+            c = checker.environment_clearance(free[0], CLEARANCE_INFLUENCE_M)
             if best is None or c > best[0] + CLEARANCE_TIE_M:
-                best = (c, off, Xr)
+                best = (c, off, Xr, free)
             if np.isinf(c):
                 break
-        off, Xk = (best[1], best[2]) if best else (order[0], X)
-        poses.append(Xk)
-        reaches.append(checker.check(Xk))
-        rolls.append(off)
-        clear.append(best[0] if best else np.nan)
+        if best is None:
+            poses.append(X), reaches.append(checker.check(X)), rolls.append(order[0]), clear.append(np.nan)
+        else:
+            poses.append(best[2]), reaches.append(Reach("ok", best[3][0], best[3]))
+            rolls.append(best[1]), clear.append(best[0])
         if progress and (i % 200 == 0 or i == len(cand) - 1):
             progress(i + 1, len(cand))
     return RollSearch(CandidateSet(cand.name, np.array(poses).reshape(-1, 4, 4), cand.labels), reaches,
