@@ -1,4 +1,4 @@
-"""Exports: URScript (round trip, sanitising, structure), pose CSV (conventions, bad input), MCAP log."""
+"""Exports: URScript (round trip, structure, handshakes, sanitising, the reader), pose CSV (conventions, bad input), MCAP log."""
 
 from __future__ import annotations
 
@@ -17,42 +17,48 @@ from vpdrake.util.errors import VpdrakeError
 from vpdrake.exports import mcap_log
 from vpdrake.exports.mcap_log import write_mcap_log
 from vpdrake.exports.poses_csv import R_ES, read_poses_csv, write_poses_csv
-from vpdrake.exports.urscript import (ProgramStep, parse_urscript, render_urscript, sanitize_name,
-                                      write_urscript)
-
-META = dict(workpiece="bracket", sha256="ab" * 32, version="0.1.0", created="2025-01-02T03:04:05+00:00")
-
-
-def _steps(rng: np.random.Generator, n_views: int = 4) -> list[ProgramStep]:
-    """Alternate via and view steps with random joints in [-2pi, 2pi]."""
-    steps = []
-    for i in range(n_views):
-        steps.append(ProgramStep("via", rng.uniform(-2 * np.pi, 2 * np.pi, 6)))
-        steps.append(ProgramStep("view", rng.uniform(-2 * np.pi, 2 * np.pi, 6), view_index=i))
-    return steps
-
+from vpdrake.cell.config import CaptureConfig, CellConfig, cell_config_from_dict
+from vpdrake.cell.sensor_mount import Payload
+from vpdrake.exports.urscript import (ProgramHeader, ProgramStep, parse_urscript, pose_vector, render_urscript,
+                                      sanitize_name)
+from vpdrake.exports.urscript_reader import ProgramError, read_program
+from vpdrake.planning.movej import MotionParams
 
 # --- URScript -------------------------------------------------------------------------------------
 
-def test_urscript_round_trip(tmp_path: Path) -> None:
-    rng = np.random.default_rng(0)
-    steps = _steps(rng)
-    q_home = rng.uniform(-np.pi, np.pi, 6)
-    path = tmp_path / "prog.script"
-    write_urscript(path, steps, q_home=q_home, **META)
-    parsed = parse_urscript(path.read_text())
-    expected = [("home", q_home)] + [(s.kind, s.joints) for s in steps] + [("home", q_home)]
-    assert [k for k, _ in parsed] == [k for k, _ in expected]
-    for (_, q), (_, q_ref) in zip(parsed, expected):
-        np.testing.assert_allclose(q, q_ref, rtol=0, atol=1e-9)
-    assert not list(tmp_path.glob(".*"))  # atomic write left no temp file
+MOTION = MotionParams(speed=1.5, accel=3.0, settle_s=0.25, capture_s=0.2)
 
 
-def test_urscript_structure() -> None:
-    rng = np.random.default_rng(1)
-    text = render_urscript(_steps(rng, 3), q_home=np.zeros(6), **META, joint_speed=0.5, joint_accel=0.8, settle_s=0.3)
-    lines = text.splitlines()
-    # Balanced def/end, and each block indented 2 spaces deeper than its def.
+def _header(**changes: object) -> ProgramHeader:
+    base = dict(workpiece="bracket", part_sha256="ab" * 32, plan_sha256="cd" * 32,
+                created="2025-01-02T03:04:05+00:00", version="0.1.0", coverage_reachable=0.9612,
+                coverage_inspectable=0.9321,
+                cycle={"motion_s": 8.0, "settle_s": 1.0, "capture_s": 0.8, "total_s": 9.8})
+    return ProgramHeader(**{**base, **changes})  # type: ignore[arg-type]
+
+
+def _steps(rng: np.random.Generator, n_views: int = 4) -> list[ProgramStep]:
+    """Home, then alternating via and view steps with random joints in [-2pi, 2pi], then home."""
+    home = rng.uniform(-np.pi, np.pi, 6)
+    steps = [ProgramStep("home", home)]
+    for i in range(n_views):
+        steps.append(ProgramStep("via", rng.uniform(-2 * np.pi, 2 * np.pi, 6)))
+        steps.append(ProgramStep("view", rng.uniform(-2 * np.pi, 2 * np.pi, 6), view_index=i))
+    return steps + [ProgramStep("home", home)]
+
+
+def _render(steps: list[ProgramStep], handshake: str = "digital_out", **kw: object) -> str:
+    rng = np.random.default_rng(11)
+    X_FS = np.eye(4)
+    X_FS[:3, :3] = Rotation.random(random_state=rng).as_matrix()
+    X_FS[:3, 3] = rng.uniform(-0.3, 0.3, 3)
+    args = dict(motion=MOTION, capture=CaptureConfig(handshake=handshake, trigger_output=3, ack_input=5),
+                X_FS=X_FS, payload=Payload(0.74, np.array([0.05, 0.01, 0.26])), header=_header())
+    return render_urscript(steps, **{**args, **kw})  # type: ignore[arg-type]
+
+
+def _balanced(lines: list[str]) -> None:
+    """Balanced def/while/if ... end, each block indented 2 spaces deeper than its opener."""
     depth = 0
     for line in lines:
         if not line.strip() or line.lstrip().startswith("#"):
@@ -64,26 +70,77 @@ def test_urscript_structure() -> None:
             assert depth >= 0 and indent == 2 * depth, line
             continue
         assert indent == 2 * depth, line
-        if word.startswith("def "):
-            assert re.fullmatch(r"def [A-Za-z_]\w*\([\w, ]*\):", word), line
+        if word.startswith(("def ", "while ", "if ")):
+            assert word.endswith(":"), line
             depth += 1
     assert depth == 0
-    assert "def vpdrake_inspection():" in lines and lines[-1] == "vpdrake_inspection()"
-    assert "  speed = 0.5" in lines and "  accel = 0.8" in lines and "  settle = 0.3" in lines
-    assert "  def capture(index):" in lines
-    # Every movej has 6 numbers and uses the program's accel and speed.
-    movej = [l for l in lines if "movej(" in l and not l.lstrip().startswith("#")]
-    assert len(movej) == 2 + 6
-    for line in movej:
-        m = re.search(r"movej\(\[([^\]]*)\], a=accel, v=speed\)", line)
-        assert m is not None, line
-        assert len([float(v) for v in m.group(1).split(",")]) == 6
-    # After each view: settle, then capture with the view index.
+
+
+def test_urscript_round_trip() -> None:
+    steps = _steps(np.random.default_rng(0))
+    text = _render(steps)
+    parsed = parse_urscript(text)
+    assert [k for k, _ in parsed] == [s.kind for s in steps]
+    for (_, q), s in zip(parsed, steps):
+        np.testing.assert_allclose(q, s.joints, rtol=0, atol=1e-11)
+    prog = read_program(text)
+    assert prog.name == "vpdrake_inspection" and prog.top_level_other == []
+    assert [s.kind for s in prog.statements if s.kind == "other"] == []
+
+
+@pytest.mark.parametrize("handshake", ["digital_out", "none"])
+def test_urscript_structure(handshake: str) -> None:
+    text = _render(_steps(np.random.default_rng(1), 3), handshake)
+    lines = text.splitlines()
+    _balanced(lines)
+    first_code = next(i for i, l in enumerate(lines) if not l.startswith("#"))
+    assert lines[first_code] == "def vpdrake_inspection():" and lines[-1] == "vpdrake_inspection()"
+    assert lines[first_code + 1].startswith("  set_tcp(p[") and lines[first_code + 2].startswith("  set_payload(0.74, [")
+    assert "  speed = 1.5 * speed_fraction" in lines and "  accel = 3.0 * speed_fraction * speed_fraction" in lines
+    assert "  settle = 0.25" in lines and any(l.startswith("  speed_fraction = 1.0") for l in lines)
+    movej = [l for l in lines if "movej(" in l]
+    assert len(movej) == 2 + 6 and all(re.search(r"movej\(\[[^\]]*\], a=accel, v=speed\)", l) for l in movej)
     for i in range(3):
         j = next(n for n, l in enumerate(lines) if l.endswith(f"# view {i}"))
         assert lines[j + 1] == "  sleep(settle)" and lines[j + 2] == f"  capture({i})"
-    assert "# views: 3" in lines
-    assert lines[0].startswith("#") and lines[6].startswith("#")  # header is comments only
+    for key in ("# views: 3", "# coverage: 0.9612 of the reachable area, 0.9321 of the inspectable area",
+                "# part sha256: " + "ab" * 32, "# plan.json sha256: " + "cd" * 32):
+        assert key in lines
+    assert any(l.startswith("# cycle: 9.800 s") for l in lines)
+    body = "\n".join(lines)
+    if handshake == "none":
+        assert "  def capture(index):" in lines and "    sleep(0.2)" in lines
+        assert "set_standard_digital_out" not in body and "popup" not in body
+    else:
+        # Pulse on output 3, acknowledgement on input 5 (low before, high after), popup and halt on timeout.
+        assert "    set_standard_digital_out(3, True)" in lines and "    set_standard_digital_out(3, False)" in lines
+        assert "    while get_standard_digital_in(5) != level:" in lines and "      if waited >= 5.0:" in lines
+        assert lines.index("    await_ack(False)") < lines.index("    set_standard_digital_out(3, True)") \
+            < lines.index("    await_ack(True)")
+        assert sum("popup(" in l for l in lines) == 1 and "        halt" in lines
+
+
+def test_urscript_blends_only_at_via_points() -> None:
+    text = _render(_steps(np.random.default_rng(2), 2), motion=MotionParams(1.5, 3.0, 0.25, 0.2, blend_m=0.05))
+    for line in text.splitlines():
+        if "movej(" in line:
+            assert ("r=0.05" in line) == line.endswith("# via"), line
+
+
+def test_pose_vector_against_rodrigues() -> None:
+    rng = np.random.default_rng(3)
+    Rs = list(Rotation.random(20, random_state=rng).as_matrix())
+    Rs.append(Rotation.from_rotvec([0, np.pi - 1e-9, 0]).as_matrix())  # near a half-turn
+    for R in Rs:
+        X = np.eye(4)
+        X[:3, :3], X[:3, 3] = R, rng.uniform(-1, 1, 3)
+        v = pose_vector(X)
+        theta = np.linalg.norm(v[3:])
+        k = v[3:] / theta
+        K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+        np.testing.assert_allclose(np.eye(3) + np.sin(theta) * K + (1 - np.cos(theta)) * K @ K, R, atol=1e-9)
+        np.testing.assert_allclose(v[:3], X[:3, 3])
+        assert theta <= np.pi + 1e-12
 
 
 @pytest.mark.parametrize("evil", ["evil\nmovej([0,0,0,0,0,0])\n# x", 'a"); popup("x', "x\r\nend\ndef y():", "#(a b)"])
@@ -91,31 +148,64 @@ def test_urscript_sanitises_names(evil: str) -> None:
     name = sanitize_name(evil)
     assert re.fullmatch(r"[A-Za-z0-9_.\-]{1,64}", name)
     assert sanitize_name("") == "_" and len(sanitize_name("x" * 200)) == 64
-    steps = [ProgramStep("view", np.zeros(6), view_index=0)]
-    text = render_urscript(steps, q_home=np.ones(6), **{**META, "workpiece": evil, "created": evil, "version": evil})
+    steps = [ProgramStep("home", np.ones(6)), ProgramStep("view", np.zeros(6), view_index=0), ProgramStep("home", np.ones(6))]
+    text = _render(steps, "none", header=_header(workpiece=evil, created=evil, version=evil, part_sha256=evil))
     lines = text.splitlines()
     assert sum("movej(" in l for l in lines) == 3  # home, view, home: nothing injected
-    header = [l for l in lines if l.startswith("# workpiece:")]
-    assert header == [f"# workpiece: {name}"]
+    assert [l for l in lines if l.startswith("# workpiece:")] == [f"# workpiece: {name}"]
     assert not any("popup" in l and not l.startswith("#") for l in lines)
+    prog = read_program(text)
+    assert prog.top_level_other == [] and all(s.kind != "other" for s in prog.statements)
     assert [k for k, _ in parse_urscript(text)] == ["home", "view", "home"]
 
 
 def test_urscript_rejects_bad_input() -> None:
-    with pytest.raises(VpdrakeError):
-        render_urscript([], q_home=np.zeros(6), **META, program_name="1bad-name")
-    with pytest.raises(VpdrakeError):
-        render_urscript([], q_home=np.zeros(6), **META, joint_speed=0.0)
-    with pytest.raises(ValueError):
-        render_urscript([ProgramStep("view", np.zeros(6))], q_home=np.zeros(6), **META)
-    with pytest.raises(ValueError):
-        render_urscript([ProgramStep("via", np.zeros(5))], q_home=np.zeros(6), **META)
-    with pytest.raises(ValueError):
-        render_urscript([ProgramStep("via", np.full(6, np.nan))], q_home=np.zeros(6), **META)
-    with pytest.raises(VpdrakeError, match="6 numbers"):
-        parse_urscript("  movej([1, 2, 3], a=accel, v=speed)  # via\n")
-    with pytest.raises(VpdrakeError, match="marker"):
-        parse_urscript("  movej([1, 2, 3, 4, 5, 6], a=accel, v=speed)\n")
+    rng = np.random.default_rng(4)
+    steps = _steps(rng, 1)
+    for bad in ([ProgramStep("via", np.zeros(6))] + steps, steps[:-1], [steps[0], ProgramStep("view", np.zeros(6)), steps[0]],
+                [steps[0], ProgramStep("via", np.zeros(5)), steps[0]], [steps[0], ProgramStep("via", np.full(6, np.nan)), steps[0]],
+                [steps[0], ProgramStep("view", np.zeros(6), 0), ProgramStep("view", np.ones(6), 0), steps[0]]):
+        with pytest.raises(ValueError):
+            _render(bad)
+    for fraction in (0.0, 1.5, float("nan")):
+        with pytest.raises(VpdrakeError, match="speed_fraction"):
+            _render(steps, speed_fraction=fraction)
+    assert "  speed_fraction = 0.25  #" in _render(steps, speed_fraction=0.25)
+
+
+def test_reader_follows_the_controller_and_flags_the_rest() -> None:
+    text = "\n".join([
+        "def main():", "  f = 0.5", "  speed = 2.0 * f", "  accel = speed * speed / 2 - 1", "  def capture(i):",
+        "    sleep(0.1)", "  end", "  movej([0, 0, 0, 0, 0, 1], a=accel, v=speed)  # view 0", "  sleep(f)",
+        "  capture(0)", "  movel(p[0.1, 0.2, 0.3, 0, 3.14, 0], a=1, v=0.1)", "  if True:", "    popup(\"x\")",
+        "  end", "  set_tcp(p[0.1, -0.2, 0.3, 0, 0, 0])", "end", "main()", "textmsg(\"after\")"])
+    prog = read_program(text)
+    assert prog.variables == {"f": 0.5, "speed": 1.0, "accel": -0.5}
+    (move,) = prog.moves
+    assert move.line == 8 and move.kwargs == {"a": -0.5, "v": 1.0} and move.marker_kind == "view"
+    np.testing.assert_array_equal(move.q, [0, 0, 0, 0, 0, 1])
+    kinds = [(s.line, s.kind, s.name) for s in prog.statements if s.kind != "assign"]
+    assert kinds == [(8, "movej", "movej"), (9, "sleep", "sleep"), (10, "call", "capture"), (11, "call", "movel"),
+                     (12, "other", None), (15, "call", "set_tcp")]
+    assert prog.statements[-1].args == (("pose", [0.1, -0.2, 0.3, 0.0, 0.0, 0.0]),)
+    assert list(prog.functions) == ["capture"] and prog.functions["capture"][1] == (6, "sleep(0.1)")
+    assert [(s.line, s.text) for s in prog.top_level_other] == [(18, 'textmsg("after")')]
+    for broken, line in (("def main():\n  sleep(1)\nmain()\n", 1), ("def main():\nend\nend\nmain()\n", 3),
+                         ("def main():\n  x = y\nend\nmain()\n", 2), ("def main():\nend\n", 2),
+                         ("def main():\n  movej([1, 2], a=1, v=1)\nend\nmain()\n", 2)):
+        with pytest.raises(ProgramError) as e:
+            read_program(broken)
+        assert e.value.line == line, (broken, e.value)
+
+
+def test_capture_handshake_in_the_cell_description() -> None:
+    config = CellConfig(capture=CaptureConfig(handshake="none", trigger_output=7, ack_input=2, timeout_s=1.5))
+    assert cell_config_from_dict(config.to_dict()) == config
+    assert CellConfig().capture.handshake == "digital_out"
+    for bad in ({"handshake": "wifi"}, {"trigger_output": 8}, {"ack_input": -1}, {"ack_input": True},
+                {"timeout_s": 0}, {"pulse_s": float("inf")}, {"tcp": 1}):
+        with pytest.raises(VpdrakeError):
+            cell_config_from_dict({"capture": bad})
 
 
 # --- pose CSV -------------------------------------------------------------------------------------

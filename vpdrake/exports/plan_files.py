@@ -21,8 +21,8 @@ from vpdrake import __version__
 from vpdrake.exports.mcap_log import write_plan_log
 from vpdrake.exports.poses_csv import write_poses_csv
 from vpdrake.exports.review_html import write_review_html
-from vpdrake.exports.urscript import ProgramStep, sanitize_name, write_urscript
-from vpdrake.robot.ur_kinematics import Q_HOME
+from vpdrake.cell.sensor_mount import load_payload
+from vpdrake.exports.urscript import sanitize_name, write_program
 
 PLAN_FILES = ("plan.json", "program.script", "poses.csv", "log.mcap", "report.png", "review.html")
 
@@ -50,20 +50,20 @@ def plan_document(plan, workpiece, spec, config, candidates: str, planner: str, 
                    "joints": v.joints.tolist(), "gain": v.gain, "coverage": v.coverage} for v in plan.views],
         "coverage": {**plan.coverage, "seed_voxel": seed_voxel},
         "coverage_curve": plan.curve,
-        "path": {"duration_s": plan.path.duration, "min_clearance_m": plan.path.min_clearance,
+        # The controller's movej profile at the cell's speed and acceleration (vpdrake.planning.movej).
+        "cycle": plan.path.timeline.cycle,
+        "path": {"duration_s": plan.path.timeline.cycle["motion_s"], "min_clearance_m": plan.path.min_clearance,
                  "waypoints": len(plan.path.waypoints),
                  "via_points": sum(w.kind == "via" for w in plan.path.waypoints)},
         "sequence": {"method": plan.sequence.method, "optimal": bool(plan.sequence.optimal)},
+        # Everything program.script is made of beyond the cell and sensor above (urscript.program_from_plan).
+        "program": {"waypoints": [{"kind": w.kind, "joints": np.asarray(w.q, float).tolist(),
+                                   **({"view": int(w.view_index)} if w.kind == "view" else {})}
+                                  for w in plan.path.waypoints],
+                    "payload": load_payload(spec).to_dict()},
         "verified": plan.verified,
         "timings_s": plan.timings,
     }
-
-
-def _program_steps(plan) -> list[ProgramStep]:
-    steps = []
-    for w in plan.path.waypoints[1:-1]:
-        steps.append(ProgramStep("view" if w.kind == "view" else "via", w.q, w.view_index))
-    return steps
 
 
 def write_report_png(path: Path, plan, workpiece) -> None:
@@ -110,9 +110,10 @@ def write_plan_outputs(out_dir: Path, plan, workpiece, spec, config, *, candidat
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
     try:
         doc = plan_document(plan, workpiece, spec, config, candidates, planner, seed_voxel)
-        (tmp / "plan.json").write_text(json.dumps(doc, indent=2) + "\n")
-        write_urscript(tmp / "program.script", _program_steps(plan), q_home=Q_HOME, workpiece=workpiece.name,
-                       sha256=workpiece.sha256, version=__version__, created=doc["created"])
+        plan_text = json.dumps(doc, indent=2) + "\n"
+        (tmp / "plan.json").write_text(plan_text)
+        # A pure function of plan.json: `vpdrake verify` regenerates it and compares.
+        write_program(tmp / "program.script", doc, plan_text)
         write_poses_csv(tmp / "poses.csv", np.array([v.X_WS for v in plan.views]))
         write_plan_log(tmp / "log.mcap", plan, workpiece, spec, config, view_points=view_points,
                        created=doc["created"])

@@ -1,42 +1,61 @@
-"""URScript export of an inspection plan for a real UR10e (offline programming), and its parser."""
+"""URScript export of an inspection plan for a real UR10e: a pure function of plan.json (and the cell in it).
+
+The program sets the TCP (the N35's optical frame in the flange frame `tool0`) and the payload
+(sensor and bracket), runs every movej at the cell's speed and acceleration scaled by one
+`speed_fraction` variable, settles and captures at each view with the cell's capture handshake,
+and returns home. `vpdrake verify` regenerates it from plan.json and compares line by line, so
+everything here must depend on plan.json alone.
+"""
 
 from __future__ import annotations
 
+import hashlib
 import math
 import re
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from pathlib import Path
+from typing import Any
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
+from vpdrake.cell.config import CaptureConfig, cell_config_from_dict
+from vpdrake.cell.sensor_mount import Payload
+from vpdrake.planning.movej import MotionParams
 from vpdrake.util.atomic import write_text_atomic
 from vpdrake.util.errors import VpdrakeError
 
-STEP_KINDS = ("via", "view")
+STEP_KINDS = ("home", "via", "view")
+PROGRAM_NAME = "vpdrake_inspection"
 
 _NAME_BAD = re.compile(r"[^A-Za-z0-9_.\-]")
 # Header fields such as ISO dates need ':' and '+'; still nothing that can end a comment line.
 _COMMENT_BAD = re.compile(r"[^A-Za-z0-9_.\-:+]")
-_IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
-# Words a program name must not shadow: URScript keywords and the names this program defines.
-_RESERVED = frozenset({
-    "def", "end", "if", "elif", "else", "while", "for", "return", "thread", "run", "kill", "halt",
-    "global", "local", "and", "or", "not", "xor", "True", "False", "sec", "capture", "speed", "accel",
-    "settle", "movej", "movel", "sleep", "textmsg",
-})
-
-_FLOAT = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
-_MOVEJ = re.compile(r"^\s*movej\(\s*\[(?P<q>[^\]]*)\]\s*,[^)]*\)\s*(?:#\s*(?P<marker>.*?))?\s*$")
-_MARKER = re.compile(r"^(?P<kind>home|via|view)(?:\s+(?P<index>\d+))?\b")
+# How the speed-fraction line reads; verify takes the integrator's value from it.
+SPEED_FRACTION_LINE = re.compile(r"^  speed_fraction = (?P<value>[0-9.]+)(?:  #.*)?$")
 
 
 @dataclass(frozen=True)
 class ProgramStep:
-    """One program step: "via" (collision-avoiding via-point) or "view" (stop, settle, capture); joints (6,) rad."""
+    """One movej target: "home", "via" (collision-avoiding via-point) or "view" (stop, settle, capture); joints (6,) rad."""
 
     kind: str
     joints: np.ndarray
     view_index: int | None = None
+
+
+@dataclass(frozen=True)
+class ProgramHeader:
+    """What the program's comment header states about its plan (all from plan.json)."""
+
+    workpiece: str
+    part_sha256: str
+    plan_sha256: str
+    created: str
+    version: str
+    coverage_reachable: float
+    coverage_inspectable: float
+    cycle: Mapping[str, float]   # motion_s, settle_s, capture_s, total_s
 
 
 def sanitize_name(text: str, max_len: int = 64) -> str:
@@ -60,16 +79,8 @@ def _joints6(q: np.ndarray, what: str) -> np.ndarray:
     return arr
 
 
-def _positive(value: float, what: str) -> float:
-    """Validate a strictly positive finite number (speeds, accelerations, times)."""
-    v = float(value)
-    if not (math.isfinite(v) and v > 0.0):
-        raise VpdrakeError(f"{what} must be a positive number, got {value!r}")
-    return v
-
-
 def _num(v: float) -> str:
-    """Fixed-point literal: no exponent (safe for any URScript parser), 1e-12 rad resolution."""
+    """Fixed-point literal: no exponent (safe for any URScript parser), 1e-12 resolution."""
     s = f"{v:.12f}"
     return "0.000000000000" if s == "-0.000000000000" else s
 
@@ -80,89 +91,160 @@ def _scalar(v: float) -> str:
     return s + "0" if s.endswith(".") else s
 
 
-def _movej(q: np.ndarray, marker: str) -> str:
-    """One movej line with its kind marker as a trailing comment (the parser reads it back)."""
-    return f"  movej([{', '.join(_num(v) for v in q)}], a=accel, v=speed)  # {marker}"
+def _list(values: Sequence[float]) -> str:
+    return ", ".join(_num(float(v)) for v in values)
 
 
-def render_urscript(steps: list[ProgramStep], *, q_home: np.ndarray, workpiece: str, sha256: str,
-                    version: str, created: str, joint_speed: float = 1.05, joint_accel: float = 1.4,
-                    settle_s: float = 0.5, program_name: str = "vpdrake_inspection") -> str:
-    """URScript program: home, every via/view step (joints rad; speed rad/s, accel rad/s^2, settle s), home."""
-    if not _IDENTIFIER.fullmatch(program_name) or program_name in _RESERVED:
-        raise VpdrakeError(f"program name {program_name!r} is not a usable URScript identifier; "
-                           "use letters, digits and '_' (not starting with a digit, not a keyword)")
-    speed = _positive(joint_speed, "joint speed (rad/s)")
-    accel = _positive(joint_accel, "joint acceleration (rad/s^2)")
-    settle = _positive(settle_s, "settle time (s)")
-    home = _joints6(q_home, "home")
+def pose_vector(X: np.ndarray) -> np.ndarray:
+    """UR pose p[x, y, z, rx, ry, rz] (m, rotation vector in rad) of a 4x4 transform."""
+    X = np.asarray(X, dtype=float)
+    return np.concatenate([X[:3, 3], Rotation.from_matrix(X[:3, :3]).as_rotvec()])
 
-    body: list[str] = []
-    n_views = 0
-    for i, step in enumerate(steps):
-        q = _joints6(step.joints, f"step {i} ({step.kind})")
-        if step.kind == "via":
-            body.append(_movej(q, "via"))
-        elif step.kind == "view":
-            idx = step.view_index
-            if idx is None or isinstance(idx, bool) or int(idx) != idx or int(idx) < 0:
-                raise ValueError(f"step {i}: a view step needs a non-negative integer view_index, got {idx!r}")
-            idx = int(idx)
-            body.append(_movej(q, f"view {idx}"))
-            # movej blocks until the robot stops, so only the mechanical settling time remains.
-            body.append("  sleep(settle)")
-            body.append(f"  capture({idx})")
-            n_views += 1
-        else:
-            raise ValueError(f"step {i}: kind must be one of {STEP_KINDS}, got {step.kind!r}")
 
+def _check_steps(steps: Sequence[ProgramStep]) -> list[ProgramStep]:
+    """Home first and last, views with distinct non-negative indices, finite 6-joint targets."""
+    if len(steps) < 2 or steps[0].kind != "home" or steps[-1].kind != "home":
+        raise ValueError("a program's steps start and end at home")
+    seen: set[int] = set()
+    for i, s in enumerate(steps):
+        if s.kind not in STEP_KINDS:
+            raise ValueError(f"step {i}: kind must be one of {STEP_KINDS}, got {s.kind!r}")
+        _joints6(s.joints, f"step {i} ({s.kind})")
+        if s.kind == "view":
+            idx = s.view_index
+            if idx is None or isinstance(idx, bool) or int(idx) != idx or int(idx) < 0 or int(idx) in seen:
+                raise ValueError(f"step {i}: a view needs a new non-negative integer view_index, got {idx!r}")
+            seen.add(int(idx))
+    return list(steps)
+
+
+def _capture_function(capture: CaptureConfig, capture_s: float) -> list[str]:
+    """The capture(index) function (and its helper) for the cell's handshake."""
+    if capture.handshake == "none":
+        return [
+            "  def capture(index):",
+            '    # Capture handshake "none" (simulation): no sensor is wired; stand still for the capture time.',
+            '    textmsg("vpdrake capture view ", index)',
+            f"    sleep({_scalar(capture_s)})",
+            "  end",
+        ]
+    out, inp, timeout = capture.trigger_output, capture.ack_input, capture.timeout_s
+    message = (f"vpdrake: no capture acknowledgement on standard digital input {inp} within "
+               f"{_scalar(timeout)} s; check the N35 PC, then restart the program")
+    return [
+        "  def await_ack(level):",
+        f"    # Wait until standard digital input {inp} (the N35 PC's acknowledgement) reads level;",
+        f"    # after {_scalar(timeout)} s stop the program with an error popup.",
+        "    waited = 0.0",
+        f"    while get_standard_digital_in({inp}) != level:",
+        f"      if waited >= {_scalar(timeout)}:",
+        f'        popup("{message}", "vpdrake capture", error=True, blocking=True)',
+        "        halt",
+        "      end",
+        "      sleep(0.01)",
+        "      waited = waited + 0.01",
+        "    end",
+        "  end",
+        "  def capture(index):",
+        f"    # Trigger the N35 with a pulse on standard digital output {out}, then wait for its acknowledgement.",
+        '    textmsg("vpdrake capture view ", index)',
+        "    await_ack(False)",
+        f"    set_standard_digital_out({out}, True)",
+        f"    sleep({_scalar(capture.pulse_s)})",
+        f"    set_standard_digital_out({out}, False)",
+        "    await_ack(True)",
+        "  end",
+    ]
+
+
+def render_urscript(steps: Sequence[ProgramStep], *, motion: MotionParams, capture: CaptureConfig,
+                    X_FS: np.ndarray, payload: Payload, header: ProgramHeader,
+                    speed_fraction: float = 1.0) -> str:
+    """The URScript program: TCP, payload, speed/accel/settle variables, capture handshake, every step's movej."""
+    steps = _check_steps(steps)
+    f = float(speed_fraction)
+    if not (math.isfinite(f) and 0.0 < f <= 1.0):
+        raise VpdrakeError(f"speed_fraction must be in (0, 1], got {speed_fraction!r}; edit it to a fraction of full speed")
+    if not (payload.mass_kg > 0 and np.all(np.isfinite(payload.cog_F))):
+        raise ValueError(f"payload needs a positive mass and a finite centre of mass, got {payload}")
+    tcp = pose_vector(X_FS)
+    cyc = header.cycle
+    n_views = sum(s.kind == "view" for s in steps)
     lines = [
         "# vpdrake inspection program (URScript, UR10e)",
-        f"# workpiece: {sanitize_name(workpiece)}",
-        f"# sha256: {sanitize_name(sha256, 64)}",
-        f"# created: {_sanitize(created, _COMMENT_BAD, 64)}",
-        f"# vpdrake version: {_sanitize(version, _COMMENT_BAD, 32)}",
+        f"# workpiece: {sanitize_name(header.workpiece)}",
+        f"# part sha256: {sanitize_name(header.part_sha256, 64)}",
+        f"# plan.json sha256: {sanitize_name(header.plan_sha256, 64)}",
+        f"# created: {_sanitize(header.created, _COMMENT_BAD, 64)}",
+        f"# vpdrake version: {_sanitize(header.version, _COMMENT_BAD, 32)}",
         f"# views: {n_views}",
-        "# Joint targets are in rad, in the order base, shoulder, elbow, wrist 1, wrist 2, wrist 3.",
-        f"def {program_name}():",
-        f"  speed = {_scalar(speed)}",
-        f"  accel = {_scalar(accel)}",
-        f"  settle = {_scalar(settle)}",
-        "  def capture(index):",
-        "    # Cell integrator: replace this body with the Ensenso N35 trigger of this cell.",
-        '    textmsg("vpdrake capture view ", index)',
-        "    set_standard_digital_out(0, True)",
-        "    sleep(0.1)",
-        "    set_standard_digital_out(0, False)",
-        "  end",
-        _movej(home, "home"),
-        *body,
-        _movej(home, "home"),
-        "end",
-        f"{program_name}()",
+        f"# coverage: {header.coverage_reachable:.4f} of the reachable area, "
+        f"{header.coverage_inspectable:.4f} of the inspectable area",
+        f"# cycle: {cyc['total_s']:.3f} s at speed_fraction 1.0 (motion {cyc['motion_s']:.3f} s, "
+        f"settle {cyc['settle_s']:.3f} s, capture {cyc['capture_s']:.3f} s)",
+        "# Joint targets in rad: base, shoulder, elbow, wrist 1, wrist 2, wrist 3. TCP: the N35's optical",
+        "# frame (midway between its cameras, +z along the optical axis) in the tool flange frame.",
+        "# Check it with `vpdrake verify` after any edit; only speed_fraction may change.",
+        f"def {PROGRAM_NAME}():",
+        f"  set_tcp(p[{_list(tcp)}])",
+        f"  set_payload({_scalar(payload.mass_kg)}, [{_list(payload.cog_F)}])",
+        f"  speed_fraction = {_scalar(f)}  # 0 < speed_fraction <= 1 slows the whole program; the path stays",
+        f"  speed = {_scalar(motion.speed)} * speed_fraction",
+        # Acceleration scales with the square so every move keeps its profile's shape in time.
+        f"  accel = {_scalar(motion.accel)} * speed_fraction * speed_fraction",
+        f"  settle = {_scalar(motion.settle_s)}",
+        *_capture_function(capture, motion.capture_s),
     ]
+    for s in steps:
+        q = _list(s.joints)
+        if s.kind == "via" and motion.blend_m > 0:
+            # Blends only through via-points: at a view the sensor must stand still.
+            lines.append(f"  movej([{q}], a=accel, v=speed, r={_scalar(motion.blend_m)})  # via")
+        elif s.kind == "view":
+            # movej blocks until the robot stops, so only the mechanical settling time remains.
+            lines += [f"  movej([{q}], a=accel, v=speed)  # view {int(s.view_index)}", "  sleep(settle)",
+                      f"  capture({int(s.view_index)})"]
+        else:
+            lines.append(f"  movej([{q}], a=accel, v=speed)  # {s.kind}")
+    lines += ["end", f"{PROGRAM_NAME}()"]
     return "\n".join(lines) + "\n"
 
 
-def write_urscript(path: str | Path, steps: list[ProgramStep], **kw: object) -> None:
-    """Render (see render_urscript for keywords) and write the program atomically."""
-    write_text_atomic(path, render_urscript(steps, **kw))  # type: ignore[arg-type]
+def program_steps(doc: Mapping[str, Any]) -> list[ProgramStep]:
+    """The movej targets a plan.json document lists (program.waypoints), home to home."""
+    return [ProgramStep(w["kind"], np.asarray(w["joints"], dtype=float), w.get("view"))
+            for w in doc["program"]["waypoints"]]
+
+
+def program_from_plan(doc: Mapping[str, Any], plan_text: str, speed_fraction: float = 1.0) -> str:
+    """The program vpdrake writes for plan.json (`doc` parsed from `plan_text`, the file's exact text)."""
+    try:
+        config = cell_config_from_dict(doc["cell"])
+        motion = MotionParams.from_cell(config)
+        p = doc["program"]["payload"]
+        payload = Payload(float(p["mass_kg"]), np.asarray(p["cog_m"], dtype=float))
+        header = ProgramHeader(
+            workpiece=doc["workpiece"]["name"], part_sha256=doc["workpiece"]["sha256"],
+            plan_sha256=hashlib.sha256(plan_text.encode()).hexdigest(), created=doc["created"],
+            version=doc["vpdrake_version"], coverage_reachable=float(doc["coverage"]["reachable"]),
+            coverage_inspectable=float(doc["coverage"]["inspectable"]),
+            cycle={k: float(doc["cycle"][k]) for k in ("motion_s", "settle_s", "capture_s", "total_s")})
+        steps = program_steps(doc)
+        X_FS = np.asarray(doc["sensor"]["X_FS"], dtype=float)
+        return render_urscript(steps, motion=motion, capture=config.capture, X_FS=X_FS, payload=payload,
+                               header=header, speed_fraction=speed_fraction)
+    except (KeyError, TypeError, ValueError, IndexError) as e:
+        raise VpdrakeError(f"plan.json cannot make a program ({type(e).__name__}: {' '.join(str(e).split())[:120]}); "
+                           "re-run `vpdrake plan`") from None
+
+
+def write_program(path, doc: Mapping[str, Any], plan_text: str) -> None:
+    """Render the program of a plan.json document and write it atomically."""
+    write_text_atomic(path, program_from_plan(doc, plan_text))
 
 
 def parse_urscript(text: str) -> list[tuple[str, np.ndarray]]:
-    """Movej targets in program order: [("home"|"via"|"view", joints (6,) rad), ...]."""
-    out: list[tuple[str, np.ndarray]] = []
-    for lineno, line in enumerate(text.splitlines(), start=1):
-        if not line.lstrip().startswith("movej("):
-            continue
-        m = _MOVEJ.match(line)
-        if m is None:
-            raise VpdrakeError(f"line {lineno}: cannot read the movej target: {line.strip()[:80]!r}")
-        values = [v.strip() for v in m.group("q").split(",")]
-        if len(values) != 6 or not all(re.fullmatch(_FLOAT, v) for v in values):
-            raise VpdrakeError(f"line {lineno}: a movej target needs 6 numbers, got {m.group('q').strip()[:80]!r}")
-        marker = _MARKER.match(m.group("marker") or "")
-        if marker is None:
-            raise VpdrakeError(f"line {lineno}: movej without a '# home', '# via' or '# view N' marker")
-        out.append((marker.group("kind"), np.array([float(v) for v in values])))
-    return out
+    """Movej targets in program order by their markers: [("home"|"via"|"view", joints (6,) rad), ...]."""
+    from vpdrake.exports.urscript_reader import read_program
+
+    return [(m.marker_kind, m.q) for m in read_program(text).moves]
