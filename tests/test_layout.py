@@ -83,8 +83,8 @@ def test_the_cycle_check_finds_a_cycle():
 def test_only_rl_and_the_policy_entry_reach_the_rl_wing():
     importers = {m for m, deps in _graph(top_level_only=False).items() if any(d.startswith("vpdrake.rl") for d in deps)}
     outside = {m for m in importers if not m.startswith(("vpdrake.rl", "vpdrake.bench"))}
-    # The plan CLI enters through vpdrake.rl.policy_views (--planner MODEL.zip); train/evaluate are RL commands.
-    assert outside <= {"vpdrake.cli.plan_cmd", "vpdrake.cli.train_cmd"}, outside
+    # The plan CLI enters through vpdrake.rl.policy_views (--planner MODEL.zip); train/evaluate/sweep are RL commands.
+    assert outside <= {"vpdrake.cli.plan_cmd", "vpdrake.cli.train_cmd", "vpdrake.cli.sweep_cmd"}, outside
     plan_cmd = (PACKAGE / "cli" / "plan_cmd.py").read_text()
     assert "from vpdrake.rl import policy_views" in plan_cmd
     assert {i for i in _imports(PACKAGE / "cli" / "plan_cmd.py", False) if i.startswith("vpdrake.rl")} == \

@@ -28,11 +28,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--time-limit", type=positive_seconds, default=10.0, metavar="S", help="planner time limit (s)")
     p.add_argument("--out", default=None, metavar="DIR", help="output folder (default programs/<workpiece>)")
     p.add_argument("--meshcat", action="store_true", help="show the planned views in Meshcat")
+    p.add_argument("--ray", action="store_true",
+                   help="build the visibility matrix on Ray (the cluster at RAY_ADDRESS, else a local instance)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from vpdrake.cli.progress import stage_progress
+    from vpdrake.util.cluster import backend_for
     from vpdrake.coverage.scoring import seed_voxel_coverage
     from vpdrake.exports.plan_files import write_plan_outputs
     from vpdrake.exports.urscript import sanitize_name
@@ -54,9 +57,11 @@ def run(args: argparse.Namespace) -> int:
     out = check_output_folder(Path(args.out) if args.out else PROGRAMS_DIR / sanitize_name(workpiece.name))
     progress, close = stage_progress()
     try:
-        plan = plan_inspection(config, workpiece, spec, views=args.views, coverage=coverage,
-                               planner="given" if policy else args.planner,
-                               candidates=policy or args.candidates, time_limit=args.time_limit, progress=progress)
+        with backend_for(args.ray) as backend:
+            plan = plan_inspection(config, workpiece, spec, views=args.views, coverage=coverage,
+                                   planner="given" if policy else args.planner,
+                                   candidates=policy or args.candidates, time_limit=args.time_limit,
+                                   progress=progress, visibility_backend=backend)
     finally:
         close()
     if policy:

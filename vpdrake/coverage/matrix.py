@@ -30,6 +30,7 @@ VISIBILITY_MODULES = ("vpdrake.coverage.matrix", "vpdrake.coverage.engine", "vpd
                       "vpdrake.mesh.loading")
 
 _WORKER: dict = {}
+BACKENDS = ("local", "ray")
 
 
 @dataclass(frozen=True)
@@ -162,8 +163,15 @@ def _to_csc(cols: list[np.ndarray], n_samples: int) -> sp.csc_matrix:
 
 def build_visibility_matrix(engine, poses: np.ndarray, qs: np.ndarray | None = None, *,
                             workers: int | None = None, use_cache: bool = True,
-                            progress: ProgressFn | None = None, chunk: int = 24) -> VisibilityMatrix:
-    """Measure every view into a sparse matrix: the robot at qs[j], or the sensor alone where qs is None / row j NaN."""
+                            progress: ProgressFn | None = None, chunk: int = 24,
+                            backend: str = "local") -> VisibilityMatrix:
+    """Measure every view into a sparse matrix: the robot at qs[j], or the sensor alone where qs is None / row j NaN.
+
+    `backend`: "local" (this process, or a process pool over `workers` cores) or "ray" (actors on the
+    connected Ray cluster, vpdrake.coverage.ray_build); the matrix and its cache key are the same.
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend {backend!r} is not one of {BACKENDS}")
     poses = np.asarray(poses, dtype=float).reshape(-1, 4, 4)
     key = cache_key(engine, poses, qs)
     path = cache_dir() / "visibility" / f"{key}.npz"
@@ -173,12 +181,21 @@ def build_visibility_matrix(engine, poses: np.ndarray, qs: np.ndarray | None = N
             progress(len(poses), len(poses))
         return VisibilityMatrix(cached, key)
     n = len(poses)
+    workers_given = workers
     workers = workers if workers is not None else (os.cpu_count() or 1)
     # Each worker process builds its own Drake cell (a couple of seconds): only worth it for many views.
     workers = max(1, min(workers, n // (2 * chunk) or 1))
     cols: list[np.ndarray | None] = [None] * n
     done = 0
-    if workers == 1:
+    if backend == "ray":
+        from vpdrake.coverage.ray_build import measure_columns
+
+        cell = (engine.config, engine.workpiece, engine.spec, engine.samples, engine.occlusion_spec.width,
+                engine.camera_model)
+        cols, report = measure_columns(poses, qs, init=_init_worker, init_args=cell, measure_chunk=_measure_chunk,
+                                       chunk=chunk, workers=workers_given, progress=progress)
+        log.info("visibility on Ray: %d views, %d actors, %.1f s", n, report.actors, report.wall_s)
+    elif workers == 1:
         for j in range(n):
             cols[j] = np.flatnonzero(engine.measure(poses[j], _joints(qs, j))).astype(np.int32)
             done += 1

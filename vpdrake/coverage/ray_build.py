@@ -1,0 +1,139 @@
+"""The visibility matrix's columns on a Ray cluster: actors each hold one Drake cell and measure chunks of views.
+
+Each actor builds its cell once with the local pool's initializer and measures chunks with the local
+pool's chunk function (vpdrake.coverage.matrix passes both in), so the columns are the same code's and
+the matrix is bit-identical to a local build. An actor whose process dies is restarted by Ray (it builds
+its cell again) and its chunk retried, so a lost worker costs only that chunk.
+Needs a connected driver (vpdrake.util.cluster.ray_cluster).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from vpdrake.util.errors import VpdrakeError
+
+ProgressFn = Callable[[int, int], None]
+MeasureChunk = Callable[[int, np.ndarray, "np.ndarray | None"], tuple[int, list]]
+# How often Ray restarts a dead actor and retries its chunk before the build gives up.
+MAX_RETRIES = 3
+# Chunks queued per actor: the next is waiting when one finishes, so an actor never idles on a round trip.
+IN_FLIGHT = 2
+
+
+@dataclass(frozen=True)
+class RayBuildReport:
+    """What a Ray build cost: actors, tasks, wall time, actor-seconds spent building cells and measuring."""
+
+    actors: int
+    tasks: int
+    wall_s: float
+    init_s: float            # sum over actors of the cell builds (restarts included)
+    measure_s: float         # sum over tasks of the measuring itself
+    peak_worker_mb: float    # the largest actor's peak resident memory (VmHWM)
+    worker_pids: tuple[int, ...]  # the processes that returned chunks (a restarted actor adds one)
+
+    @property
+    def overhead_per_task_s(self) -> float:
+        """Actor-seconds neither building a cell nor measuring (scheduling, transfer, idle tail) per task."""
+        return max(0.0, self.actors * self.wall_s - self.init_s - self.measure_s) / max(1, self.tasks)
+
+
+def _peak_mb() -> float:
+    """This process's peak resident memory (VmHWM), MB."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return 0.0
+
+
+class _CellWorker:
+    """One cell per process: built in the constructor, reused by every chunk sent to this actor."""
+
+    def __init__(self, init: Callable[..., None], init_args: tuple, measure_chunk: MeasureChunk) -> None:
+        t0 = time.perf_counter()
+        init(*init_args)
+        self.measure_chunk = measure_chunk
+        self.init_s = time.perf_counter() - t0
+
+    def measure(self, start: int, poses: np.ndarray, qs: np.ndarray | None) -> tuple[int, list, int, float, float]:
+        """(start, columns, pid, measuring seconds, cell build seconds) of one chunk."""
+        import os
+
+        t0 = time.perf_counter()
+        _, cols = self.measure_chunk(start, poses, qs)
+        init_s, self.init_s = self.init_s, 0.0  # counted once, with the first chunk after a (re)start
+        return start, cols, os.getpid(), time.perf_counter() - t0, init_s
+
+    def peak_mb(self) -> float:
+        return _peak_mb()
+
+
+def measure_columns(poses: np.ndarray, qs: np.ndarray | None, *, init: Callable[..., None], init_args: tuple,
+                    measure_chunk: MeasureChunk, chunk: int, workers: int | None = None,
+                    progress: ProgressFn | None = None) -> tuple[list[np.ndarray], RayBuildReport]:
+    """Every view's measured sample indices, in view order, measured by Ray actors.
+
+    Each actor runs `init(*init_args)` once, then `measure_chunk(start, poses, qs) -> (start, columns)`
+    per chunk of `chunk` views. `workers`: actors to start (default: the cluster's CPUs), never more
+    than there are chunks.
+    """
+    import ray
+
+    from vpdrake.util.cluster import cluster_cpus
+
+    if not ray.is_initialized():
+        raise VpdrakeError("the Ray backend needs a connected cluster; run with --ray (vpdrake.util.cluster)")
+    n = len(poses)
+    starts = list(range(0, n, chunk))
+    n_actors = max(1, min(workers or cluster_cpus(), len(starts)))
+    t0 = time.perf_counter()
+    cell = ray.put(init_args)  # one copy in the object store, however many actors read it
+    remote = ray.remote(num_cpus=1, max_restarts=MAX_RETRIES, max_task_retries=MAX_RETRIES)(_CellWorker)
+    actors = [remote.remote(init, cell, measure_chunk) for _ in range(n_actors)]
+    cols: list[np.ndarray | None] = [None] * n
+    todo = list(reversed(starts))
+    running: dict = {}
+
+    def submit(a: int) -> None:
+        s = todo.pop()
+        ref = actors[a].measure.remote(s, poses[s:s + chunk], None if qs is None else qs[s:s + chunk])
+        running[ref] = a
+
+    for a in range(n_actors):
+        for _ in range(IN_FLIGHT):
+            if todo:
+                submit(a)
+    done, init_s, measure_s, pids = 0, 0.0, 0.0, set()
+    try:
+        while running:
+            ready, _ = ray.wait(list(running), num_returns=1)
+            a = running.pop(ready[0])
+            start, chunk_cols, pid, seconds, built = ray.get(ready[0])
+            cols[start:start + len(chunk_cols)] = chunk_cols
+            done += len(chunk_cols)
+            measure_s += seconds
+            init_s += built
+            pids.add(pid)
+            if todo:
+                submit(a)
+            if progress:
+                progress(done, n)
+        peak = max(ray.get([a.peak_mb.remote() for a in actors]))
+    except ray.exceptions.RayActorError as e:
+        raise VpdrakeError(f"a Ray worker building the visibility matrix died {MAX_RETRIES + 1} times "
+                           f"({type(e).__name__}); check the workers' memory (ray status) and retry") from None
+    finally:
+        for a in actors:
+            ray.kill(a)
+    report = RayBuildReport(n_actors, len(starts), time.perf_counter() - t0, init_s, measure_s, peak,
+                            tuple(sorted(pids)))
+    return cols, report  # type: ignore[return-value]
