@@ -375,11 +375,11 @@ def created_ns(created: str) -> int:
 
 def write_plan_log(path: str | Path, plan, workpiece, spec: SensorSpec, config, *, view_points: list[np.ndarray],
                    created: str) -> None:
-    """log.mcap of a verified plan: the program's movej timeline (vpdrake.planning.movej) from `created` on."""
+    """log.mcap of a verified plan: its path's movej timeline (vpdrake.planning.movej) from `created` on."""
     from vpdrake.mesh.workpieces import pose_to_matrix
-    from vpdrake.planning.movej import CAPTURE, MotionParams, program_timeline
+    from vpdrake.planning.movej import CAPTURE
 
-    timeline = program_timeline(plan.path.waypoints, MotionParams.from_cell(config))
+    timeline = plan.path.timeline
     times, joints = timeline.sample(1.0 / LOG_RATE_HZ)
     captures = {s.view_index: s.t0 for s in timeline.segments if s.kind == CAPTURE}
     t = config.table

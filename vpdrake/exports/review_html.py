@@ -3,14 +3,15 @@
 The cell (the same plant description as every other Drake model here) is posed along the program's
 movej timeline and recorded with MeshcatVisualizer's StartRecording / PublishRecording; Meshcat's
 StaticHtml() then holds the scene and the animation in one self-contained file (three.js inlined)
-that opens offline. The part's surface samples are drawn over it, each in the colour of the view that first measures
-it (a hue per view, appearing at that view's capture; red where no view measures it), and each
-capture shows both cameras' measured volume while the sensor stands still.
+that opens offline. The part's surface samples are drawn over it, each in the colour of the view
+that first measures it (a hue per view, appearing at that view's capture; red where no view
+measures it), and each capture shows both cameras' measured volume while the sensor stands still.
 """
 
 from __future__ import annotations
 
 import colorsys
+import logging
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -70,13 +71,9 @@ def _frame(t: float) -> int:
     return int(round(t * FPS))
 
 
-def record_review(meshcat, config: CellConfig, workpiece: Workpiece, spec: SensorSpec, times: np.ndarray,
-                  joints: np.ndarray, captures: Sequence[Capture], sample_points: np.ndarray,
-                  sample_normals: np.ndarray, sample_first_view: np.ndarray, n_views: int,
-                  point_size: float) -> None:
-    """Load the cell into `meshcat` and publish the recorded animation of the robot along (times (m,) s,
-    joints (m,6) rad); samples (n,3) m with unit normals, coloured by their first view (-1: none)."""
-    from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Rgba, SceneGraph
+def _cell_diagram(meshcat, config: CellConfig, workpiece: Workpiece, spec: SensorSpec):
+    """(diagram, plant, visualizer): the robot cell's plant drawn in `meshcat`, published at FPS."""
+    from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, SceneGraph
     from pydrake.multibody.plant import MultibodyPlant
     from pydrake.systems.framework import DiagramBuilder
 
@@ -91,25 +88,54 @@ def record_review(meshcat, config: CellConfig, workpiece: Workpiece, spec: Senso
     builder.Connect(plant.get_geometry_pose_output_port(), scene_graph.get_source_pose_port(plant.get_source_id()))
     visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat,
                                                 MeshcatVisualizerParams(publish_period=1.0 / FPS))
-    diagram = builder.Build()
-    context = diagram.CreateDefaultContext()
-    plant_context = plant.GetMyMutableContextFromRoot(context)
+    return builder.Build(), plant, visualizer
 
-    points = np.asarray(sample_points, dtype=float) + _LIFT * np.asarray(sample_normals, dtype=float)
-    first_view = np.asarray(sample_first_view)
+
+def _draw_coverage_and_frusta(meshcat, spec: SensorSpec, camera_model: str, captures: Sequence[Capture],
+                              points: np.ndarray, first_view: np.ndarray, n_views: int, point_size: float) -> None:
+    """The samples, one cloud per first view (and the uncovered), and each capture's frustum lines, world frame."""
+    from pydrake.geometry import Rgba
+
     colors = view_colors(n_views)
-    uncovered = first_view < 0
-    _set_points(meshcat, f"{ROOT}/part/uncovered", points[uncovered], UNCOVERED_RGB, point_size)
+    _set_points(meshcat, f"{ROOT}/part/uncovered", points[first_view < 0], UNCOVERED_RGB, point_size)
     for i in range(n_views):
         if np.any(first_view == i):
             _set_points(meshcat, f"{ROOT}/part/view_{i}", points[first_view == i], colors[i], point_size)
-    offsets = spec.camera_offsets(config.camera_model)
+    offsets = spec.camera_offsets(camera_model)
     for c in captures:
         segs = [frustum_segments(spec, np.asarray(p, dtype=float)) for p in offsets]
         start = np.vstack([s[0] for s in segs]) @ c.X_WS[:3, :3].T + c.X_WS[:3, 3]
         end = np.vstack([s[1] for s in segs]) @ c.X_WS[:3, :3].T + c.X_WS[:3, 3]
         meshcat.SetLineSegments(f"{ROOT}/frustum/{c.view}", start.T.copy(order="F"), end.T.copy(order="F"),
                                 2.0, Rgba(*FRUSTUM_RGBA))
+
+
+def _animate_visibility(recording, captures: Sequence[Capture], first_view: np.ndarray, n_views: int,
+                        last_frame: int) -> None:
+    """View i's samples appear at its capture (never, for a view without one); frustums show while still."""
+    for i in range(n_views):
+        if np.any(first_view == i):
+            t_cap = next((c.t_start for c in captures if c.view == i), None)
+            f_cap = last_frame + 1 if t_cap is None else _frame(t_cap)
+            for f, shown in ((0, False), (f_cap, True)):
+                recording.SetProperty(f, f"{ROOT}/part/view_{i}", "visible", shown)
+    for c in captures:
+        for f, shown in ((0, False), (_frame(c.t_start), True), (_frame(c.t_end), False)):
+            recording.SetProperty(f, f"{ROOT}/frustum/{c.view}", "visible", shown)
+
+
+def record_review(meshcat, config: CellConfig, workpiece: Workpiece, spec: SensorSpec, times: np.ndarray,
+                  joints: np.ndarray, captures: Sequence[Capture], sample_points: np.ndarray,
+                  sample_normals: np.ndarray, sample_first_view: np.ndarray, n_views: int,
+                  point_size: float) -> None:
+    """Load the cell into `meshcat` and publish the recorded animation of the robot along (times (m,) s,
+    joints (m,6) rad); samples (n,3) m with unit normals, coloured by their first view (-1: none)."""
+    diagram, plant, visualizer = _cell_diagram(meshcat, config, workpiece, spec)
+    context = diagram.CreateDefaultContext()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    points = np.asarray(sample_points, dtype=float) + _LIFT * np.asarray(sample_normals, dtype=float)
+    first_view = np.asarray(sample_first_view)
+    _draw_coverage_and_frusta(meshcat, spec, config.camera_model, captures, points, first_view, n_views, point_size)
     meshcat.SetProperty("/Grid", "visible", False)
     meshcat.SetProperty("/Axes", "visible", False)
 
@@ -119,17 +145,7 @@ def record_review(meshcat, config: CellConfig, workpiece: Workpiece, spec: Senso
         plant.SetPositions(plant_context, q)
         diagram.ForcedPublish(context)
     visualizer.StopRecording()
-    last = _frame(times[-1])
-    for i in range(n_views):
-        if np.any(first_view == i):
-            t_cap = next((c.t_start for c in captures if c.view == i), None)
-            f_cap = last + 1 if t_cap is None else _frame(t_cap)
-            for f, shown in ((0, False), (f_cap, True)):
-                recording.SetProperty(f, f"{ROOT}/part/view_{i}", "visible", shown)
-    for c in captures:
-        path = f"{ROOT}/frustum/{c.view}"
-        for f, shown in ((0, False), (_frame(c.t_start), True), (_frame(c.t_end), False)):
-            recording.SetProperty(f, path, "visible", shown)
+    _animate_visibility(recording, captures, first_view, n_views, _frame(times[-1]))
     visualizer.PublishRecording()
     _aim_camera(meshcat, config, workpiece)
 
@@ -158,11 +174,7 @@ def plan_captures(timeline, views_X_WS: np.ndarray) -> list[Capture]:
 
 def review_plan(meshcat, plan, workpiece: Workpiece, spec: SensorSpec, config: CellConfig) -> None:
     """Record the plan's program (its movej timeline) into `meshcat`, the part coloured by plan.first_view."""
-    from vpdrake.planning.movej import MotionParams, program_timeline
-
-    # The path's own timeline when it carries one; else the same model run on its waypoints.
-    timeline = getattr(plan.path, "timeline", None) or program_timeline(plan.path.waypoints,
-                                                                        MotionParams.from_cell(config))
+    timeline = plan.path.timeline
     times, joints = timeline.sample(1.0 / FPS)
     s = plan.prepared.engine.samples
     views = np.array([v.X_WS for v in plan.views]).reshape(-1, 4, 4)
@@ -175,13 +187,17 @@ def write_review_html(path: str | Path, plan, workpiece: Workpiece, spec: Sensor
     """Write review.html (self-contained, opens offline) of the plan's program; atomic."""
     from pydrake.geometry import Meshcat, MeshcatParams
 
-    # A private server on a free port: it only builds the page, nobody connects to it.
-    meshcat = Meshcat(MeshcatParams(port=0, host="localhost"))
+    # A private server on a free port: it only builds the page, nobody connects to it, so its
+    # "listening at" notice would only mislead; Drake logs it through Python's `drake` logger.
+    drake_log = logging.getLogger("drake")
+    level = drake_log.level
+    drake_log.setLevel(logging.WARNING)
     try:
-        review_plan(meshcat, plan, workpiece, spec, config)
-        write_text_atomic(path, meshcat.StaticHtml())
+        meshcat = Meshcat(MeshcatParams(port=0, host="localhost"))
     finally:
-        del meshcat
+        drake_log.setLevel(level)
+    review_plan(meshcat, plan, workpiece, spec, config)
+    write_text_atomic(path, meshcat.StaticHtml())
 
 
 def show_plan(plan, workpiece: Workpiece, spec: SensorSpec, config: CellConfig):
