@@ -4,16 +4,20 @@ from __future__ import annotations
 
 import argparse
 import logging
+import signal
 import sys
 from collections.abc import Sequence
 
 from vpdrake import __version__
 from vpdrake.cli.escape import printable
+from vpdrake.cli.interrupts import GRACE_S, Interrupted, interrupted_line, stop_on_signals
 from vpdrake.util.errors import VpdrakeError
 
 
 # Commands that only read bundled data; every other one may read and write the cache.
 _NO_CACHE = ("workpieces",)
+# Commands whose own interrupt handling takes its time (training saves a checkpoint to resume from).
+_NO_WATCHDOG = ("train",)
 
 
 class _OneLineFormatter(logging.Formatter):
@@ -57,12 +61,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 0
+    said = []
     try:
-        if args.command not in _NO_CACHE:
-            from vpdrake.cli.checks import check_cache_folder
+        grace = None if args.command in _NO_WATCHDOG else GRACE_S
+        with stop_on_signals(said=lambda: bool(said), grace_s=grace):
+            try:
+                if args.command not in _NO_CACHE:
+                    from vpdrake.cli.checks import check_cache_folder
 
-            check_cache_folder()
-        return int(args.func(args) or 0)
+                    check_cache_folder()
+                return int(args.func(args) or 0)
+            except KeyboardInterrupt as e:
+                signum = e.signum if isinstance(e, Interrupted) else signal.SIGINT
+                print(interrupted_line(signum), file=sys.stderr, flush=True)
+                said.append(True)
+                return 128 + signum
     except VpdrakeError as e:
         print(f"vpdrake: error: {printable(e)}", file=sys.stderr)
         return 2
@@ -72,9 +85,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"vpdrake: error: {printable(where)}{printable(e.strerror or e)}; check the path, its permissions "
               "and free space", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("vpdrake: interrupted", file=sys.stderr)
-        return 130
 
 
 if __name__ == "__main__":

@@ -132,11 +132,29 @@ def read_cached_matrix(path: Path, key: str, expected_shape: tuple[int, int]) ->
     return None
 
 
+def _terminate_workers(pool: ProcessPoolExecutor) -> None:
+    """Kill the pool's processes at once and drop its queued chunks (shutdown alone waits for running ones)."""
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):  # no public handle on the workers
+        proc.kill()
+    pool.shutdown(wait=False, cancel_futures=True)
+
+
 def _init_worker(config, workpiece, spec, samples, occlusion_width, camera_model) -> None:
+    import signal
+
     from vpdrake.coverage.engine import CoverageEngine
+
+    # The parent handles Ctrl-C (the terminal sends it to the whole group) and ends the workers itself.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     _WORKER["engine"] = CoverageEngine(config, workpiece, spec, samples=samples,
                                        occlusion_width=occlusion_width, camera_model=camera_model)
+
+
+def worker_args(engine) -> tuple:
+    """What a worker needs to build its own copy of `engine` (the arguments of _init_worker)."""
+    return (engine.config, engine.workpiece, engine.spec, engine.samples, engine.occlusion_spec.width,
+            engine.camera_model)
 
 
 def _joints(qs: np.ndarray | None, i: int) -> np.ndarray | None:
@@ -190,10 +208,9 @@ def build_visibility_matrix(engine, poses: np.ndarray, qs: np.ndarray | None = N
     if backend == "ray":
         from vpdrake.coverage.ray_build import measure_columns
 
-        cell = (engine.config, engine.workpiece, engine.spec, engine.samples, engine.occlusion_spec.width,
-                engine.camera_model)
-        cols, report = measure_columns(poses, qs, init=_init_worker, init_args=cell, measure_chunk=_measure_chunk,
-                                       chunk=chunk, workers=workers_given, progress=progress)
+        cols, report = measure_columns(poses, qs, init=_init_worker, init_args=worker_args(engine),
+                                       measure_chunk=_measure_chunk, chunk=chunk, workers=workers_given,
+                                       progress=progress)
         log.info("visibility on Ray: %d views, %d actors, %.1f s", n, report.actors, report.wall_s)
     elif workers == 1:
         for j in range(n):
@@ -206,8 +223,9 @@ def build_visibility_matrix(engine, poses: np.ndarray, qs: np.ndarray | None = N
 
         args = (engine.config, engine.workpiece, engine.spec, engine.samples, engine.occlusion_spec.width,
                 engine.camera_model)
-        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_worker,
-                                 initargs=args) as pool:
+        pool = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_worker,
+                                   initargs=args)
+        try:
             futures = [pool.submit(_measure_chunk, s, poses[s:s + chunk], None if qs is None else qs[s:s + chunk])
                        for s in range(0, n, chunk)]
             for f in as_completed(futures):
@@ -216,6 +234,11 @@ def build_visibility_matrix(engine, poses: np.ndarray, qs: np.ndarray | None = N
                 done += len(chunk_cols)
                 if progress:
                     progress(done, n)
+        except BaseException:
+            # An interrupt (or a failed chunk): end the workers now instead of letting them finish the build.
+            _terminate_workers(pool)
+            raise
+        pool.shutdown()
     m = _to_csc(cols, len(engine.samples))  # type: ignore[arg-type]
     if use_cache:
         write_cached_matrix(path, key, m)

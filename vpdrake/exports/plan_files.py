@@ -1,17 +1,15 @@
 """Write a verified plan's files together: plan.json, program.script, poses.csv, log.mcap, report.png,
 review.html.
 
-Everything is written into a temporary folder first and moved into place only when all of it
-succeeded, so a failed run leaves no partial program.
+Everything is written into a sibling folder first, which replaces the output folder in one step only
+when all of it succeeded (vpdrake.util.atomic.replace_folder): a failed or interrupted run leaves no
+partial program, and a reader never sees files of two runs together.
 """
 
 from __future__ import annotations
 
 import datetime as dt
 import json
-import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +18,7 @@ from scipy.spatial.transform import Rotation
 from vpdrake import __version__
 from vpdrake.exports.mcap_log import write_plan_log
 from vpdrake.exports.poses_csv import write_poses_csv
+from vpdrake.util.atomic import replace_folder
 from vpdrake.exports.review_html import write_review_html
 from vpdrake.cell.sensor_mount import load_payload
 from vpdrake.exports.urscript import sanitize_name, write_program
@@ -106,9 +105,8 @@ def write_plan_outputs(out_dir: Path, plan, workpiece, spec, config, *, candidat
                        seed_voxel: float, view_points: list[np.ndarray]) -> list[Path]:
     """Write every plan file into out_dir, all or nothing."""
     out_dir = Path(out_dir)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
-    try:
+    # Written into a sibling folder that replaces out_dir as a whole: a reader sees the old plan or the new.
+    with replace_folder(out_dir) as tmp:
         doc = plan_document(plan, workpiece, spec, config, candidates, planner, seed_voxel)
         plan_text = json.dumps(doc, indent=2) + "\n"
         (tmp / "plan.json").write_text(plan_text)
@@ -119,10 +117,4 @@ def write_plan_outputs(out_dir: Path, plan, workpiece, spec, config, *, candidat
                        created=doc["created"])
         write_report_png(tmp / "report.png", plan, workpiece)
         write_review_html(tmp / "review.html", plan, workpiece, spec, config)
-        out_dir.mkdir(parents=True, exist_ok=True)
-        # The program goes last: a reader that sees program.script sees a complete plan beside it.
-        for name in ("plan.json", "poses.csv", "log.mcap", "report.png", "review.html", "program.script"):
-            os.replace(tmp / name, out_dir / name)
-        return [out_dir / n for n in PLAN_FILES]
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    return [out_dir / n for n in PLAN_FILES]

@@ -1,0 +1,111 @@
+"""SIGINT and SIGTERM stop the CLI within about a second, whatever it is doing, and leave nothing behind.
+
+Both signals raise `Interrupted` in the main thread, so every `finally` and context manager runs
+(temporary folders removed, worker processes ended). Python runs that handler only between
+bytecodes: a long call into C++ (a render, a solver) would delay it. A watchdog thread, woken by the
+signal itself through Python's wakeup fd, therefore ends the process after a grace period: it kills
+the child processes, removes the pending temporaries of vpdrake.util.atomic and exits.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import sys
+import threading
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+
+from vpdrake.util.atomic import pending_temporaries
+
+SIGNALS = (signal.SIGINT, signal.SIGTERM)
+GRACE_S = 0.8
+
+
+class Interrupted(KeyboardInterrupt):
+    """The run was stopped by a signal (its number in `signum`)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def interrupted_line(signum: int) -> str:
+    """The one line the CLI prints when stopped."""
+    return f"vpdrake: interrupted by {signal.Signals(signum).name}; stopped, no partial output left"
+
+
+def kill_children() -> None:
+    """Kill every process this one started (visibility workers, the HiGHS worker) and their children."""
+    import psutil
+
+    try:
+        children = psutil.Process().children(recursive=True)
+    except psutil.Error:
+        return
+    for child in children:
+        try:
+            child.kill()
+        except psutil.Error:
+            pass
+    psutil.wait_procs(children, timeout=1.0)
+
+
+def _emergency_exit(signum: int, said: Callable[[], bool]) -> None:
+    """The main thread did not stop in time: clean up from here and end the process."""
+    kill_children()
+    for path in pending_temporaries():
+        if path.is_dir():
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            path.unlink(missing_ok=True)
+    if not said():
+        print(interrupted_line(signum), file=sys.stderr, flush=True)
+    os._exit(128 + signum)
+
+
+@contextmanager
+def stop_on_signals(said: Callable[[], bool] = lambda: False, grace_s: float | None = GRACE_S) -> Iterator[None]:
+    """Within the block, SIGINT/SIGTERM raise Interrupted; after grace_s (None: never) the watchdog ends the process.
+
+    said() tells the watchdog whether the main thread already printed the interrupted line. The
+    previous handlers are restored on exit (the CLI's main may run inside a test process).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    r, w = os.pipe()
+    os.set_blocking(w, False)
+
+    def raise_interrupted(signum, frame):
+        raise Interrupted(signum)
+
+    def watch() -> None:
+        while True:
+            try:
+                data = os.read(r, 16)
+            except OSError:
+                return
+            if not data:
+                return  # the pipe was closed: the block ended
+            hits = [b for b in data if b in SIGNALS]
+            if hits and grace_s is not None:
+                timer = threading.Timer(grace_s, _emergency_exit, (hits[0], said))
+                timer.daemon = True
+                timer.start()
+                return
+
+    old = {s: signal.signal(s, raise_interrupted) for s in SIGNALS}
+    old_fd = signal.set_wakeup_fd(w, warn_on_full_buffer=False)
+    watcher = threading.Thread(target=watch, name="vpdrake-interrupt-watchdog", daemon=True)
+    watcher.start()
+    try:
+        yield
+    finally:
+        signal.set_wakeup_fd(old_fd)
+        for s, h in old.items():
+            signal.signal(s, h)
+        os.close(w)
+        watcher.join(timeout=1.0)
+        os.close(r)
