@@ -84,7 +84,9 @@ class Verification:
 
 
 @dataclass(frozen=True)
-class _Inputs:
+class VerifyInputs:
+    """program.script's text, plan.json's exact text and document, and the cell described in it."""
+
     program_text: str
     plan_text: str
     doc: dict[str, Any]
@@ -106,7 +108,7 @@ def _read_text(path: Path, what: str, hint: str) -> str:
         raise VpdrakeError(f"{what} {path} cannot be read ({e.strerror}); {hint}") from None
 
 
-def load_inputs(program: str | Path) -> _Inputs:
+def load_inputs(program: str | Path) -> VerifyInputs:
     """program.script and the plan.json beside it, parsed; VpdrakeError (exit 2) for bad input."""
     program = Path(program)
     text = _read_text(program, "program", "pass the program.script that `vpdrake plan` wrote")
@@ -125,7 +127,7 @@ def load_inputs(program: str | Path) -> _Inputs:
         raise VpdrakeError(f"{plan_path} is not a vpdrake plan ({detail}); re-run `vpdrake plan`") from None
     except VpdrakeError as e:
         raise VpdrakeError(f"{plan_path}: {e}") from None
-    return _Inputs(text, plan_text, doc, config)
+    return VerifyInputs(text, plan_text, doc, config)
 
 
 def _speed_fraction(lines: list[str]) -> float:
@@ -141,10 +143,8 @@ def _speed_fraction(lines: list[str]) -> float:
     return 1.0
 
 
-def _text_check(inp: _Inputs, fraction: float) -> Check:
-    """The program against the one vpdrake writes for plan.json: the first differing line."""
-    expected = program_from_plan(inp.doc, inp.plan_text, speed_fraction=fraction).splitlines()
-    found = inp.program_text.splitlines()
+def _text_check(found: list[str], expected: list[str], fraction: float) -> Check:
+    """The program's lines against those vpdrake writes for plan.json: the first differing line."""
     for n, (a, b) in enumerate(zip(found, expected), start=1):
         if a != b:
             return Check("program text", False, f"line {n} is {a.strip()[:70]!r}, vpdrake writes {b.strip()[:70]!r} "
@@ -338,15 +338,16 @@ def _cycle_check(timeline: Timeline, doc: dict[str, Any], fraction: float) -> Ch
                                    f"{expected:.3f} s (tolerance {100 * CYCLE_TOLERANCE:g} %)")
 
 
-def static_checks(inp: _Inputs) -> tuple[list[Check], Program | None, Timeline | None]:
+def static_checks(inp: VerifyInputs) -> tuple[list[Check], Program | None, Timeline | None]:
     """The checks that need no Drake; the program as read and its timeline when they all pass."""
     fraction = _speed_fraction(inp.program_text.splitlines())
-    checks = [_text_check(inp, fraction)]
+    expected_text = program_from_plan(inp.doc, inp.plan_text, speed_fraction=fraction)
+    checks = [_text_check(inp.program_text.splitlines(), expected_text.splitlines(), fraction)]
     try:
         prog = read_program(inp.program_text)
     except ProgramError as e:
         return checks + [Check("program structure", False, str(e))], None, None
-    expected = read_program(program_from_plan(inp.doc, inp.plan_text, speed_fraction=fraction))
+    expected = read_program(expected_text)
     checks.append(_statements_check(prog, expected))
     motion, params = _motion_check(prog, inp.config)
     checks += [motion, _tcp_payload_check(prog, inp.doc), _targets_check(prog, inp.doc, inp.config)]
@@ -364,7 +365,7 @@ def _where(t: float, timeline: Timeline, seg_lines: list[int]) -> str:
     return f"t = {t:.2f} s, line {seg_lines[k]} ({timeline.segments[k].kind})"
 
 
-def replay(inp: _Inputs, prog: Program, timeline: Timeline, progress: Progress | None = None) -> Verification:
+def replay(inp: VerifyInputs, prog: Program, timeline: Timeline, progress: Progress | None = None) -> Verification:
     """Run the program's timeline in the Drake cell: collisions, clearance, joint limits, coverage at the captures."""
     from vpdrake.cell.sensor import load_sensor_spec
     from vpdrake.mesh.workpieces import load_workpiece
@@ -422,7 +423,10 @@ def replay(inp: _Inputs, prog: Program, timeline: Timeline, progress: Progress |
     cov_check = Check("coverage", True, f"{coverage['reachable']:.4f} of the reachable area, plan.json "
                                         f"{doc['coverage']['reachable']:.4f}")
     captures = [seg_lines[n] for n, s in enumerate(timeline.segments) if s.kind == CAPTURE]
-    for n, (r, v) in enumerate(zip(replayed, doc["views"])):
+    if len(replayed) != len(doc["views"]):
+        cov_check = Check("coverage", False, f"the program captures {len(replayed)} views, plan.json lists "
+                                             f"{len(doc['views'])}")
+    for n, (r, v) in enumerate(zip(replayed, doc["views"]) if cov_check.ok else ()):
         diff = r["coverage"]["reachable"] - v["coverage"]["reachable"]
         if abs(diff) > COVERAGE_TOLERANCE:
             cov_check = Check("coverage", False, f"after the capture on line {captures[n]} (view {n}) coverage is "
