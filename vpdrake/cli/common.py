@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
+from collections.abc import Callable
 
 from vpdrake.cell.config import CellConfig, load_cell_config
 from vpdrake.util.errors import VpdrakeError
@@ -68,6 +70,23 @@ def unit_fraction(text: str) -> float:
     if not 0 < value <= 1:  # also refuses nan
         raise argparse.ArgumentTypeError(f"{text} must lie in (0, 1]")
     return value
+
+
+def with_build_estimate(progress: Callable[[str, int, int], None],
+                        triangles: int) -> Callable[[str, int, int], None]:
+    """progress, which first prints the visibility build's expected time and memory when that build starts."""
+    from tqdm import tqdm
+
+    from vpdrake.coverage.matrix import estimate_build
+
+    def update(stage: str, done: int, total: int) -> None:
+        if stage == "visibility" and done == 0:
+            est = estimate_build(triangles, total)
+            tqdm.write(f"vpdrake: visibility: {total:,} views x {triangles:,} triangles: {est.describe()}",
+                       file=sys.stderr)
+        progress(stage, done, total)
+
+    return update
 
 
 def parse_floats(values: list[float], name: str) -> list[float]:

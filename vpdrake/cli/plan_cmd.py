@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from vpdrake.cli.common import (add_cell_args, add_workpiece_args, load_setup, positive_int, positive_seconds,
-                                unit_fraction)
+                                unit_fraction, with_build_estimate)
 from vpdrake.cli.escape import printable
 from vpdrake.util.errors import VpdrakeError
 
@@ -56,6 +56,7 @@ def run(args: argparse.Namespace) -> int:
     config, workpiece, spec = load_setup(args)
     out = check_output_folder(Path(args.out) if args.out else PROGRAMS_DIR / sanitize_name(workpiece.name))
     progress, close = stage_progress()
+    progress = with_build_estimate(progress, len(workpiece.mesh.faces))
     try:
         with backend_for(args.ray) as backend:
             plan = plan_inspection(config, workpiece, spec, views=args.views, coverage=coverage,

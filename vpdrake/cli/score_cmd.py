@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from vpdrake.cli.common import add_cell_args, add_workpiece_args, load_setup
+from vpdrake.cli.common import add_cell_args, add_workpiece_args, load_setup, with_build_estimate
 from vpdrake.cli.escape import printable
 
 
@@ -34,11 +34,12 @@ def run(args: argparse.Namespace) -> int:
         check_output_file(args.json)
     config, workpiece, spec = load_setup(args)
     progress, close = stage_progress()
+    progress = with_build_estimate(progress, len(workpiece.mesh.faces))
     try:
         prep = prepare(config, workpiece, spec, "surface", progress=progress)
+        result = score_poses(prep.engine, prep.basis, poses, prep.checker.check_many(poses), progress=progress)
     finally:
         close()
-    result = score_poses(prep.engine, prep.basis, poses, prep.checker.check_many(poses))
     print(f"{'pose':>4} {'reach':<13} {'gain':>7} {'reachable':>9} {'inspect.':>8} {'total':>7}")
     for p in result.poses:
         c = p.coverage

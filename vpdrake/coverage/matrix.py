@@ -62,6 +62,50 @@ def code_version() -> str:
     return h.hexdigest()[:16]
 
 
+# The visibility build's cost, fitted to the scaling table of `vpdrake bench` (README; sensor alone,
+# stereo 320 px occlusion images, 2-core x86_64, 10,000-view runs): per view and worker about 10 ms
+# plus 0.21 us per triangle (11.2 ms at 5 k triangles, 298 ms at 1.4 M), a few seconds to start each
+# worker; memory per process about 300 MB of Drake/VTK plus 1.42 kB per triangle (the mesh's render
+# copies), and 10 kB per view for the matrix.
+_S_START = 3.0
+_S_PER_VIEW = 0.010
+_S_PER_VIEW_TRIANGLE = 0.21e-6
+_PROCESS_BYTES = 300e6
+_BYTES_PER_TRIANGLE = 1.42e3
+_BYTES_PER_VIEW = 10e3
+
+
+def worker_count(views: int, workers: int | None = None, chunk: int = 24) -> int:
+    """Worker processes a build of `views` views uses (default: one per core, at least 2 chunks each)."""
+    workers = workers if workers is not None else (os.cpu_count() or 1)
+    # Each worker process builds its own Drake cell (a couple of seconds): only worth it for many views.
+    return max(1, min(workers, views // (2 * chunk) or 1))
+
+
+@dataclass(frozen=True)
+class BuildEstimate:
+    """Expected wall time (s) and peak memory (bytes, all processes) of a visibility build."""
+
+    seconds: float
+    peak_bytes: float
+    workers: int
+
+    def describe(self) -> str:
+        """One line for the user: 'about 4.2 min, 6.1 GB (main + 2 workers)'."""
+        t = f"{self.seconds / 60:.1f} min" if self.seconds >= 90 else f"{self.seconds:.0f} s"
+        procs = "1 process" if self.workers == 1 else f"main + {self.workers} workers"
+        return f"about {t}, peak memory about {self.peak_bytes / 1e9:.1f} GB ({procs})"
+
+
+def estimate_build(triangles: int, views: int, workers: int | None = None) -> BuildEstimate:
+    """The expected cost of rendering `views` views of a `triangles`-triangle part (see the fit above)."""
+    w = worker_count(views, workers)
+    seconds = _S_START + views * (_S_PER_VIEW + _S_PER_VIEW_TRIANGLE * triangles) / w
+    per_process = _PROCESS_BYTES + _BYTES_PER_TRIANGLE * triangles
+    processes = 1 if w == 1 else 1 + w
+    return BuildEstimate(seconds, processes * per_process + _BYTES_PER_VIEW * views, w)
+
+
 def cache_key(engine, poses: np.ndarray, qs: np.ndarray | None) -> str:
     """Hash of everything the matrix depends on: mesh, pose, sensor, camera model, samples, views, joints, code."""
     h = hashlib.sha256()
@@ -200,11 +244,11 @@ def build_visibility_matrix(engine, poses: np.ndarray, qs: np.ndarray | None = N
         return VisibilityMatrix(cached, key)
     n = len(poses)
     workers_given = workers
-    workers = workers if workers is not None else (os.cpu_count() or 1)
-    # Each worker process builds its own Drake cell (a couple of seconds): only worth it for many views.
-    workers = max(1, min(workers, n // (2 * chunk) or 1))
+    workers = worker_count(n, workers, chunk)
     cols: list[np.ndarray | None] = [None] * n
     done = 0
+    if progress:
+        progress(0, n)  # the build starts: lets the caller print its estimate before the long part
     if backend == "ray":
         from vpdrake.coverage.ray_build import measure_columns
 

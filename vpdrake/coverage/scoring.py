@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -41,7 +42,8 @@ class ScoreResult:
         }
 
 
-def seed_voxel_coverage(engine: CoverageEngine, poses: np.ndarray, seed: int = 0) -> float:
+def seed_voxel_coverage(engine: CoverageEngine, poses: np.ndarray, seed: int = 0,
+                        progress: Callable[[int, int], None] | None = None) -> float:
     """The seed's measure of a pose list: noisy 256-px clouds, points on the part, MLS, 2 mm voxels, over the mesh area."""
     from vpdrake.coverage.measurement import measured_points
     from vpdrake.cell.diagram import Cell
@@ -56,11 +58,14 @@ def seed_voxel_coverage(engine: CoverageEngine, poses: np.ndarray, seed: int = 0
         cell.set_noise_seed(context, seed + k)
         pts = measured_points(cell.depth_images(context), [cell.X_WC(i) for i in range(cell.num_cameras)], spec)
         voxels.add(pts)
+        if progress:
+            progress(k + 1, len(poses))
     return voxels.area / engine.samples.total_area
 
 
-def score_poses(engine: CoverageEngine, basis: AreaBasis, poses: np.ndarray, reaches: list) -> ScoreResult:
-    """Measure each pose with the sensor alone, in order, accumulating coverage."""
+def score_poses(engine: CoverageEngine, basis: AreaBasis, poses: np.ndarray, reaches: list,
+                progress: Callable[[str, int, int], None] | None = None) -> ScoreResult:
+    """Measure each pose with the sensor alone, in order, accumulating coverage; progress(stage, done, total)."""
     samples = engine.samples
     covered = np.zeros(len(samples), dtype=bool)
     insp_area = samples.inspectable_area
@@ -72,6 +77,9 @@ def score_poses(engine: CoverageEngine, basis: AreaBasis, poses: np.ndarray, rea
         gain_m2 = float(samples.areas[new].sum())
         out.append(PoseScore(i, r.reachable, r.reason, gain_m2 / insp_area if insp_area else 0.0, gain_m2,
                              basis.coverage(covered)))
+        if progress:
+            progress("score", i + 1, len(poses))
     cov = basis.coverage(covered)
-    cov["seed_voxel"] = seed_voxel_coverage(engine, poses) if len(poses) else 0.0
+    voxel_progress = (lambda d, n: progress("seed voxel", d, n)) if progress else None
+    cov["seed_voxel"] = seed_voxel_coverage(engine, poses, progress=voxel_progress) if len(poses) else 0.0
     return ScoreResult(out, cov, basis.areas_m2(), covered)

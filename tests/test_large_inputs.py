@@ -1,0 +1,42 @@
+"""Large inputs: the visibility build's estimate (time, memory) printed up front, and progress for `score`."""
+
+from __future__ import annotations
+
+import pytest
+import trimesh
+
+from vpdrake.cli.main import main
+from vpdrake.coverage.matrix import estimate_build, worker_count
+
+# The README's scaling table (bench, older 2-core machine): triangles, views, workers, seconds, peak MB.
+MEASURED = [(5_448, 10_000, 1, 112.0, 481), (1_394_688, 10_000, 2, 1_491.0, 6_243), (1_394_688, 100, 1, 37.7, 2_267)]
+
+
+@pytest.mark.parametrize("triangles, views, workers, seconds, peak_mb", MEASURED)
+def test_the_estimate_is_near_the_measured_builds(triangles, views, workers, seconds, peak_mb, monkeypatch):
+    monkeypatch.setattr("os.cpu_count", lambda: workers)
+    est = estimate_build(triangles, views)
+    assert est.workers == workers
+    assert 0.6 * seconds < est.seconds < 1.6 * seconds
+    assert 0.6 * peak_mb < est.peak_bytes / 1e6 < 1.6 * peak_mb
+
+
+def test_the_estimate_grows_with_views_and_triangles():
+    a, b = estimate_build(10_000, 1_000, workers=2), estimate_build(10_000, 2_000, workers=2)
+    assert b.seconds - a.seconds == pytest.approx(a.seconds - estimate_build(10_000, 0, workers=2).seconds)
+    assert estimate_build(1_000_000, 1_000, workers=2).peak_bytes > 2 * a.peak_bytes
+    assert worker_count(47, 8) == 1 and worker_count(480, 8) == 8 and worker_count(480, 2) == 2
+
+
+def test_score_prints_the_estimate_first_and_shows_progress(tmp_path, capfd, monkeypatch):
+    monkeypatch.setenv("VPDRAKE_CACHE", str(tmp_path / "cache"))
+    part = tmp_path / "blk.stl"
+    trimesh.creation.box((0.12, 0.08, 0.05)).export(part)
+    poses = tmp_path / "p.csv"
+    poses.write_text("x,y,z,qx,qy,qz,qw\n1.25,-0.6,1.47,1,0,0,0\n1.3,-0.6,1.47,1,0,0,0\n")
+    assert main(["score", "--workpiece", str(part), "--poses", str(poses)]) == 0
+    err = capfd.readouterr().err
+    line = next(ln for ln in err.replace("\r", "\n").splitlines() if "views x 12 triangles" in ln)
+    assert "about" in line and "GB" in line
+    assert err.index("views x 12 triangles") < err.index("visibility  :")  # before the build's first bar
+    assert "score       :" in err and "2/2" in err
