@@ -14,12 +14,13 @@ from vpdrake.robot import make_urdf
 from vpdrake.robot.ur_kinematics import (
     Q_HOME,
     UR10E,
+    UR_JOINT_NAMES,
     URParams,
-    dh_frames,
     fk,
     fk_batch,
     ik,
     ik_batch,
+    ik_solutions,
     ik_status,
     ik_status_batch,
 )
@@ -113,6 +114,7 @@ def test_params_are_the_nominal_ur10e() -> None:
     np.testing.assert_allclose(UR10E.q_upper, UPPER, atol=0)
     np.testing.assert_allclose(UR10E.v_max, V_MAX, rtol=1e-15)
     assert Q_HOME.shape == (6,)
+    assert UR_JOINT_NAMES == JOINTS
     assert np.all(Q_HOME >= LOWER) and np.all(Q_HOME <= UPPER)
 
 
@@ -139,7 +141,6 @@ def test_drake_and_fk_match_independent_dh(drake_arm) -> None:
     rng = np.random.default_rng(20240601)
     Q = random_q(rng, 150)
     batch = fk_batch(Q)
-    all_frames = dh_frames(Q)
     for k, q in enumerate(Q):
         ref = ref_frames(q)
         plant.SetPositions(pc, q)
@@ -147,7 +148,6 @@ def test_drake_and_fk_match_independent_dh(drake_arm) -> None:
         np.testing.assert_allclose(X_WT, ref[6], atol=1e-9)
         np.testing.assert_allclose(fk(q), ref[6], atol=1e-9)
         np.testing.assert_allclose(batch[k], ref[6], atol=1e-9)
-        np.testing.assert_allclose(all_frames[k], np.array(ref), atol=1e-9)
         # Link i's frame is DH frame i-1 turned by q_i about z: same origin, same z axis.
         for i, frame in enumerate(frames):
             X_WL = plant.CalcRelativeTransform(pc, world, frame).GetAsMatrix4()
@@ -403,8 +403,9 @@ def test_ik_never_raises_on_bad_poses() -> None:
 
 
 def test_matches_ur_analytic_ik_package() -> None:
-    """Second, independent implementation (C++ `ur-analytic-ik`), when it is installed."""
-    uai = pytest.importorskip("ur_analytic_ik")
+    """Second, independent implementation (C++ `ur-analytic-ik`, a test dependency)."""
+    import ur_analytic_ik as uai
+
     rng = np.random.default_rng(5)
     for q in random_q(rng, 50):
         X = fk(q)
@@ -414,3 +415,20 @@ def test_matches_ur_analytic_ik_package() -> None:
         d = np.abs(wrapped(theirs[:, None, :] - ours[None, :, :])).max(axis=-1)
         assert len(theirs) == len(ours)
         assert d.min(axis=1).max() < 1e-7 and d.min(axis=0).max() < 1e-7
+
+
+def test_batched_solutions_are_the_per_pose_ones_and_distinct() -> None:
+    rng = np.random.default_rng(13)
+    Q = random_q(rng, 40)
+    # Add singular poses, where coinciding branches must be reported once.
+    Q = np.vstack([Q, [[0.0] * 6, [0.5, -1.2, 1.4, -1.0, 0.0, 0.3], [2.0, -2.0, math.pi, 0.5, 1.0, 0.0]]])
+    X = np.array([ref_fk(q) for q in Q])
+    for q_ref in (None, Q_HOME):
+        together = ik_solutions(X, q_ref=q_ref)
+        assert len(together) == len(X)
+        for k, sols in enumerate(together):
+            alone = ik(X[k], q_ref=q_ref)
+            np.testing.assert_array_equal(sols, alone)
+            _assert_branches_solve(sols, X[k])
+            d = np.abs(wrapped(sols[:, None, :] - sols[None, :, :])).max(axis=-1)
+            assert np.all(d[~np.eye(len(sols), dtype=bool)] > 1e-8)  # no solution twice

@@ -43,8 +43,6 @@ from vpdrake.cell.sensor_mount import bracket_box
 from vpdrake.cell.depth_noise import DepthNoise
 
 RENDERER = "vtk"
-ROBOT_JOINTS = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
-                "wrist_1_joint", "wrist_2_joint", "wrist_3_joint")
 WORKPIECE_RGBA = (0.72, 0.74, 0.78, 1.0)
 TABLE_RGBA = (0.45, 0.35, 0.25, 1.0)
 SENSOR_RGBA = (0.15, 0.15, 0.18, 1.0)

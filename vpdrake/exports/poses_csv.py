@@ -12,15 +12,11 @@ from scipy.spatial.transform import Rotation
 
 from vpdrake.util.atomic import write_text_atomic
 from vpdrake.util.errors import VpdrakeError
+from vpdrake.views.candidates import R_ES  # the seed's lens frame E -> our optical frame S
 
 HEADER = ("x", "y", "z", "qx", "qy", "qz", "qw")
 CONVENTIONS = ("optical", "seed")
 
-# Columns are the optical frame S's axes expressed in the seed's frame E (+x out of the lens):
-# S.z (optical axis) = E.x, S.x = -E.y, S.y = -E.z.
-R_ES = np.array([[0.0, 0.0, 1.0],
-                 [-1.0, 0.0, 0.0],
-                 [0.0, -1.0, 0.0]])
 
 _ORTHO_TOL = 1e-6
 # A quaternion written with 4 decimals is off unit norm by at most ~1e-4: accept that, refuse what

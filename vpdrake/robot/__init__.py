@@ -4,15 +4,16 @@ from vpdrake.robot.ur_kinematics import (
     IK_STATUSES,
     Q_HOME,
     UR10E,
+    UR_JOINT_NAMES,
     URParams,
-    dh_frames,
     fk,
     fk_batch,
     ik,
     ik_batch,
+    ik_solutions,
     ik_status,
     ik_status_batch,
 )
 
-__all__ = ["IK_STATUSES", "Q_HOME", "UR10E", "URParams", "dh_frames", "fk", "fk_batch", "ik", "ik_batch",
-           "ik_status", "ik_status_batch"]
+__all__ = ["IK_STATUSES", "Q_HOME", "UR10E", "UR_JOINT_NAMES", "URParams", "fk", "fk_batch", "ik", "ik_batch",
+           "ik_solutions", "ik_status", "ik_status_batch"]

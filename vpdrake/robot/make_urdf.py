@@ -23,12 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
-from vpdrake.robot.ur_kinematics import UR10E, URParams
+from vpdrake.robot.ur_kinematics import UR10E, UR_JOINT_NAMES, URParams
 
 LINKS = ("base_link", "shoulder_link", "upper_arm_link", "forearm_link",
          "wrist_1_link", "wrist_2_link", "wrist_3_link")
-JOINTS = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
-          "wrist_1_joint", "wrist_2_joint", "wrist_3_joint")
 # kg, Universal Robots' UR10e dynamics data (33.1 kg for the arm, data sheet: 33.5 kg).
 MASSES = (4.0, 7.369, 13.051, 3.989, 2.1, 1.98, 0.615)
 # N m, UR10e rated joint torques (size 4, 4, 3, 2, 2, 2 joints).
@@ -208,7 +206,7 @@ def urdf_text(p: URParams = UR10E) -> str:
             out += _geometry_xml("collision", s)
         out.append("  </link>")
     out.append('  <link name="tool0"/>')
-    for i, joint in enumerate(JOINTS):
+    for i, joint in enumerate(UR_JOINT_NAMES):
         # Joint i sits at DH frame i-1 (identity for the base joint) and turns about its z axis.
         xyz = (0.0, 0.0, 0.0) if i == 0 else (p.a[i - 1], 0.0, p.d[i - 1])
         rpy = (0.0, 0.0, 0.0) if i == 0 else (p.alpha[i - 1], 0.0, 0.0)
@@ -226,7 +224,7 @@ def urdf_text(p: URParams = UR10E) -> str:
             f'    <origin xyz="{_v((p.a[5], 0.0, p.d[5]))}" rpy="{_v((p.alpha[5], 0.0, 0.0))}"/>',
             "  </joint>"]
     # Transmissions make Drake create one actuator per joint, carrying the effort limits.
-    for joint in JOINTS:
+    for joint in UR_JOINT_NAMES:
         stem = joint.removesuffix("_joint")
         out += [f'  <transmission name="{stem}_trans">',
                 "    <type>transmission_interface/SimpleTransmission</type>",

@@ -6,8 +6,9 @@ Standard DH: frame i in frame i-1 is  Rz(q_i) Tz(d_i) Tx(a_i) Rx(alpha_i).
 
 The IK follows the usual UR decomposition (Hawkins 2013, "Analytic Inverse Kinematics for the
 Universal Robots UR-5/UR-10 Arms"): shoulder pan from the wrist centre, wrist 2 and wrist 3 from
-the orientation, then the planar shoulder/elbow/wrist-1 chain. `ik_batch` solves whole batches
-of poses with numpy; `ik` / `ik_status` run the same maths in plain floats for one pose (~20-35 us).
+the orientation, then the planar shoulder/elbow/wrist-1 chain. One implementation of each, batched
+over poses with numpy (`fk_batch`, `ik_batch`, `ik_status_batch`); `fk`, `ik` and `ik_status` are thin
+wrappers that run it on one pose.
 
 Branch index b = 4*s + 2*w + e (s: shoulder left/right, w: wrist flip, e: elbow up/down) in
 `ik_batch`, so a branch keeps its meaning from pose to pose.
@@ -35,6 +36,8 @@ _LIMIT_TOL = 1e-9
 _NUDGE_TOL = 1e-11
 # Two branches whose split angle (2 phi, 2 q3) is below 2 * _SAME rad are one solution.
 _SAME = 5e-10
+# m^2: o3's distance from joint 2 no longer depends on q6 (o3 on the wrist-3 axis): rounding-level amplitude.
+_FLAT_AMP = 1e-15
 
 
 @dataclass(frozen=True)
@@ -90,35 +93,9 @@ UR10E = URParams(
 # "ready" pose: far from every singularity and self-collision free.
 Q_HOME = np.array([0.0, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0])
 
-
-def dh_frames(q: np.ndarray, params: URParams = UR10E) -> np.ndarray:
-    """All DH frames for configurations q (n,6) or (6,) rad: (n,7,4,4) or (7,4,4), X_B0..X_B6 in base_link."""
-    q = np.asarray(q, dtype=float)
-    single = q.ndim == 1
-    qb = np.atleast_2d(q)
-    if qb.shape[-1] != 6 or qb.ndim != 2:
-        raise ValueError(f"q must have shape (6,) or (n, 6), got {q.shape}")
-    n = qb.shape[0]
-    out = np.empty((n, 7, 4, 4))
-    out[:, 0] = np.eye(4)
-    c, s = np.cos(qb), np.sin(qb)
-    for i in range(6):
-        ca, sa = math.cos(params.alpha[i]), math.sin(params.alpha[i])
-        A = np.zeros((n, 4, 4))
-        A[:, 0, 0] = c[:, i]
-        A[:, 0, 1] = -s[:, i] * ca
-        A[:, 0, 2] = s[:, i] * sa
-        A[:, 0, 3] = params.a[i] * c[:, i]
-        A[:, 1, 0] = s[:, i]
-        A[:, 1, 1] = c[:, i] * ca
-        A[:, 1, 2] = -c[:, i] * sa
-        A[:, 1, 3] = params.a[i] * s[:, i]
-        A[:, 2, 1] = sa
-        A[:, 2, 2] = ca
-        A[:, 2, 3] = params.d[i]
-        A[:, 3, 3] = 1.0
-        out[:, i + 1] = out[:, i] @ A
-    return out[0] if single else out
+# The arm's joints in DH order (q_1 .. q_6), as the URDF, Drake and the controller name them.
+UR_JOINT_NAMES = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
+                  "wrist_1_joint", "wrist_2_joint", "wrist_3_joint")
 
 
 def fk_batch(q: np.ndarray, params: URParams = UR10E) -> np.ndarray:
@@ -170,31 +147,7 @@ def fk(q: np.ndarray, params: URParams = UR10E) -> np.ndarray:
     q = np.asarray(q, dtype=float)
     if q.shape != (6,):
         raise ValueError(f"q must have shape (6,), got {q.shape}")
-    # Same closed form as `fk_batch` in plain floats (numpy's per-call overhead dominates for n=1).
-    d1, d4, d5, d6 = params.d[0], params.d[3], params.d[4], params.d[5]
-    a2, a3 = params.a[1], params.a[2]
-    q1, q2, q3, q4, q5, q6 = q.tolist()
-    c1, s1 = math.cos(q1), math.sin(q1)
-    c2, s2 = math.cos(q2), math.sin(q2)
-    c23, s23 = math.cos(q2 + q3), math.sin(q2 + q3)
-    c234, s234 = math.cos(q2 + q3 + q4), math.sin(q2 + q3 + q4)
-    c5, s5 = math.cos(q5), math.sin(q5)
-    c6, s6 = math.cos(q6), math.sin(q6)
-    cols = (
-        (c234 * c5 * c6 - s234 * s6, s234 * c5 * c6 + c234 * s6, s5 * c6),
-        (-c234 * c5 * s6 - s234 * c6, -s234 * c5 * s6 + c234 * c6, -s5 * s6),
-        (-c234 * s5, -s234 * s5, c5),
-    )
-    p_u = a2 * c2 + a3 * c23 + d5 * s234 - d6 * c234 * s5
-    p_up = d1 + a2 * s2 + a3 * s23 - d5 * c234 - d6 * s234 * s5
-    p_z = d4 + d6 * c5
-    (xu, xup, xz), (yu, yup, yz), (zu, zup, zz) = cols
-    return np.array([
-        [xu * c1 + xz * s1, yu * c1 + yz * s1, zu * c1 + zz * s1, p_u * c1 + p_z * s1],
-        [xu * s1 - xz * c1, yu * s1 - yz * c1, zu * s1 - zz * c1, p_u * s1 - p_z * c1],
-        [xup, yup, zup, p_up],
-        [0.0, 0.0, 0.0, 1.0],
-    ])
+    return fk_batch(q[None], params)[0]
 
 
 def _wrap_to_limits(q: np.ndarray, ref: np.ndarray, lo: np.ndarray, hi: np.ndarray
@@ -217,9 +170,9 @@ def _planar_reach2(params: URParams) -> tuple[float, float]:
     return (a2 - a3) ** 2, (a2 + a3) ** 2
 
 
-def _project_q6_np(q6: np.ndarray, P0x: np.ndarray, P0y: np.ndarray, Xx1: np.ndarray, Xz: np.ndarray,
-                   Yx1: np.ndarray, Yz: np.ndarray, d5: float, L2: tuple[float, float]
-                   ) -> tuple[np.ndarray, np.ndarray]:
+def _project_q6(q6: np.ndarray, P0x: np.ndarray, P0y: np.ndarray, Xx1: np.ndarray, Xz: np.ndarray,
+                Yx1: np.ndarray, Yz: np.ndarray, d5: float, L2: tuple[float, float]
+                ) -> tuple[np.ndarray, np.ndarray]:
     """q6 nearest the given one (rad) that puts o3 = P0 + d5 (s6 Xp + c6 Yp) within the 2R reach; (q6', feasible).
 
     |o3|^2 = |P0|^2 + d5^2 + 2 d5 rho cos(q6 - beta): exact at the wrist singularity (Xp, Yp
@@ -230,7 +183,7 @@ def _project_q6_np(q6: np.ndarray, P0x: np.ndarray, P0y: np.ndarray, Xx1: np.nda
     base = P0x * P0x + P0y * P0y + d5 * d5
     amp = 2.0 * d5 * np.hypot(A, B)
     slack = _DOMAIN_TOL * 0.5 * (L2[1] - L2[0])     # the c3 tolerance in m^2
-    flat = amp <= 1e-15
+    flat = amp <= _FLAT_AMP
     amp_safe = np.where(flat, 1.0, amp)
     cmin = (L2[0] - base) / amp_safe
     cmax = (L2[1] - base) / amp_safe
@@ -246,33 +199,13 @@ def _project_q6_np(q6: np.ndarray, P0x: np.ndarray, P0y: np.ndarray, Xx1: np.nda
     return q6p, feas
 
 
-def _project_q6(q6: float, P0x: float, P0y: float, Xx1: float, Xz: float, Yx1: float, Yz: float,
-                d5: float, L2: tuple[float, float]) -> float | None:
-    """`_project_q6_np` for one branch in plain floats; None where no q6 lets the 2R chain reach."""
-    A = P0x * Xx1 + P0y * Xz
-    B = P0x * Yx1 + P0y * Yz
-    base = P0x * P0x + P0y * P0y + d5 * d5
-    amp = 2.0 * d5 * math.hypot(A, B)
-    slack = _DOMAIN_TOL * 0.5 * (L2[1] - L2[0])
-    if amp <= 1e-15:
-        return q6 if L2[0] - slack <= base <= L2[1] + slack else None
-    cmin = (L2[0] - base) / amp
-    cmax = (L2[1] - base) / amp
-    if cmin > 1.0 + slack / amp or cmax < -1.0 - slack / amp:
-        return None
-    beta = math.atan2(A, B)
-    dref = (q6 - beta + math.pi) % _TWO_PI - math.pi
-    if cmin <= math.cos(dref) <= cmax:
-        return q6
-    lo = math.acos(min(1.0, max(-1.0, cmax)))
-    hi = math.acos(min(1.0, max(-1.0, cmin)))
-    mag = min(max(abs(dref), lo), hi)
-    return beta + (mag if dref >= 0 else -mag)
-
-
 def _ik_analytic(X_BT: np.ndarray, params: URParams, q6_ref: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray]:
-    """Raw branches for poses X_BT (n,4,4): q (n,8,6) rad (unwrapped) and exists (n,8)."""
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Raw branches for poses X_BT (n,4,4): q (n,8,6) rad (unwrapped), exists (n,8) and repeat (n,8).
+
+    repeat marks a branch that coincides with a lower-numbered one at a singularity (shoulder:
+    phi ~ 0; wrist: sin q5 ~ 0; elbow: q3 ~ 0 or pi), so that `ik` returns distinct solutions.
+    """
     d1, d4, d5, d6 = params.d[0], params.d[3], params.d[4], params.d[5]
     a2, a3 = params.a[1], params.a[2]
     R = X_BT[:, :3, :3]
@@ -325,7 +258,7 @@ def _ik_analytic(X_BT: np.ndarray, params: URParams, q6_ref: np.ndarray
         # feasible value nearest q_ref), and nudged near it when rounding put o3 just out of reach.
         need = singular | (np.abs(c3) > 1.0 + _DOMAIN_TOL)
         if need.any():
-            q6p, feas = _project_q6_np(q6, P0x, P0y, Xx1, Xz, Yx1, Yz, d5, L2)
+            q6p, feas = _project_q6(q6, P0x, P0y, Xx1, Xz, Yx1, Yz, d5, L2)
             nudge = np.abs((q6p - q6 + math.pi) % _TWO_PI - math.pi)
             accept = need & feas & (singular | (s5abs[:, :, None] * nudge <= _NUDGE_TOL))
             q6 = np.where(accept, q6p, q6)
@@ -354,7 +287,11 @@ def _ik_analytic(X_BT: np.ndarray, params: URParams, q6_ref: np.ndarray
                   np.broadcast_to(q6[..., None], shape)], axis=-1).reshape(n, 8, 6)
     exists = np.broadcast_to((ok1[:, None, None, None] & ok3[..., None]), shape).reshape(n, 8)
     exists = exists & np.isfinite(q).all(axis=-1)
-    return q, exists
+    repeat = np.zeros(shape, dtype=bool)
+    repeat[:, 1] |= (phi < _SAME)[:, None, None]                    # shoulder sides meet
+    repeat[:, :, 1] |= singular[:, :, 0, None]                      # wrist flips meet
+    repeat[..., 1] |= (q3a < _SAME) | (q3a > math.pi - _SAME)       # elbow up/down meet
+    return q, exists, repeat.reshape(n, 8)
 
 
 def _as_poses(X_BT: np.ndarray) -> np.ndarray:
@@ -364,6 +301,14 @@ def _as_poses(X_BT: np.ndarray) -> np.ndarray:
         X = X[None]
     if X.ndim != 3 or X.shape[1:] != (4, 4):
         raise ValueError(f"X_BT must have shape (4, 4) or (n, 4, 4), got {np.shape(X_BT)}")
+    return X
+
+
+def _one_pose(X_BT: np.ndarray) -> np.ndarray:
+    """X_BT as a float (4,4) array; ValueError for any other shape."""
+    X = np.asarray(X_BT, dtype=float)
+    if X.shape != (4, 4):
+        raise ValueError(f"X_BT must have shape (4, 4), got {X.shape}")
     return X
 
 
@@ -378,95 +323,30 @@ def ik_batch(X_BT: np.ndarray, params: URParams = UR10E, q_ref: np.ndarray | Non
     X = _as_poses(X_BT)
     n = X.shape[0]
     ref = np.zeros((n, 6)) if q_ref is None else np.broadcast_to(np.asarray(q_ref, float), (n, 6))
-    q, exists = _ik_analytic(X, params, ref[:, 5])
+    q, exists, _ = _ik_analytic(X, params, ref[:, 5])
     q, in_lim = _wrap_to_limits(q, ref[:, None, :], params.lower, params.upper)
     valid = exists & in_lim
     q = np.where(valid[..., None], q, np.nan)
     return q, valid
 
 
-def _ik_scalar(X: np.ndarray, params: URParams, q6_ref: float) -> list[list[float]]:
-    """Raw (unwrapped) branches for one pose X (4,4) in plain floats; the same maths as `_ik_analytic`.
-
-    A call with one pose is dominated by numpy's per-operation overhead, so `ik` uses this
-    scalar twin (about 10x faster); the two are cross-checked in the tests. Unlike the batch
-    version it drops branches that coincide at a singularity (within ~1e-9 rad), so every
-    returned branch is a distinct solution.
-    """
-    d1, d4, d5, d6 = params.d[0], params.d[3], params.d[4], params.d[5]
-    a2, a3 = params.a[1], params.a[2]
-    (r00, r01, r02, tx), (r10, r11, r12, ty), (r20, r21, r22, tz) = X[:3].tolist()
-    if not all(map(math.isfinite, (r00, r01, r02, tx, r10, r11, r12, ty, r20, r21, r22, tz))):
-        return []
-    out: list[list[float]] = []
-    L2 = _planar_reach2(params)
-    px, py = tx - d6 * r02, ty - d6 * r12
-    h2 = px * px + py * py - d4 * d4
-    if h2 < -_DOMAIN_TOL * d4 * d4:
-        return out
-    phi = math.atan2(math.sqrt(max(h2, 0.0)), d4)
-    psi = math.atan2(py, px)
-    q1s = (psi + math.pi / 2 + phi,) if phi < _SAME else (psi + math.pi / 2 + phi, psi + math.pi / 2 - phi)
-    for q1 in q1s:
-        c1, s1 = math.cos(q1), math.sin(q1)
-        xz, yz, zz = r00 * s1 - r10 * c1, r01 * s1 - r11 * c1, r02 * s1 - r12 * c1
-        Xx1, Yx1, Zx1 = r00 * c1 + r10 * s1, r01 * c1 + r11 * s1, r02 * c1 + r12 * s1
-        P0x, P0y = tx * c1 + ty * s1 - d6 * Zx1, tz - d1 - d6 * r22
-        s5abs = math.hypot(xz, yz)
-        singular = s5abs < _WRIST_SINGULAR
-        # At the wrist singularity both flips give the same q5 (mod 2pi) and the same q6.
-        for sgn in ((1.0,) if singular else (1.0, -1.0)):
-            q5 = math.atan2(sgn * s5abs, zz)
-            s5, c5 = math.sin(q5), math.cos(q5)
-            q6 = q6_ref if singular else math.atan2(-sgn * yz, sgn * xz)
-            c6, s6 = math.cos(q6), math.sin(q6)
-            p13x = P0x + d5 * (s6 * Xx1 + c6 * Yx1)
-            p13y = P0y + d5 * (s6 * r20 + c6 * r21)
-            c3 = (p13x * p13x + p13y * p13y - a2 * a2 - a3 * a3) / (2.0 * a2 * a3)
-            if singular or abs(c3) > 1.0 + _DOMAIN_TOL:
-                # See `_ik_analytic`: q6 must let the 2R chain reach o3.
-                q6n = _project_q6(q6, P0x, P0y, Xx1, r20, Yx1, r21, d5, L2)
-                if q6n is None:
-                    continue
-                if q6n != q6:
-                    if not singular and s5abs * abs((q6n - q6 + math.pi) % _TWO_PI - math.pi) > _NUDGE_TOL:
-                        continue
-                    q6 = q6n
-                    c6, s6 = math.cos(q6), math.sin(q6)
-                    p13x = P0x + d5 * (s6 * Xx1 + c6 * Yx1)
-                    p13y = P0y + d5 * (s6 * r20 + c6 * r21)
-                    c3 = (p13x * p13x + p13y * p13y - a2 * a2 - a3 * a3) / (2.0 * a2 * a3)
-                if abs(c3) > 1.0 + _DOMAIN_TOL:
-                    continue
-            x4x = c5 * (c6 * Xx1 - s6 * Yx1) - s5 * Zx1
-            x4y = c5 * (c6 * r20 - s6 * r21) - s5 * r22
-            c3 = min(1.0, max(-1.0, c3))
-            q3a = math.acos(c3)
-            ang13 = math.atan2(p13y, p13x)
-            q234 = math.atan2(x4y, x4x)
-            for q3 in ((q3a,) if q3a < _SAME or q3a > math.pi - _SAME else (q3a, -q3a)):
-                q2 = ang13 - math.atan2(a3 * math.sin(q3), a2 + a3 * c3)
-                out.append([q1, q2, q3, q234 - q2 - q3, q5, q6])
+def ik_solutions(X_BT: np.ndarray, params: URParams = UR10E, q_ref: np.ndarray | None = None
+                 ) -> list[np.ndarray]:
+    """`ik` for each of the poses X_BT (n,4,4) in one batched solve: a list of n (k_i,6) arrays, rad."""
+    X = _as_poses(X_BT)
+    n = X.shape[0]
+    ref = np.zeros(6) if q_ref is None else np.asarray(q_ref, dtype=float).reshape(6)
+    q, exists, repeat = _ik_analytic(X, params, np.full(n, ref[5]))
+    q, in_lim = _wrap_to_limits(q, np.broadcast_to(ref, q.shape), params.lower, params.upper)
+    keep = exists & in_lim & ~repeat
+    out = []
+    for qk, kk in zip(q, keep):
+        sols = qk[kk]
+        # Branch order is the tie-break: a stable sort keeps the b = 4s + 2w + e order among equals.
+        order = (np.argsort(((sols - ref) ** 2).sum(axis=1), kind="stable") if q_ref is not None
+                 else np.lexsort(sols.T[::-1]))
+        out.append(sols[order])
     return out
-
-
-def _wrap_scalar(q: list[float], ref: list[float], lo: tuple[float, ...], hi: tuple[float, ...]
-                 ) -> list[float] | None:
-    """`_wrap_to_limits` for one branch in plain floats; None when a joint cannot reach its limits."""
-    res = []
-    for qj, rj, lj, hj in zip(q, ref, lo, hi):
-        base = qj + _TWO_PI * math.floor((rj - qj) / _TWO_PI + 0.5)
-        if not lj - _LIMIT_TOL <= base <= hj + _LIMIT_TOL:
-            # The nearest equivalent is outside the limits: try one turn either way.
-            best, best_d = None, math.inf
-            for c in (base - _TWO_PI, base + _TWO_PI):
-                if lj - _LIMIT_TOL <= c <= hj + _LIMIT_TOL and abs(c - rj) < best_d:
-                    best, best_d = c, abs(c - rj)
-            if best is None:
-                return None
-            base = best
-        res.append(hj if base > hj else (lj if base < lj else base))
-    return res
 
 
 def ik(X_BT: np.ndarray, params: URParams = UR10E, q_ref: np.ndarray | None = None) -> np.ndarray:
@@ -476,22 +356,9 @@ def ik(X_BT: np.ndarray, params: URParams = UR10E, q_ref: np.ndarray | None = No
     to q_ref and rows are sorted by Euclidean joint distance to q_ref, otherwise angles are the
     ones closest to 0 and rows are sorted lexicographically. Unreachable: shape (0, 6).
     At the wrist singularity (sin q5 = 0) q6 is free: it is q_ref[5] (or 0), or the value nearest
-    to it that the shoulder/elbow chain can still reach.
+    to it that the shoulder/elbow chain can still reach. Many poses: `ik_solutions` (one batched solve).
     """
-    X = np.asarray(X_BT, dtype=float)
-    if X.shape != (4, 4):
-        raise ValueError(f"X_BT must have shape (4, 4), got {X.shape}")
-    ref = [0.0] * 6 if q_ref is None else [float(v) for v in np.asarray(q_ref, dtype=float).reshape(6)]
-    sols: list[list[float]] = []
-    for q in _ik_scalar(X, params, ref[5]):
-        w = _wrap_scalar(q, ref, params.q_lower, params.q_upper)
-        if w is not None:
-            sols.append(w)
-    if q_ref is not None:
-        sols.sort(key=lambda w: sum((a - b) ** 2 for a, b in zip(w, ref)))
-    else:
-        sols.sort()
-    return np.array(sols, dtype=float).reshape(len(sols), 6)
+    return ik_solutions(_one_pose(X_BT)[None], params, q_ref)[0]
 
 
 IK_STATUSES = ("ok", "out_of_reach", "joint_limits")
@@ -501,7 +368,7 @@ def ik_status_batch(X_BT: np.ndarray, params: URParams = UR10E) -> np.ndarray:
     """Per pose X_BT (n,4,4): "ok", "out_of_reach" (no analytic branch) or "joint_limits" (n,) str."""
     X = _as_poses(X_BT)
     n = X.shape[0]
-    q, exists = _ik_analytic(X, params, np.zeros(n))
+    q, exists, _ = _ik_analytic(X, params, np.zeros(n))
     _, in_lim = _wrap_to_limits(q, np.zeros((n, 1, 6)), params.lower, params.upper)
     out = np.full(n, "out_of_reach", dtype=object)
     out[exists.any(axis=1)] = "joint_limits"
@@ -511,13 +378,4 @@ def ik_status_batch(X_BT: np.ndarray, params: URParams = UR10E) -> np.ndarray:
 
 def ik_status(X_BT: np.ndarray, params: URParams = UR10E) -> str:
     """Why `ik` finds (or does not find) a solution for X_BT (4,4): "ok" | "out_of_reach" | "joint_limits"."""
-    X = np.asarray(X_BT, dtype=float)
-    if X.shape != (4, 4):
-        raise ValueError(f"X_BT must have shape (4, 4), got {X.shape}")
-    raw = _ik_scalar(X, params, 0.0)
-    if not raw:
-        return "out_of_reach"
-    ref = [0.0] * 6
-    if any(_wrap_scalar(q, ref, params.q_lower, params.q_upper) is not None for q in raw):
-        return "ok"
-    return "joint_limits"
+    return str(ik_status_batch(_one_pose(X_BT)[None], params)[0])

@@ -35,12 +35,6 @@ class CandidateSet:
     def __len__(self) -> int:
         return len(self.poses)
 
-    def subset(self, idx: np.ndarray) -> "CandidateSet":
-        """The views at indices idx, in that order."""
-        idx = np.asarray(idx, dtype=int)
-        labels = tuple(self.labels[i] for i in idx) if self.labels else ()
-        return CandidateSet(self.name, self.poses[idx], labels)
-
 
 @dataclass(frozen=True)
 class SeedGridParams:

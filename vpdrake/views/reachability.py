@@ -111,22 +111,6 @@ def count_reasons(reaches: Sequence[Reach]) -> dict[str, int]:
     return {k: int(c.get(k, 0)) for k in REASONS}
 
 
-def look_at(p_W_target: np.ndarray, p_W_eye: np.ndarray, up_hint: np.ndarray | None = None) -> np.ndarray:
-    """Sensor pose (4x4) at p_W_eye with +z towards the target; +x as horizontal as possible."""
-    z = np.asarray(p_W_target, float) - np.asarray(p_W_eye, float)
-    z /= np.linalg.norm(z)
-    ref = np.array([1.0, 0.0, 0.0]) if up_hint is None else np.asarray(up_hint, float)
-    if abs(ref @ z) > 0.95:
-        ref = np.array([0.0, 1.0, 0.0])
-    y = np.cross(z, ref)
-    y /= np.linalg.norm(y)
-    x = np.cross(y, z)
-    X = np.eye(4)
-    X[:3, :3] = np.column_stack([x, y, z])
-    X[:3, 3] = p_W_eye
-    return X
-
-
 def rotate_about_optical_axis(X_WS: np.ndarray, angle: float) -> np.ndarray:
     """The same view rolled by `angle` (rad) about its own +z."""
     c, s = np.cos(angle), np.sin(angle)

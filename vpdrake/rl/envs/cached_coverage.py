@@ -48,11 +48,6 @@ class CachedCoverageSystem(LeafSystem):
         self.DeclareVectorOutputPort("coverage", 1, lambda c, o: o.SetAtIndex(0, c.get_discrete_state(self._xd).GetAtIndex(3)),
                                      {self.xd_ticket()})
 
-    def gain_of(self, context: Context, view: int) -> float:
-        """Gain view would bring now (no state change)."""
-        covered = context.get_abstract_state(self._covered).get_value()
-        return self._area * int(np.bitwise_count(self._cols[view] & ~covered).sum()) / self._norm
-
     def steps(self, context: Context) -> int:
         return int(context.get_discrete_state(self._xd).GetAtIndex(0))
 
