@@ -14,8 +14,19 @@ import trimesh
 from vpdrake.util.errors import VpdrakeError
 from vpdrake.mesh import loading
 from vpdrake.mesh.loading import body_count, load_mesh, mesh_sha256, write_obj_with_normals
+from vpdrake.util import atomic
+from vpdrake.util.folders import SEED_MESHES_DIR
 
-REFERENCE_STL = Path("/work/shared/reference/workpieces/workpiece_1.STL")
+# The seed's meshes live beside the repository (<repo>/../shared/reference/workpieces); a checkout
+# without them fails here on purpose, naming the folder, rather than skipping.
+REFERENCE_STL = SEED_MESHES_DIR / "workpiece_1.STL"
+
+
+def reference_stl() -> Path:
+    """The seed's workpiece_1.STL; fails (does not skip) when the shared folder is missing."""
+    assert REFERENCE_STL.is_file(), (f"{REFERENCE_STL} is missing: put the shared reference meshes at "
+                                     f"{SEED_MESHES_DIR} (beside the repository)")
+    return REFERENCE_STL
 BOX = (0.3, 0.2, 0.1)  # m
 BOX_AREA = 2 * (0.3 * 0.2 + 0.2 * 0.1 + 0.1 * 0.3)  # 0.22 m^2
 
@@ -308,11 +319,23 @@ def test_write_is_atomic_over_existing(tmp_path, box, monkeypatch):
     def boom(*_args, **_kwargs):
         raise OSError("disk full")
 
-    monkeypatch.setattr(loading.os, "replace", boom)
+    monkeypatch.setattr(atomic.os, "replace", boom)
     with pytest.raises(OSError):
         write_obj_with_normals(trimesh.Trimesh(*box, process=False), path)
     assert path.read_bytes() == before  # the old file is untouched
     assert [p.name for p in tmp_path.iterdir()] == ["box.obj"]  # and the temp file was removed
+
+
+def test_written_files_get_ordinary_permissions(tmp_path, box):
+    # mkstemp's temporaries are private (0600); the file that replaces the target must not be.
+    import os
+
+    mask = os.umask(0o022)
+    try:
+        path = write_obj_with_normals(trimesh.Trimesh(*box, process=False), tmp_path / "box.obj")
+    finally:
+        os.umask(mask)
+    assert path.stat().st_mode & 0o777 == 0o644
 
 
 def test_mesh_sha256(tmp_path, box):
@@ -320,10 +343,9 @@ def test_mesh_sha256(tmp_path, box):
     assert mesh_sha256(path) == hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-@pytest.mark.skipif(not REFERENCE_STL.exists(), reason="reference workpiece not available")
 def test_reference_workpiece_loads_with_warnings(caplog):
     with caplog.at_level(logging.WARNING, logger="vpdrake.mesh.loading"):
-        mesh = load_mesh(REFERENCE_STL)
+        mesh = load_mesh(reference_stl())
     np.testing.assert_allclose(mesh.extents, (0.62, 0.82, 0.094), atol=1e-6)
     assert len(mesh.faces) == 788
     assert not mesh.is_watertight and body_count(mesh) == 10

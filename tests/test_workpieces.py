@@ -24,9 +24,18 @@ from vpdrake.mesh import (
     workpiece_summary,
 )
 from vpdrake.mesh.authoring import FLANGE
-from vpdrake.util.folders import REPO_ROOT, WORKPIECES_DIR
+from vpdrake.util.folders import REPO_ROOT, SEED_MESHES_DIR, WORKPIECES_DIR
 
-REFERENCE_STL = Path("/work/shared/reference/workpieces/workpiece_1.STL")
+# The seed's meshes live beside the repository (<repo>/../shared/reference/workpieces); a checkout
+# without them fails here on purpose, naming the folder, rather than skipping.
+REFERENCE_STL = SEED_MESHES_DIR / "workpiece_1.STL"
+
+
+def reference_stl() -> Path:
+    """The seed's workpiece_1.STL; fails (does not skip) when the shared folder is missing."""
+    assert REFERENCE_STL.is_file(), (f"{REFERENCE_STL} is missing: put the shared reference meshes at "
+                                     f"{SEED_MESHES_DIR} (beside the repository)")
+    return REFERENCE_STL
 NAMES = ["bracket", "ribbed_housing", "welded_frame", "flange"]
 # Through holes (handles) each part must have: genus = (2 - V + E - F) / 2 on the closed surface.
 GENUS = {
@@ -252,10 +261,9 @@ def test_user_file_in_mm(tmp_path, monkeypatch):
     assert wp.obj_path().name == f"{wp.sha256}-mm.obj"  # not confused with the same file read as metres
 
 
-@pytest.mark.skipif(not REFERENCE_STL.exists(), reason="reference workpiece not available")
 def test_reference_workpiece(caplog):
     with caplog.at_level(logging.WARNING):
-        wp = load_workpiece(REFERENCE_STL)
+        wp = load_workpiece(reference_stl())
     messages = " | ".join(r.getMessage() for r in caplog.records)
     assert "10 separate bodies" in messages and "not watertight" in messages
     summary = workpiece_summary(wp)

@@ -21,6 +21,7 @@ import yaml
 
 from vpdrake.mesh.loading import write_obj_with_normals
 from vpdrake.mesh.workpieces import CATALOG_PATH, default_user_pose
+from vpdrake.util.atomic import write_text_atomic
 from vpdrake.util.folders import WORKPIECES_DIR
 
 log = logging.getLogger(__name__)
@@ -256,10 +257,8 @@ def build_all(out_dir: Path = WORKPIECES_DIR) -> list[dict]:
         if spec.name == DEFAULT_PART:
             entry["default"] = True
         entries.append(entry)
-    # Write the catalog atomically too: a half-written catalog would break every later run.
-    tmp = out_dir / f".{CATALOG_NAME}.tmp"
-    tmp.write_text(catalog_text(entries), encoding="utf-8")
-    tmp.replace(out_dir / CATALOG_NAME)
+    # Written atomically too: a half-written catalog would break every later run.
+    write_text_atomic(out_dir / CATALOG_NAME, catalog_text(entries))
     return entries
 
 

@@ -9,8 +9,6 @@ from __future__ import annotations
 import functools
 import hashlib
 import logging
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +16,7 @@ import trimesh
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from vpdrake.util.atomic import write_bytes_atomic
 from vpdrake.util.errors import VpdrakeError
 
 log = logging.getLogger(__name__)
@@ -252,22 +251,8 @@ def obj_text(mesh: trimesh.Trimesh, header: str | None = None) -> str:
 def write_obj_with_normals(mesh: trimesh.Trimesh, path: str | Path, header: str | None = None) -> Path:
     """Write mesh as OBJ with vertex normals, atomically (temp file in the same folder, then rename)."""
     path = Path(path)
-    _write_bytes_atomic(path, obj_text(mesh, header).encode("utf-8"))
+    write_bytes_atomic(path, obj_text(mesh, header).encode("utf-8"))
     return path
-
-
-def _write_bytes_atomic(path: Path, data: bytes) -> None:
-    """Write data to path through a temporary file in the same folder and one rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600; the file is meant to be shared like any export
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 @functools.lru_cache(maxsize=1)
@@ -313,6 +298,6 @@ def cached_obj(mesh: trimesh.Trimesh, path: str | Path, header: str | None = Non
             return path
         log.warning("cached mesh %s %s; converting it again", path, problem)
     body = obj_text(mesh, header).encode("utf-8")
-    _write_bytes_atomic(path, _stamp(body) + body)
+    write_bytes_atomic(path, _stamp(body) + body)
     _VERIFIED[path] = _stat(path)  # type: ignore[assignment]
     return path

@@ -29,6 +29,8 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     _PENDING.add(tmp_path)
     try:
         yield tmp_path
+        if tmp_path.exists():  # a writer may have replaced the file; mkstemp made it private (0600)
+            os.chmod(tmp_path, 0o666 & ~_umask())
         os.replace(tmp_path, path)
     finally:
         if tmp_path.exists():
@@ -39,6 +41,13 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
 _PENDING: set[Path] = set()
 _RENAME_EXCHANGE = 2  # linux/fs.h
 _AT_FDCWD = -100
+
+
+def _umask() -> int:
+    """The process's file-creation mask (read by setting it and putting it back)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def pending_temporaries() -> list[Path]:
@@ -76,9 +85,7 @@ def replace_folder(target: str | Path) -> Iterator[Path]:
     _PENDING.add(tmp)
     try:
         yield tmp
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private; the result is an ordinary folder
+        os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes it private; the result is an ordinary folder
         if not target.exists():
             os.rename(tmp, target)
         elif not _exchange(tmp, target):
@@ -93,10 +100,16 @@ def replace_folder(target: str | Path) -> Iterator[Path]:
         _PENDING.discard(tmp)
 
 
-def write_text_atomic(path: str | Path, text: str) -> None:
-    """Write a text file atomically."""
+def write_bytes_atomic(path: str | Path, data: bytes) -> None:
+    """Write a binary file atomically."""
     with atomic_path(path) as tmp:
-        tmp.write_text(text)
+        tmp.write_bytes(data)
+
+
+def write_text_atomic(path: str | Path, text: str) -> None:
+    """Write a UTF-8 text file with "\\n" line ends (on every platform) atomically."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8", newline="\n")
 
 
 def write_json_atomic(path: str | Path, data: Any) -> None:
