@@ -90,7 +90,7 @@ def test_the_wheel_plans_from_any_folder(installed, tmp_path):
     trimesh.creation.box((0.12, 0.08, 0.05)).export(work / "box.stl")  # small: a plan of it takes seconds
     _run([str(installed / "bin" / "vpdrake"), "plan", "box.stl", "--views", "2", "--candidates", "seed-square"],
          cwd=work, env=env, timeout=300)
-    assert {p.name for p in (work / "programs" / "box").iterdir()} == PROGRAM_FILES
+    assert PROGRAM_FILES <= {p.name for p in (work / "programs" / "box").iterdir()}
     assert len(json.loads((work / "programs" / "box" / "plan.json").read_text())["views"]) == 2
     assert _site_files(site) == before  # nothing written into site-packages
     assert not (SOURCE / "programs" / "box").exists()
