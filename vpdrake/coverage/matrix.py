@@ -18,6 +18,7 @@ import scipy.sparse as sp
 
 from vpdrake import __version__
 from vpdrake.util.atomic import atomic_path
+from vpdrake.util.sparse import column_rows
 from vpdrake.util.folders import UR10E_URDF, cache_dir
 
 log = logging.getLogger(__name__)
@@ -46,8 +47,7 @@ class VisibilityMatrix:
 
     def column(self, j: int) -> np.ndarray:
         """Sample indices (sorted) measured by view j."""
-        m = self.matrix
-        return m.indices[m.indptr[j]:m.indptr[j + 1]]
+        return column_rows(self.matrix, j)
 
 
 @functools.lru_cache(maxsize=1)

@@ -6,6 +6,16 @@ import numpy as np
 
 from vpdrake.cell.sensor import SensorSpec
 
+# How far a point may lie behind the rendered surface and still count as that surface (depth_tolerance):
+# a fixed floor (m) so that a point on the rendered surface itself is never hidden by rounding; this many
+# pixel footprints (z / fx each), for the depth change across a pixel of a slanted surface; and this many
+# sigmas of the depth noise, so that a noisy depth a little in front of the point does not hide it.
+DEPTH_TOL_M = 0.002
+DEPTH_TOL_PIXELS = 2.0
+DEPTH_TOL_SIGMAS = 3.0
+# Projected points round to the nearest pixel centre (OpenCV convention: centres at integers).
+_PIXEL_ROUNDING = 0.5
+
 
 def project(p_W: np.ndarray, X_WC: np.ndarray, spec: SensorSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Project world points (n, 3) into camera C: pixel columns u, rows v (float) and depth z (m)."""
@@ -35,7 +45,7 @@ def depth_tolerance(z: np.ndarray, spec: SensorSpec) -> np.ndarray:
     It grows with distance like a pixel's footprint (slopes inside one pixel) plus the noise.
     """
     z = np.asarray(z, dtype=float)
-    return 0.002 + 2.0 * z / spec.fx + 3.0 * spec.depth_sigma(z)
+    return DEPTH_TOL_M + DEPTH_TOL_PIXELS * z / spec.fx + DEPTH_TOL_SIGMAS * spec.depth_sigma(z)
 
 
 def visible_in_depth(p_W: np.ndarray, depth: np.ndarray, X_WC: np.ndarray, spec: SensorSpec) -> np.ndarray:
@@ -43,8 +53,8 @@ def visible_in_depth(p_W: np.ndarray, depth: np.ndarray, X_WC: np.ndarray, spec:
     h, w = depth.shape
     u, v, z = project(p_W, X_WC, spec)
     ok = (z >= spec.depth_min) & (z <= spec.depth_max)
-    ui = np.floor(u + 0.5)
-    vi = np.floor(v + 0.5)
+    ui = np.floor(u + _PIXEL_ROUNDING)
+    vi = np.floor(v + _PIXEL_ROUNDING)
     ok &= (ui >= 0) & (ui < w) & (vi >= 0) & (vi < h)
     idx = np.flatnonzero(ok)
     d = depth[vi[idx].astype(int), ui[idx].astype(int)]

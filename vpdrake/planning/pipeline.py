@@ -18,6 +18,7 @@ from vpdrake.coverage.matrix import build_visibility_matrix
 from vpdrake.coverage.metrics import AreaBasis
 from vpdrake.coverage.reference import reference_views
 from vpdrake.util.errors import VpdrakeError
+from vpdrake.util.sparse import column_rows
 from vpdrake.mesh.workpieces import Workpiece
 from vpdrake.planning.motion import JointPath, order_and_connect
 from vpdrake.planning.movej import MotionParams
@@ -31,6 +32,14 @@ from vpdrake.cell.sensor import SensorSpec
 
 CANDIDATE_SETS = ("surface", "seed-square", "seed-triangle", "seed-random")
 Progress = Callable[[str, int, int], None]
+# A part whose reachable area is below this share of its inspectable area is refused as out of reach:
+# a plan over a few stray samples would only mislead (the message says to move the part).
+MIN_REACHABLE_SHARE = 1e-3
+# Float slack on "the candidates cannot reach --coverage": sums of ~1e5 sample areas round at ~1e-12.
+TARGET_RTOL = 1e-9
+# A view whose replayed coverage loses more than this share of its rendered samples (the arm, in the
+# branch picked for a short order, enters the view) keeps its rendered branch (README: "1 %").
+MAX_LOST_SHARE = 0.01
 
 
 def make_candidates(name: str, engine: CoverageEngine) -> CandidateSet:
@@ -170,7 +179,7 @@ def replay_views(engine: CoverageEngine, basis: AreaBasis, joints: np.ndarray) -
 
 def _lost_fraction(M, j: int, measured: np.ndarray) -> float:
     """Fraction of column j's samples (rendered at the checker's branch) that a replay did not measure."""
-    col = M.indices[M.indptr[j]:M.indptr[j + 1]]
+    col = column_rows(M, j)
     return float(np.count_nonzero(~measured[col]) / len(col)) if len(col) else 0.0
 
 
@@ -189,7 +198,7 @@ def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, 
                    visibility_backend=visibility_backend, visibility_workers=visibility_workers)
     basis, s = prep.basis, prep.engine.samples
     areas = basis.areas_m2()
-    if areas["reachable"] <= 1e-3 * max(areas["inspectable"], 1e-12) or len(prep.pool_index) == 0:
+    if areas["reachable"] <= MIN_REACHABLE_SHARE * areas["inspectable"] or len(prep.pool_index) == 0:
         frac = areas["reachable"] / areas["inspectable"] if areas["inspectable"] else 0.0
         raise VpdrakeError(f"the robot reaches {100 * frac:.1f} % of the inspectable surface from "
                            f"{len(prep.pool_index)} of {len(prep.candidates)} candidate views; "
@@ -209,7 +218,7 @@ def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, 
     else:
         poolable = coverable_area(prep.pool_matrix, weights)
         target = coverage * areas["reachable"]
-        if target > poolable * (1 + 1e-9):
+        if target > poolable * (1 + TARGET_RTOL):
             raise VpdrakeError(f"the {candidates} candidates reach {poolable / areas['reachable']:.3f} of the "
                                f"reachable area, below --coverage {coverage}; lower --coverage or use "
                                "--candidates surface")
@@ -227,7 +236,8 @@ def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, 
     replay, covered, masks = replay_views(prep.engine, basis, seq.joints)
     # The matrix was rendered with the checker's branch; another branch, picked for a shorter order,
     # may put the arm into the view. Such views keep the rendered branch, and the order is redone.
-    lost = [j for m, j in zip(masks, seq.order) if _lost_fraction(prep.pool_matrix, chosen[j], m) > 0.01]
+    lost = [j for m, j in zip(masks, seq.order)
+            if _lost_fraction(prep.pool_matrix, chosen[j], m) > MAX_LOST_SHARE]
     if lost:
         for j in lost:
             branches[j] = prep.pool_reach[chosen[j]].q[None, :]
@@ -246,7 +256,7 @@ def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, 
     curve_masks = np.zeros(len(s), dtype=bool)
     curve = []
     for j in cover.views:
-        col = prep.pool_matrix.indices[prep.pool_matrix.indptr[j]:prep.pool_matrix.indptr[j + 1]]
+        col = column_rows(prep.pool_matrix, j)
         curve_masks[col] = True
         curve.append(basis.coverage(curve_masks))
     t4 = time.perf_counter()

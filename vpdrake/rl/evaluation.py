@@ -17,6 +17,7 @@ import numpy as np
 from vpdrake.views.candidates import CandidateSet
 from vpdrake.coverage.metrics import normalisation_mask
 from vpdrake.util.errors import VpdrakeError
+from vpdrake.util.sparse import column_rows
 from vpdrake.rl.experiments import ExperimentSetup, checkpoints
 
 
@@ -97,7 +98,7 @@ def coverage_of(prep, actions: list[int]) -> dict[str, float]:
     for a in actions:
         if a in pos:
             j = pos[a]
-            covered[M.indices[M.indptr[j]:M.indptr[j + 1]]] = True
+            covered[column_rows(M, j)] = True
     return {"inspectable": float(s.areas[covered & s.inspectable].sum() / s.inspectable_area),
             "total_area": float(s.areas[covered].sum() / s.total_area)}
 
