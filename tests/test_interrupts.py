@@ -162,13 +162,12 @@ STUCK_SCRIPT = textwrap.dedent("""
     from vpdrake.cli.interrupts import stop_on_signals
     from vpdrake.util.atomic import replace_folder
 
+    a = np.random.default_rng(0).random((4000, 4000))
     with stop_on_signals():
         with replace_folder(sys.argv[1]) as tmp:
             (tmp / "plan.json").write_text("new")
             print("writing", flush=True)
-            a = np.random.default_rng(0).random((4000, 4000))
-            for _ in range(50):
-                np.linalg.svd(a)  # seconds per call, inside LAPACK
+            np.linalg.svd(a)  # tens of seconds in one LAPACK call on one thread
 """)
 
 
@@ -177,7 +176,8 @@ def test_the_watchdog_stops_a_run_stuck_in_c_and_cleans_up(tmp_path, signum):
     out = tmp_path / "out"
     out.mkdir()
     (out / "plan.json").write_text("old")
-    w = Watched([sys.executable, "-c", STUCK_SCRIPT, str(out)], tmp_path, {"OMP_NUM_THREADS": "1"})
+    one_thread = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+    w = Watched([sys.executable, "-c", STUCK_SCRIPT, str(out)], tmp_path, one_thread)
     w.wait_for("writing")
     time.sleep(0.3)  # inside the first SVD
     elapsed, err = w.stop(signum)

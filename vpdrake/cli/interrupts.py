@@ -1,7 +1,7 @@
 """SIGINT and SIGTERM stop the CLI within about a second, whatever it is doing, and leave nothing behind.
 
-Both signals raise `Interrupted` in the main thread, so every `finally` and context manager runs
-(temporary folders removed, worker processes ended). Python runs that handler only between
+Both signals raise `Interrupted` in the main thread (held while a vpdrake.util.critical section
+runs), so every `finally` and context manager runs (temporary folders removed, worker processes ended). Python runs that handler only between
 bytecodes: a long call into C++ (a render, a solver) would delay it. A watchdog thread, woken by the
 signal itself through Python's wakeup fd, therefore ends the process after a grace period: it kills
 the child processes, removes the pending temporaries of vpdrake.util.atomic and exits.
@@ -18,6 +18,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
 from vpdrake.util.atomic import pending_temporaries
+from vpdrake.util.critical import defer_or_raise
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 GRACE_S = 0.8
@@ -79,7 +80,7 @@ def stop_on_signals(said: Callable[[], bool] = lambda: False, grace_s: float | N
     os.set_blocking(w, False)
 
     def raise_interrupted(signum, frame):
-        raise Interrupted(signum)
+        defer_or_raise(Interrupted(signum))
 
     def watch() -> None:
         while True:

@@ -19,6 +19,7 @@ import scipy.sparse as sp
 from vpdrake import __version__
 from vpdrake.util.atomic import atomic_path
 from vpdrake.util.sparse import column_rows
+from vpdrake.util.critical import critical_section
 from vpdrake.util.folders import UR10E_URDF, cache_dir
 
 log = logging.getLogger(__name__)
@@ -270,8 +271,9 @@ def build_visibility_matrix(engine, poses: np.ndarray, qs: np.ndarray | None = N
         pool = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_worker,
                                    initargs=args)
         try:
-            futures = [pool.submit(_measure_chunk, s, poses[s:s + chunk], None if qs is None else qs[s:s + chunk])
-                       for s in range(0, n, chunk)]
+            with critical_section():  # submit() starts the workers: an interrupt waits until they are whole
+                futures = [pool.submit(_measure_chunk, s, poses[s:s + chunk],
+                                       None if qs is None else qs[s:s + chunk]) for s in range(0, n, chunk)]
             for f in as_completed(futures):
                 start, chunk_cols = f.result()
                 cols[start:start + len(chunk_cols)] = chunk_cols
