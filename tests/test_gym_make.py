@@ -56,6 +56,16 @@ def test_import_vpdrake_registers_the_ids_in_either_order_without_importing_gymn
     assert json.loads(out.stdout) == [False, ids]  # registered, and the RL wing still not imported
 
 
+def test_the_module_prefixed_id_imports_vpdrake_itself(discrete):
+    """What a subprocess vector env's worker needs: `gym.make("vpdrake:...")` in a fresh interpreter."""
+    code = ("import gymnasium, sys\n"
+            "assert 'vpdrake' not in sys.modules\n"
+            "env = gymnasium.make('vpdrake:vpdrake/DiscreteViews-v0', workpiece='flange', budget=4)\n"
+            "print(type(env.unwrapped).__name__, env.action_space.n)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert out.stdout.split() == ["DiscreteViewEnv", str(discrete.action_space.n)]
+
+
 def test_discrete_by_name_passes_check_env(discrete):
     check_env(discrete.unwrapped, skip_render_check=True)
     a, _ = discrete.reset(seed=7)
