@@ -94,3 +94,15 @@ def test_the_wheel_plans_from_any_folder(installed, tmp_path):
     assert len(json.loads((work / "programs" / "box" / "plan.json").read_text())["views"]) == 2
     assert _site_files(site) == before  # nothing written into site-packages
     assert not (SOURCE / "programs" / "box").exists()
+
+
+def test_a_missing_catalog_says_how_to_get_it_back(monkeypatch, tmp_path):
+    import vpdrake.mesh.workpieces as workpieces
+    from vpdrake.util.errors import VpdrakeError
+
+    monkeypatch.setattr(workpieces, "CATALOG_PATH", tmp_path / "catalog.yaml")
+    for in_checkout, fix in ((True, "python -m vpdrake.mesh.authoring"), (False, "reinstall vpdrake")):
+        monkeypatch.setattr(workpieces, "IN_CHECKOUT", in_checkout)
+        with pytest.raises(VpdrakeError, match="is missing") as err:
+            workpieces.catalog()
+        assert fix in str(err.value)

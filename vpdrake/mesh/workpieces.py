@@ -15,7 +15,7 @@ import yaml
 
 from vpdrake.util.errors import VpdrakeError
 from vpdrake.mesh.loading import body_count, cached_obj, load_mesh, mesh_sha256
-from vpdrake.util.folders import WORKPIECES_DIR, cache_dir
+from vpdrake.util.folders import IN_CHECKOUT, WORKPIECES_DIR, cache_dir
 
 log = logging.getLogger(__name__)
 
@@ -81,8 +81,10 @@ class Workpiece:
 
 
 def _fail_catalog(problem: str) -> VpdrakeError:
-    """Error for a broken bundled catalog."""
-    return VpdrakeError(f"{CATALOG_PATH}: {problem}; regenerate it with `python -m vpdrake.mesh.authoring`")
+    """Error for a broken bundled catalog: rebuilt in a checkout, shipped by the wheel otherwise."""
+    fix = ("regenerate it with `python -m vpdrake.mesh.authoring`" if IN_CHECKOUT
+           else "reinstall vpdrake (its wheel ships the catalog)")
+    return VpdrakeError(f"{CATALOG_PATH}: {problem}; {fix}")
 
 
 def _parse_pose(value: object, what: str) -> Pose:
