@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from vpdrake.planning import mip
+from vpdrake.planning import mip, selection
 from vpdrake.planning.cover_plan import (
     InfeasibleTargetError,
     coverable_area,
@@ -233,3 +233,24 @@ def test_worker_is_killed_at_the_deadline(monkeypatch):
     assert wall <= 4.0
     assert len(plan.views) <= 20 and plan.covered_area >= greedy.covered_area
     assert plan.covered_area <= plan.bound <= greedy.bound
+
+
+def test_greedy_runs_once_per_plan_views_call(monkeypatch):
+    from vpdrake.planning import greedy as greedy_module
+
+    full_runs = []
+    original = greedy_module.lazy_greedy
+
+    def counting(A, w, **kw):
+        if kw.get("candidates") is None and kw.get("initial") is None:
+            full_runs.append(kw)  # a greedy over every view, not a reordering of a chosen few
+        return original(A, w, **kw)
+
+    monkeypatch.setattr(greedy_module, "lazy_greedy", counting)
+    monkeypatch.setattr(selection, "lazy_greedy", counting)
+    A, w = random_instance(7, n_samples=300, n_views=40, density=0.08)
+    for kwargs in ({"k": 5}, {"target_fraction": 0.9}):
+        for planner in ("greedy", "ilp"):
+            full_runs.clear()
+            plan_views(A, w, planner=planner, **kwargs)
+            assert len(full_runs) == 1, (kwargs, planner, full_runs)

@@ -1,0 +1,162 @@
+"""The proven bounds of view selection, exercised directly: brute force on small random instances, the LP
+written out here (scipy's linprog), and closed forms. On these instances HiGHS would close the MIP at once
+and the Lagrangian would never run inside `select_views`, so it is called here by itself, and once through
+the driver with the MIP replaced by one that only lets the bound run."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+from scipy.optimize import linprog
+
+from vpdrake.planning import selection
+from vpdrake.planning.bounds import (
+    CoverageDual,
+    max_coverage_bound,
+    max_coverage_dual,
+    online_bound,
+    set_cover_dual,
+    set_cover_lower_bound,
+)
+from vpdrake.planning.cover_plan import coverable_area, merge_identical_rows, union_mask
+from vpdrake.planning.greedy import greedy_max_coverage, lazy_greedy
+from vpdrake.planning.mip import MipResult
+from vpdrake.planning.selection import select_views
+
+
+def random_instance(seed: int, n_samples: int = 40, n_views: int = 12,
+                    density: float = 0.2) -> tuple[sp.csc_matrix, np.ndarray]:
+    """Small random visibility matrix and sample areas (m^2)."""
+    rng = np.random.default_rng(seed)
+    return sp.csc_matrix(rng.random((n_samples, n_views)) < density), rng.uniform(0.5, 1.5, n_samples) * 1e-4
+
+
+def brute_max_coverage(A: sp.csc_matrix, w: np.ndarray, k: int) -> float:
+    """Best k-view union area over all k-subsets (dense columns)."""
+    D = A.toarray()
+    return max(float(w[D[:, list(c)].any(axis=1)].sum()) for c in itertools.combinations(range(A.shape[1]), k))
+
+
+def brute_fewest(A: sp.csc_matrix, w: np.ndarray, target: float) -> int:
+    """Fewest views whose union reaches target (1e-12 relative float slack), over all subsets by size."""
+    D = A.toarray()
+    for t in range(A.shape[1] + 1):
+        if any(float(w[D[:, list(c)].any(axis=1)].sum()) >= target * (1 - 1e-12)
+               for c in itertools.combinations(range(A.shape[1]), t)):
+            return t
+    raise AssertionError("target not reachable")
+
+
+def lp_max_coverage(A: sp.csc_matrix, w: np.ndarray, k: int) -> float:
+    """The LP relaxation max w.y s.t. y_i <= sum_j A_ij x_j, sum x <= k, 0 <= x, y <= 1 (dense, by linprog)."""
+    m, n = A.shape
+    D = A.toarray().astype(float)
+    cost = np.concatenate([np.zeros(n), -w])
+    A_ub = np.vstack([np.hstack([-D, np.eye(m)]), np.concatenate([np.ones(n), np.zeros(m)])[None, :]])
+    b_ub = np.concatenate([np.zeros(m), [k]])
+    res = linprog(cost, A_ub=A_ub, b_ub=b_ub, bounds=(0.0, 1.0), method="highs")
+    assert res.status == 0
+    return -res.fun
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_lagrangian_value_bounds_every_k_subset_for_any_multipliers(seed):
+    A, w = random_instance(seed)
+    dual = CoverageDual(A, w)
+    rng = np.random.default_rng(seed)
+    for t in (1, 2, 3):
+        best = brute_max_coverage(A, w, t)
+        for _ in range(20):
+            u = w * rng.random(len(w))  # any u in [0, w] is a valid multiplier
+            val, top = dual.value(u, t)
+            assert val >= best * (1 - 1e-12)
+            assert len(top) == t
+        # Closed forms at the box corners: u = 0 gives the whole area, u = w the t largest single views.
+        assert dual.value(np.zeros_like(w), t)[0] == pytest.approx(w.sum(), rel=1e-12)
+        col = np.sort(np.asarray(A.T.astype(float) @ w).ravel())[::-1]
+        assert dual.value(w.copy(), t)[0] == pytest.approx(col[:t].sum(), rel=1e-12)
+
+
+@pytest.mark.parametrize("seed", [1, 3, 5, 7])  # instances where the LP bound lies above the optimum
+def test_lagrangian_descent_reaches_the_lp_bound_and_never_passes_the_optimum(seed):
+    A, w = random_instance(seed)
+    k = 3
+    M, wm = merge_identical_rows(A, w)
+    best = brute_max_coverage(A, w, k)
+    lp = lp_max_coverage(M, wm, k)
+    greedy = greedy_max_coverage(A, w, k=k)
+    covered = union_mask(M, greedy.views)
+    values = list(max_coverage_dual(CoverageDual(M, wm), covered, k, float(wm[covered].sum())))
+    assert len(values) > 50  # it really iterates: the bound does not meet the optimum at once
+    assert np.all(np.diff(values) <= 0)  # best-so-far
+    # Every iterate is a bound on the optimum, and (a Lagrangian of this relaxation) at least the LP value.
+    assert min(values) >= best * (1 - 1e-12) and min(values) >= lp * (1 - 1e-9)
+    assert values[-1] <= lp * (1 + 1e-3)  # it gets to the LP bound
+    assert values[-1] < greedy.bound * 0.9  # far tighter than the greedy guarantee
+    assert greedy.covered_area <= best * (1 + 1e-12)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_set_cover_dual_lower_bounds_never_exceed_the_fewest_views(seed):
+    A, w = random_instance(100 + seed, n_samples=60, n_views=14, density=0.15)
+    target = 0.9 * coverable_area(A, w)
+    M, wm = merge_identical_rows(A, w)
+    fewest = brute_fewest(A, w, target)
+    order = np.asarray(lazy_greedy(M, wm, target=target)[0])
+    counting = set_cover_lower_bound(M, wm, target)
+    bounds = list(set_cover_dual(CoverageDual(M, wm), M, order, target, counting))
+    assert bounds and np.all(np.diff(bounds) >= 0)
+    assert counting <= max(bounds) <= fewest <= len(order)
+    assert max(bounds) >= fewest - 1  # within one view of the optimum on every one of these instances
+    assert max(bounds) > counting  # and beyond what counting view areas proves
+
+
+def test_greedy_bounds_against_brute_force_and_closed_form():
+    # Three views over four unit samples: view 0 sees {0, 1}, view 1 sees {1, 2}, view 2 sees {3}.
+    A = sp.csc_matrix(np.array([[1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1]], dtype=bool))
+    w = np.ones(4)
+    covered = union_mask(A, np.array([0]))
+    # After view 0: marginal gains 0, 1, 1; area 2 + the two largest = 4 (the coverable area).
+    assert online_bound(A, w, 2, covered, 2.0, 4.0) == 4.0
+    assert online_bound(A, w, 1, covered, 2.0, 4.0) == 3.0
+    # classic guarantee for k = 1 is area / (1 - 0) = area itself: the greedy first view is optimal.
+    assert max_coverage_bound(A, w, 1, covered, 2.0, 4.0) == 2.0
+    assert set_cover_lower_bound(A, w, 3.5) == 2 and set_cover_lower_bound(A, w, 0.0) == 0
+    for seed in range(4):
+        A, w = random_instance(seed)
+        for k in (2, 3, 4):
+            g = greedy_max_coverage(A, w, k=k)
+            assert g.bound >= brute_max_coverage(A, w, k) * (1 - 1e-12)
+        target = 0.8 * coverable_area(A, w)
+        assert set_cover_lower_bound(A, w, target) <= brute_fewest(A, w, target)
+
+
+def _mip_out_of_time(task, side) -> MipResult:
+    """A HiGHS stand-in that finds nothing and proves nothing while the Lagrangian runs to its end."""
+    for _ in side:
+        pass
+    return MipResult(views=None, dual_bound=math.nan, optimal=False)
+
+
+@pytest.mark.parametrize("seed", [1, 3, 7])
+def test_select_views_reports_the_lagrangian_bound_when_the_mip_proves_nothing(monkeypatch, seed):
+    A, w = random_instance(seed)
+    k = 3
+    greedy = greedy_max_coverage(A, w, k=k)
+    monkeypatch.setattr(selection, "solve_mip", _mip_out_of_time)
+    plan = select_views(A, w, k=k, time_limit=20)
+    best = brute_max_coverage(A, w, k)
+    assert plan.solver == "highs" and not plan.optimal
+    assert greedy.covered_area <= plan.covered_area <= best * (1 + 1e-12)  # the polished start, never worse
+    assert best * (1 - 1e-9) <= plan.bound < 0.9 * greedy.bound  # the Lagrangian's, not greedy's
+    assert plan.gap == pytest.approx((plan.bound - plan.covered_area) / plan.bound, rel=1e-12)
+    # Set cover: the reported lower bound is the Lagrangian's, and still below the brute-force optimum.
+    A, w = random_instance(100 + seed, n_samples=60, n_views=14, density=0.15)
+    target = 0.9 * coverable_area(A, w)
+    counting = greedy_max_coverage(A, w, target_area=target).bound
+    cover = select_views(A, w, target_area=target, time_limit=20)
+    assert counting < cover.bound <= brute_fewest(A, w, target) <= len(cover.views)
