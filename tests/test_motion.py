@@ -216,27 +216,55 @@ def test_planned_moves_are_collision_free_densely(bracket_checker, seed):
 
 
 def test_order_and_connect_matches_brute_force(bracket_checker):
-    """Small case: the tour's cycle equals the best over all orders and branches of the planned moves' times."""
-    from vpdrake.planning.motion import _cached_connect, _chain_time, order_and_connect
-    from vpdrake.robot.ur_kinematics import Q_HOME
+    """Small case: the tour's cycle is the best over all orders and turn copies of the planned moves' times."""
+    from vpdrake.planning.motion import _cached_connect, order_and_connect
+    from vpdrake.planning.sequencing import turn_variants
+    from vpdrake.robot.ur_kinematics import Q_HOME, UR10E
 
     qa, qb = _colliding_pair(bracket_checker, 0)
     rng = np.random.default_rng(5)
     extra = Q_HOME + rng.normal(0, 0.3, 6)
     while not bracket_checker.is_free(extra):
         extra = Q_HOME + rng.normal(0, 0.3, 6)
-    branches = [qa[None], qb[None], extra[None]]
     params = MotionParams.from_cell(CellConfig())
-    seq, path = order_and_connect(bracket_checker, Q_HOME, branches, params)
+    seq, path = order_and_connect(bracket_checker, Q_HOME, [qa[None], qb[None], extra[None]], params)
     assert path.collision_free and seq.optimal
     assert path.timeline.cycle["total_s"] == pytest.approx(seq.duration, rel=1e-12)
+    # Brute force, best first by straight-line cycle: no tour's true cycle is below its straight one,
+    # so the search can stop at the first straight cycle above the best true cycle found.
+    lo, hi = np.asarray(UR10E.q_lower), np.asarray(UR10E.q_upper)
+    options = [turn_variants(q[None], lo, hi) for q in (qa, qb, extra)]
+    dwell = 3 * (params.settle_s + params.capture_s)
+    tours = []
+    for perm in itertools.permutations(range(3)):
+        for pick in itertools.product(*(range(len(options[v])) for v in perm)):
+            qs = [Q_HOME] + [options[v][k] for v, k in zip(perm, pick)] + [Q_HOME]
+            tours.append((sum(movej_time(a, b, params.speed, params.accel) for a, b in zip(qs[:-1], qs[1:])), qs))
+    tours.sort(key=lambda t: t[0])
     cache: dict = {}
     best = np.inf
-    for perm in itertools.permutations(range(3)):
-        qs = [Q_HOME] + [branches[v][0] for v in perm] + [Q_HOME]
+    for straight, qs in tours:
+        if straight + dwell >= best:
+            break
         t = 0.0
         for a, b in zip(qs[:-1], qs[1:]):
-            vias = _cached_connect(cache, bracket_checker, a, b, params, 0)
-            t += _chain_time([a, *vias, b], params)
-        best = min(best, t + 3 * (params.settle_s + params.capture_s))
+            chain = [a, *_cached_connect(cache, bracket_checker, a, b, params, 0), b]
+            t += sum(movej_time(x, y, params.speed, params.accel) for x, y in zip(chain[:-1], chain[1:]))
+        best = min(best, t + dwell)
     assert seq.duration == pytest.approx(best, rel=1e-9)
+
+
+def test_turn_variants_are_the_same_pose():
+    from vpdrake.planning.sequencing import turn_variants
+    from vpdrake.robot.ur_kinematics import UR10E, fk
+
+    lo, hi = np.asarray(UR10E.q_lower), np.asarray(UR10E.q_upper)
+    q = np.array([[1.0, -1.2, 1.5, -0.5, -1.6, -2.0], [-0.5, -1.0, 1.0, 0.2, 1.0, 0.0]])
+    v = turn_variants(q, lo, hi)
+    # each joint value in (-2 pi, 2 pi) \ {0} has exactly one copy a turn away within +-2 pi; 0 has two
+    assert len(v) == 4 + 6
+    assert np.all(v >= lo) and np.all(v <= hi)
+    for x in v:
+        src = q[np.argmin(np.abs(np.angle(np.exp(1j * (q - x)))).sum(axis=1))]
+        np.testing.assert_allclose(fk(x), fk(src), atol=1e-12)
+        np.testing.assert_allclose(x[1:5], src[1:5])  # only base and wrist 3 turn

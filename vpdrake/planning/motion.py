@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vpdrake.planning.movej import MotionParams, Timeline, movej_time, program_timeline
-from vpdrake.planning.sequencing import Sequence, order_views
+from vpdrake.planning.sequencing import Sequence, order_views, turn_variants
 from vpdrake.robot.ur_kinematics import UR10E
 
 CLEARANCE_STEP_RAD = 0.05
@@ -221,12 +221,16 @@ def order_and_connect(checker, q_home: np.ndarray, branches: list[np.ndarray], p
                       time_limit: float = 5.0, seed: int = 0, max_rounds: int = 12) -> tuple[Sequence, JointPath]:
     """Order the views (branch per view) for the least cycle time, with every colliding move at its planned time.
 
+    Each branch also enters with its copies a full base or wrist-3 turn away (the same pose).
+
     Straight movej times are lower bounds of any via chain's (movej time is subadditive), so ordering
     on them, planning the tour's colliding moves, pricing those at their via chain's time and
     re-ordering until the tour has no unpriced colliding move ends at the best tour for these paths
     (exactly so when the ordering is exact).
     """
     q_home = np.asarray(q_home, dtype=float)
+    lo, hi = np.asarray(UR10E.q_lower), np.asarray(UR10E.q_upper)
+    branches = [turn_variants(b, lo, hi) for b in branches]
     detours: dict[tuple[int, int, int, int], float] = {}
     cache: dict = {}
     for _ in range(max_rounds):

@@ -23,6 +23,28 @@ _SOLUTIONS_PER_S = 200  # OR-Tools stops after this many local-search solutions 
 _DP_MAX_CELLS = 1 << 24  # Held-Karp table (2^views x nodes) size above which the heuristics run instead
 
 
+TURN_JOINTS = (0, 5)  # base and wrist 3: a full turn of either puts the same flange pose elsewhere in joint space
+
+
+def turn_variants(branches: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                  joints: tuple[int, ...] = TURN_JOINTS) -> np.ndarray:
+    """(k', dof) the configurations (rad) and their copies one full turn (+-2 pi) away on `joints`, within limits.
+
+    Every copy puts the robot in the same physical pose (same collisions, same view), but moving to
+    it from another view can be much shorter: the ordering picks among them.
+    """
+    b = np.atleast_2d(np.asarray(branches, dtype=np.float64))
+    out = [b]
+    for j in joints:
+        grown = []
+        for shift in (-2 * np.pi, 2 * np.pi):
+            c = np.concatenate(out).copy()
+            c[:, j] += shift
+            grown.append(c[(c[:, j] >= lower[j]) & (c[:, j] <= upper[j])])
+        out = out + grown
+    return np.concatenate(out)
+
+
 @dataclass(frozen=True)
 class Sequence:
     """An execution order of views with the IK branch used at each, from home back to home."""
