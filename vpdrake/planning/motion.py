@@ -156,15 +156,20 @@ def connect(checker, qa: np.ndarray, qb: np.ndarray, params: MotionParams, *, se
     if tuple(qb) < tuple(qa):  # plan every move in one direction, so b -> a is a -> b reversed
         back = connect(checker, qb, qa, params, seed=seed, restarts=restarts, time_limit=time_limit)
         return None if back is None else back[::-1]
-    best, best_t = None, np.inf
+    best, best_key = None, (True, np.inf)
     for r in range(restarts):
         qs = _rrt_connect(checker, qa, qb, seed * 1000 + r, time_limit)
         if qs is None:
             continue
-        qs = _refine(checker, _shortcut(checker, qs), params, np.random.default_rng(seed * 1000 + r))
-        t = _chain_time(qs, params)
-        if t < best_t:
-            best, best_t = qs[1:-1], t
+        short = _shortcut(checker, qs)
+        for chain in (_refine(checker, short, params, np.random.default_rng(seed * 1000 + r)), short):
+            # Between the edge checker's samples the distance can dip below the margin: prefer chains
+            # whose sampled clearance (the figure plan.json reports) keeps it, then the fastest.
+            key = (path_clearance(checker, chain) < checker.margin, _chain_time(chain, params))
+            if key < best_key:
+                best, best_key = chain[1:-1], key
+            if not key[0]:
+                break
     return best
 
 
