@@ -86,20 +86,32 @@ def test_cube_from_above_sees_its_top_only_and_a_block_casts_the_predicted_shado
     assert _top_area(engine2, unoccluded, plate_top) == pytest.approx(foot, rel=0.02)
 
 
-def test_stereo_sees_less_than_one_viewpoint_at_a_step(tmp_path, spec):
+@pytest.mark.parametrize("h", [0.09, 0.12])
+def test_stereo_shadow_band_at_a_step_has_the_predicted_width(tmp_path, spec, h):
+    # A plate with a block of height h on its -x half; the step's vertical face at x = CENTRE[0] faces +x.
     step = trimesh.util.concatenate([trimesh.creation.box((0.5, 0.4, 0.01)),
-                                     trimesh.creation.box((0.25, 0.4, 0.12)).apply_translation([-0.125, 0, 0.065])])
+                                     trimesh.creation.box((0.25, 0.4, h)).apply_translation([-0.125, 0, 0.005 + h / 2])])
     wp = _part(tmp_path, step, "step")
-    X = _down(TABLE_Z + 0.01 + 0.40, xy=CENTRE)
+    H = 0.40  # the sensor, looking down, right above the step's edge, H above the plate
+    X = _down(TABLE_Z + 0.01 + H, xy=CENTRE)
     single = CoverageEngine(CellConfig(noise=False), wp, spec, spacing=0.003, camera_model="single")
     stereo = CoverageEngine(CellConfig(noise=False), wp, spec, samples=single.samples, camera_model="stereo")
     ms, mt = single.measure(X), stereo.measure(X)
-    a = single.samples.areas
+    a, p = single.samples.areas, single.samples.points
     assert a[mt].sum() < a[ms].sum()
-    # Right beside the step's foot, in the baseline direction, one camera is shadowed.
-    p = single.samples.points
-    foot = ms & ~mt & (np.abs(p[:, 2] - (TABLE_Z + 0.01)) < 1e-6) & (p[:, 0] - (CENTRE[0]) < 0.05)
-    assert foot.sum() > 10
+    # The camera b/2 over the block sees past the step's edge (height h) onto the plate only beyond
+    # x - edge = w; by similar triangles w / (b/2) = h / (H - h). The viewpoint above the edge sees it all.
+    w = spec.baseline / 2 * h / (H - h)
+    s = p[:, 0] - CENTRE[0]
+    plate = (np.abs(p[:, 2] - (TABLE_Z + 0.01)) < 1e-6) & (s > 0) & (s < 0.08)
+    band = plate & ms & ~mt
+    tol = single.samples.spacing  # one sample column either side of the predicted edge
+    assert s[plate & ms].min() < tol  # the single viewpoint sees right up to the foot
+    assert abs(s[band].max() - w) < tol  # the band ends where predicted
+    assert np.all(mt[plate & ms & (s > w + tol)])  # and beyond it both cameras see what the viewpoint sees
+    # Along y the band runs as far as the image reaches on the plate (its footprint height there).
+    depth_seen = min(0.4, spec.height * H / spec.fy)
+    assert a[band].sum() == pytest.approx(w * depth_seen, rel=0.05)
 
 
 @pytest.mark.parametrize("tilt_deg, seen", [(60.0, True), (75.0, False)])
