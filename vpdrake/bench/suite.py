@@ -216,18 +216,16 @@ class _PeakWatch:
         return _hwm_mb() + sum(self.children.values())
 
 
-def _scaling_case(triangles: int, candidates: int, workers: int) -> dict:
-    """One visibility build (sensor alone) on the default part subdivided to ~`triangles`; peak RSS of the tree."""
+def _scaling_setup(triangles: int, candidates: int):
+    """The default part subdivided to ~`triangles`, its engine (sensor alone) and `candidates` surface views."""
     import trimesh
 
     from vpdrake.cell.config import CellConfig
+    from vpdrake.cell.sensor import load_sensor_spec
     from vpdrake.coverage.engine import CoverageEngine
-    from vpdrake.coverage.matrix import build_visibility_matrix
     from vpdrake.mesh.workpieces import load_workpiece
     from vpdrake.planning.pipeline import make_candidates
-    from vpdrake.cell.sensor import load_sensor_spec
 
-    watch = _PeakWatch()
     wp = load_workpiece(None)
     mesh = wp.mesh
     while len(mesh.faces) * 4 <= triangles * 1.5:
@@ -237,27 +235,58 @@ def _scaling_case(triangles: int, candidates: int, workers: int) -> dict:
     big = load_workpiece(tmp, pose=wp.pose_xyzrpy)
     engine = CoverageEngine(CellConfig(noise=False), big, load_sensor_spec())
     poses = make_candidates("surface", engine).poses
-    poses = poses[np.resize(np.arange(len(poses)), candidates)]
+    return int(len(mesh.faces)), engine, poses[np.resize(np.arange(len(poses)), candidates)]
+
+
+def _scaling_case(triangles: int, candidates: int, workers: int) -> dict:
+    """One visibility build (sensor alone) on the default part subdivided to ~`triangles`; peak RSS of the tree."""
+    from vpdrake.coverage.matrix import build_visibility_matrix
+
+    watch = _PeakWatch()
+    n_tri, engine, poses = _scaling_setup(triangles, candidates)
     t0 = time.perf_counter()
     M = build_visibility_matrix(engine, poses, None, workers=workers, use_cache=False).matrix
     seconds = time.perf_counter() - t0
     peak = watch.stop()
-    return {"triangles": int(len(mesh.faces)), "candidates": candidates, "samples": len(engine.samples),
-            "workers": workers, "seconds": seconds, "ms_per_view": 1000 * seconds / candidates,
+    return {"triangles": n_tri, "candidates": candidates, "samples": len(engine.samples),
+            "workers": workers, "backend": "local", "seconds": seconds, "ms_per_view": 1000 * seconds / candidates,
+            "views_per_s": candidates / seconds,
             "matrix_mb": (M.data.nbytes + M.indices.nbytes + M.indptr.nbytes) / 2**20,
-            "peak_rss_mb": peak}
+            "peak_rss_mb": peak, "peak_worker_mb": max(watch.children.values(), default=peak)}
 
 
-def scaling_figures(cases: list[tuple[int, int, int]]) -> dict:
-    """Each case in its own process, so its peak memory is its own; growth exponents between cases."""
+def _ray_scaling_case(triangles: int, candidates: int, workers: int) -> dict:
+    """The same build on `workers` Ray actors of a local instance: views/s, overhead per task, peak memory per worker."""
+    from vpdrake.coverage import matrix
+    from vpdrake.coverage.ray_build import measure_columns
+    from vpdrake.util.cluster import ray_cluster
+
+    os.environ.pop("RAY_ADDRESS", None)  # always a local instance of `workers` CPUs, never the user's cluster
+    n_tri, engine, poses = _scaling_setup(triangles, candidates)
+    t0 = time.perf_counter()
+    with ray_cluster(num_cpus=workers):
+        started = time.perf_counter() - t0
+        _, rep = measure_columns(poses, None, init=matrix._init_worker, init_args=matrix.worker_args(engine),
+                                 measure_chunk=matrix._measure_chunk, chunk=24, workers=workers)
+    return {"triangles": n_tri, "candidates": candidates, "samples": len(engine.samples), "workers": rep.actors,
+            "backend": "ray", "seconds": rep.wall_s, "ms_per_view": 1000 * rep.wall_s / candidates,
+            "views_per_s": candidates / rep.wall_s, "tasks": rep.tasks,
+            "overhead_per_task_ms": 1000 * rep.overhead_per_task_s, "actor_start_s": rep.startup_s / rep.actors,
+            "ray_start_s": started, "peak_worker_mb": rep.peak_worker_mb}
+
+
+def scaling_figures(cases: list[tuple]) -> dict:
+    """Each case (triangles, candidates, workers[, "ray"]) in its own process, so its peak memory is its own;
+    growth exponents between the local cases."""
     out = []
-    for tri, cand, workers in cases:
-        r = subprocess.run([sys.executable, "-m", "vpdrake.bench.suite", "--case", str(tri), str(cand),
+    for tri, cand, workers, *backend in cases:
+        flag = "--ray-case" if backend == ["ray"] else "--case"
+        r = subprocess.run([sys.executable, "-m", "vpdrake.bench.suite", flag, str(tri), str(cand),
                             str(workers)], capture_output=True, text=True, timeout=7200)
         if r.returncode != 0:
             raise RuntimeError(f"scaling case {tri} x {cand} failed: {r.stderr.strip().splitlines()[-1:]}")
         out.append(json.loads(r.stdout.strip().splitlines()[-1]))
-    return {"cases": out, "growth": _growth(out)}
+    return {"cases": out, "growth": _growth([c for c in out if c["backend"] == "local"])}
 
 
 def _growth(cases: list[dict]) -> dict:
@@ -334,11 +363,14 @@ def run(quick: bool = False, progress: Callable[[str], None] | None = None, mode
         cores = os.cpu_count() or 1
         cases = [(10_000, 100, 1)] if quick else [(10_000, 100, 1), (100_000, 100, 1), (1_000_000, 100, 1),
                                                  (10_000, 1000, 1), (10_000, 10_000, 1),
-                                                 (1_000_000, 10_000, cores)]
+                                                 (1_000_000, 10_000, cores),
+                                                 # the local pool beside Ray actors on the same build
+                                                 (10_000, 1000, 2), (10_000, 1000, 1, "ray"), (10_000, 1000, 2, "ray")]
         res["scaling"] = scaling_figures(cases)
     return res
 
 
 if __name__ == "__main__":
-    if len(sys.argv) == 5 and sys.argv[1] == "--case":
-        print(json.dumps(_scaling_case(int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]))))
+    if len(sys.argv) == 5 and sys.argv[1] in ("--case", "--ray-case"):
+        case = _ray_scaling_case if sys.argv[1] == "--ray-case" else _scaling_case
+        print(json.dumps(case(int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]))))

@@ -1,6 +1,6 @@
 """The visibility matrix's columns on a Ray cluster: actors each hold one Drake cell and measure chunks of views.
 
-Each actor builds its cell once with the local pool's initializer and measures chunks with the local
+Each actor builds its cell once (at its first chunk) with the local pool's initializer and measures chunks with the local
 pool's chunk function (vpdrake.coverage.matrix passes both in), so the columns are the same code's and
 the matrix is bit-identical to a local build. An actor whose process dies is restarted by Ray (it builds
 its cell again) and its chunk retried, so a lost worker costs only that chunk.
@@ -27,20 +27,22 @@ IN_FLIGHT = 2
 
 @dataclass(frozen=True)
 class RayBuildReport:
-    """What a Ray build cost: actors, tasks, wall time, actor-seconds spent building cells and measuring."""
+    """What a Ray build cost: actors, tasks, wall time, actor-seconds spent starting and measuring."""
 
     actors: int
     tasks: int
     wall_s: float
-    init_s: float            # sum over actors of the cell builds (restarts included)
-    measure_s: float         # sum over tasks of the measuring itself
+    startup_s: float         # sum over actors of creation -> start of its first chunk (process, imports, data)
+    measure_s: float         # sum over tasks of the work itself (an actor's first chunk builds its cell)
     peak_worker_mb: float    # the largest actor's peak resident memory (VmHWM)
     worker_pids: tuple[int, ...]  # the processes that returned chunks (a restarted actor adds one)
 
     @property
     def overhead_per_task_s(self) -> float:
-        """Actor-seconds neither building a cell nor measuring (scheduling, transfer, idle tail) per task."""
-        return max(0.0, self.actors * self.wall_s - self.init_s - self.measure_s) / max(1, self.tasks)
+        """Actor-seconds neither starting up nor measuring (scheduling, transfer, restarts, idle tail) per task."""
+        # Not clamped: each actor's start-up and chunks run one after another inside the wall time, so a
+        # negative figure would mean the accounting is wrong.
+        return (self.actors * self.wall_s - self.startup_s - self.measure_s) / max(1, self.tasks)
 
 
 def _peak_mb() -> float:
@@ -56,22 +58,26 @@ def _peak_mb() -> float:
 
 
 class _CellWorker:
-    """One cell per process: built in the constructor, reused by every chunk sent to this actor."""
+    """One cell per actor process: built at its first chunk, reused by every later chunk sent to it."""
 
-    def __init__(self, init: Callable[..., None], init_args: tuple, measure_chunk: MeasureChunk) -> None:
-        t0 = time.perf_counter()
-        init(*init_args)
-        self.measure_chunk = measure_chunk
-        self.init_s = time.perf_counter() - t0
+    def __init__(self, init: Callable[..., None], measure_chunk: MeasureChunk) -> None:
+        self.init, self.measure_chunk, self.ready = init, measure_chunk, False
 
-    def measure(self, start: int, poses: np.ndarray, qs: np.ndarray | None) -> tuple[int, list, int, float, float]:
-        """(start, columns, pid, measuring seconds, cell build seconds) of one chunk."""
+    def measure(self, cell: list, start: int, poses: np.ndarray,
+                qs: np.ndarray | None) -> tuple[int, list, int, float]:
+        """(start, columns, pid, seconds) of one chunk; `cell` = [a reference to the cell's arguments]."""
         import os
 
+        import ray
+
         t0 = time.perf_counter()
+        if not self.ready:
+            # Each chunk carries the reference (the driver holds it for the build), so an actor that Ray
+            # restarts builds its cell again from it.
+            self.init(*ray.get(cell[0]))
+            self.ready = True
         _, cols = self.measure_chunk(start, poses, qs)
-        init_s, self.init_s = self.init_s, 0.0  # counted once, with the first chunk after a (re)start
-        return start, cols, os.getpid(), time.perf_counter() - t0, init_s
+        return start, cols, os.getpid(), time.perf_counter() - t0
 
     def peak_mb(self) -> float:
         return _peak_mb()
@@ -98,30 +104,32 @@ def measure_columns(poses: np.ndarray, qs: np.ndarray | None, *, init: Callable[
     t0 = time.perf_counter()
     cell = ray.put(init_args)  # one copy in the object store, however many actors read it
     remote = ray.remote(num_cpus=1, max_restarts=MAX_RETRIES, max_task_retries=MAX_RETRIES)(_CellWorker)
-    actors = [remote.remote(init, cell, measure_chunk) for _ in range(n_actors)]
+    actors = [remote.remote(init, measure_chunk) for _ in range(n_actors)]
     cols: list[np.ndarray | None] = [None] * n
     todo = list(reversed(starts))
     running: dict = {}
 
     def submit(a: int) -> None:
         s = todo.pop()
-        ref = actors[a].measure.remote(s, poses[s:s + chunk], None if qs is None else qs[s:s + chunk])
+        ref = actors[a].measure.remote([cell], s, poses[s:s + chunk], None if qs is None else qs[s:s + chunk])
         running[ref] = a
 
     for a in range(n_actors):
         for _ in range(IN_FLIGHT):
             if todo:
                 submit(a)
-    done, init_s, measure_s, pids = 0, 0.0, 0.0, set()
+    done, measure_s, pids = 0, 0.0, set()
+    startup: dict[int, float] = {}
     try:
         while running:
             ready, _ = ray.wait(list(running), num_returns=1)
             a = running.pop(ready[0])
-            start, chunk_cols, pid, seconds, built = ray.get(ready[0])
+            start, chunk_cols, pid, seconds = ray.get(ready[0])
+            # An actor's first result: everything before its chunk began was starting up.
+            startup.setdefault(a, time.perf_counter() - t0 - seconds)
             cols[start:start + len(chunk_cols)] = chunk_cols
             done += len(chunk_cols)
             measure_s += seconds
-            init_s += built
             pids.add(pid)
             if todo:
                 submit(a)
@@ -134,6 +142,6 @@ def measure_columns(poses: np.ndarray, qs: np.ndarray | None, *, init: Callable[
     finally:
         for a in actors:
             ray.kill(a)
-    report = RayBuildReport(n_actors, len(starts), time.perf_counter() - t0, init_s, measure_s, peak,
+    report = RayBuildReport(n_actors, len(starts), time.perf_counter() - t0, sum(startup.values()), measure_s, peak,
                             tuple(sorted(pids)))
     return cols, report  # type: ignore[return-value]

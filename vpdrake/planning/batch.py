@@ -178,7 +178,8 @@ def plan_loaded(config, workpiece, spec, options: dict, workers: int | None = No
         contents = {f.name: f.read_bytes() for f in files}
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    figures = {"views": len(plan.views), "coverage": {k: float(v) for k, v in plan.coverage.items()},
+    figures = {"views": len(plan.views), "coverage": {**{k: float(v) for k, v in plan.coverage.items()},
+                                                       "seed_voxel": float(seed_voxel)},
                "cycle_time_s": float(plan.path.timeline.cycle["total_s"])}
     return figures, contents
 

@@ -39,16 +39,17 @@ def ray_cluster(num_cpus: int | None = None) -> Iterator[str]:
     """Connect to the cluster at RAY_ADDRESS, or start a local loopback instance (no dashboard); yields
     where. Shuts down only what it started; an already connected driver (a test, a notebook) is reused."""
     address = os.environ.get("RAY_ADDRESS", "").strip()
+    # Ray's own start-up notices (instance started, token generated) would break the one-line output.
     ray = _import_ray(local=not address)
     if ray.is_initialized():
         yield "the connected Ray cluster"
         return
     try:
         if address:
-            ray.init(address=address, logging_level=logging.WARNING, log_to_driver=False,
+            ray.init(address=address, logging_level=logging.ERROR, log_to_driver=False,
                      runtime_env={"env_vars": WORKER_ENV})
         else:
-            ray.init(address="local", num_cpus=num_cpus, include_dashboard=False, logging_level=logging.WARNING,
+            ray.init(address="local", num_cpus=num_cpus, include_dashboard=False, logging_level=logging.ERROR,
                      log_to_driver=False, runtime_env={"env_vars": WORKER_ENV})
     except (ConnectionError, RuntimeError, ValueError) as e:
         first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
