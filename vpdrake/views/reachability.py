@@ -10,7 +10,7 @@ import numpy as np
 
 from vpdrake.cell.config import CellConfig
 from vpdrake.mesh.workpieces import Workpiece
-from vpdrake.robot.ur_kinematics import Q_HOME, UR10E, ik, ik_status
+from vpdrake.robot.ur_kinematics import Q_HOME, UR10E, ik_solutions, ik_status_batch
 from vpdrake.cell.sensor import SensorSpec
 
 REASONS = ("ok", "out_of_reach", "joint_limits", "collision")
@@ -30,7 +30,7 @@ class Reach:
 
 
 def flange_target(X_WS: np.ndarray, X_WB: np.ndarray, X_FS: np.ndarray) -> np.ndarray:
-    """Flange pose in the robot base frame (X_BF, 4x4) that puts the sensor frame at X_WS."""
+    """Flange pose(s) in the robot base frame (X_BF, (4,4) or (n,4,4)) that put the sensor frame at X_WS."""
     return np.linalg.inv(X_WB) @ X_WS @ np.linalg.inv(X_FS)
 
 
@@ -88,21 +88,27 @@ class ReachabilityChecker:
 
     def check(self, X_WS: np.ndarray, q_ref: np.ndarray | None = None) -> Reach:
         """All IK branches for sensor pose X_WS, filtered by joint limits and collisions."""
-        q_ref = Q_HOME if q_ref is None else q_ref
-        X_BF = flange_target(np.asarray(X_WS, dtype=float), self.X_WB, self.X_FS)
-        branches = ik(X_BF, UR10E, q_ref=q_ref)
-        if len(branches) == 0:
-            status = ik_status(X_BF, UR10E)
-            return Reach("out_of_reach" if status == "out_of_reach" else "joint_limits", None, np.zeros((0, 6)))
-        free = np.array([self.is_free(q) for q in branches], dtype=bool)
-        if not free.any():
-            return Reach("collision", None, np.zeros((0, 6)))
-        ok = branches[free]
-        return Reach("ok", ok[0], ok)
+        return self.check_many([X_WS], q_ref)[0]
 
     def check_many(self, poses: Sequence[np.ndarray], q_ref: np.ndarray | None = None) -> list[Reach]:
-        """`check` for each pose."""
-        return [self.check(X, q_ref) for X in poses]
+        """`check` for each pose; the IK of all poses is one batched solve (ik_solutions)."""
+        q_ref = Q_HOME if q_ref is None else q_ref
+        if len(poses) == 0:
+            return []
+        X_BF = flange_target(np.asarray(poses, dtype=float).reshape(-1, 4, 4), self.X_WB, self.X_FS)
+        solutions = ik_solutions(X_BF, UR10E, q_ref=q_ref)
+        unsolved = [i for i, b in enumerate(solutions) if len(b) == 0]
+        status = dict(zip(unsolved, ik_status_batch(X_BF[unsolved], UR10E))) if unsolved else {}
+        out = []
+        for i, branches in enumerate(solutions):
+            if len(branches) == 0:
+                reason = "out_of_reach" if status[i] == "out_of_reach" else "joint_limits"
+                out.append(Reach(reason, None, np.zeros((0, 6))))
+                continue
+            free = np.array([self.is_free(q) for q in branches], dtype=bool)
+            ok = branches[free]
+            out.append(Reach("ok", ok[0], ok) if len(ok) else Reach("collision", None, np.zeros((0, 6))))
+        return out
 
 
 def count_reasons(reaches: Sequence[Reach]) -> dict[str, int]:

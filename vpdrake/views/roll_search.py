@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vpdrake.robot.ur_kinematics import Q_HOME, UR10E, ik
+from vpdrake.robot.ur_kinematics import Q_HOME, UR10E, ik_solutions
 from vpdrake.views.candidates import CandidateSet
 from vpdrake.views.reachability import Reach, ReachabilityChecker, flange_target, rotate_about_optical_axis
 
@@ -52,12 +52,16 @@ def search_rolls(checker: ReachabilityChecker, cand: CandidateSet,
     order = sorted(offsets_deg, key=preference)   # nominal first: the tie-break and the fallback
     poses, reaches, rolls, clear = [], [], [], []
     tried = 0
+    # Every rolled pose's IK in one batched solve: cheap next to the collision checks, unlike pose by pose.
+    rolled = np.array([[rotate_about_optical_axis(X, np.radians(off)) for off in order] for X in cand.poses])
+    solutions = ik_solutions(flange_target(rolled.reshape(-1, 4, 4), checker.X_WB, checker.X_FS), UR10E,
+                             q_ref=Q_HOME) if len(rolled) else []
     for i, X in enumerate(cand.poses):
         best = None                               # (clearance, offset, pose, free branches)
-        for off in order:
-            Xr = rotate_about_optical_axis(X, np.radians(off))
+        for r, off in enumerate(order):
+            Xr = rolled[i, r]
             tried += 1
-            branches = ik(flange_target(Xr, checker.X_WB, checker.X_FS), UR10E, q_ref=Q_HOME)
+            branches = solutions[i * len(order) + r]
             free = branches[[checker.is_free(q) for q in branches]] if len(branches) else branches
             if len(free) == 0:
                 continue
