@@ -34,8 +34,8 @@ class _OneLineParser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser, one subcommand per module in vpdrake.cli."""
-    from vpdrake.cli import (batch_cmd, bench_cmd, cell_cmd, plan_cmd, score_cmd, sweep_cmd, train_cmd, verify_cmd,
-                             workpieces_cmd)
+    from vpdrake.cli import (batch_cmd, bench_cmd, cell_cmd, dataset_cmd, plan_cmd, score_cmd, sweep_cmd, train_cmd,
+                             verify_cmd, workpieces_cmd)
 
     parser = _OneLineParser(
         prog="vpdrake",
@@ -45,7 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for module in (workpieces_cmd, cell_cmd, score_cmd, plan_cmd, verify_cmd, batch_cmd, train_cmd, sweep_cmd,
-                   bench_cmd):
+                   bench_cmd, dataset_cmd):
         module.register(sub)
     return parser
 
