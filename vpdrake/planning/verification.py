@@ -85,12 +85,13 @@ class Verification:
 
 @dataclass(frozen=True)
 class VerifyInputs:
-    """program.script's text, plan.json's exact text and document, and the cell described in it."""
+    """program.script's text, plan.json's exact text and document, the cell described in it, and their folder."""
 
     program_text: str
     plan_text: str
     doc: dict[str, Any]
     config: CellConfig
+    folder: Path = Path(".")  # plan.json's paths (the part's mesh, the sensor file) are relative to it
 
 
 def _read_text(path: Path, what: str, hint: str) -> str:
@@ -127,7 +128,7 @@ def load_inputs(program: str | Path) -> VerifyInputs:
         raise VpdrakeError(f"{plan_path} is not a vpdrake plan ({detail}); re-run `vpdrake plan`") from None
     except VpdrakeError as e:
         raise VpdrakeError(f"{plan_path}: {e}") from None
-    return VerifyInputs(text, plan_text, doc, config)
+    return VerifyInputs(text, plan_text, doc, config, program.parent)
 
 
 def _speed_fraction(lines: list[str]) -> float:
@@ -143,12 +144,20 @@ def _speed_fraction(lines: list[str]) -> float:
     return 1.0
 
 
+def _excerpt(line: str, start: int, width: int = 70) -> str:
+    """`width` characters of `line` from `start`, marked with '...' when cut at the front."""
+    return ("..." if start else "") + line[start:start + width].strip()
+
+
 def _text_check(found: list[str], expected: list[str], fraction: float) -> Check:
     """The program's lines against those vpdrake writes for plan.json: the first differing line."""
     for n, (a, b) in enumerate(zip(found, expected), start=1):
         if a != b:
-            return Check("program text", False, f"line {n} is {a.strip()[:70]!r}, vpdrake writes {b.strip()[:70]!r} "
-                                                "for this plan.json")
+            # Show both lines from a little before the first differing character (long movej lines).
+            col = next((i for i, (x, y) in enumerate(zip(a, b)) if x != y), min(len(a), len(b)))
+            start = max(0, col - 30)
+            return Check("program text", False, f"line {n} is {_excerpt(a, start)!r}, vpdrake writes "
+                                                f"{_excerpt(b, start)!r} for this plan.json (from column {col + 1})")
     if len(found) != len(expected):
         n = min(len(found), len(expected)) + 1
         what = "has extra lines" if len(found) > len(expected) else "ends early"
@@ -353,7 +362,11 @@ def static_checks(inp: VerifyInputs) -> tuple[list[Check], Program | None, Timel
     checks += [motion, _tcp_payload_check(prog, inp.doc), _targets_check(prog, inp.doc, inp.config)]
     if not all(c.ok for c in checks[1:]) or params is None:
         return checks, None, None
-    timeline = _program_timeline(prog, params)
+    try:
+        timeline = _program_timeline(prog, params)
+    except ValueError as e:
+        # movej.py models stop-at-target moves only; a program that blends has no timeline to compare.
+        return checks + [Check("cycle time", False, f"no timeline for this program: {e}")], None, None
     checks.append(_cycle_check(timeline, inp.doc, fraction))
     return checks, (prog if all(c.ok for c in checks) else None), timeline
 
@@ -368,17 +381,30 @@ def _where(t: float, timeline: Timeline, seg_lines: list[int]) -> str:
 def replay(inp: VerifyInputs, prog: Program, timeline: Timeline, progress: Progress | None = None) -> Verification:
     """Run the program's timeline in the Drake cell: collisions, clearance, joint limits, coverage at the captures."""
     from vpdrake.cell.sensor import load_sensor_spec
+    from vpdrake.mesh.loading import mesh_sha256  # a file's sha256, mesh or not
     from vpdrake.mesh.workpieces import load_workpiece
-    from vpdrake.planning.pipeline import prepare, replay_views
+    from vpdrake.planning.pipeline import CANDIDATE_SETS, prepare, replay_views
 
     doc, config = inp.doc, inp.config
     wp = doc["workpiece"]
-    workpiece = load_workpiece(wp["source"], units=wp.get("units", "m"), pose=wp["pose_xyzrpy"],
+    # Relative paths are the folder's own copies (absolute ones: plans of older versions).
+    part = inp.folder / wp["source"]
+    if not part.is_file():
+        raise VpdrakeError(f"the part's mesh {part} is missing; copy the whole program folder or re-plan it")
+    workpiece = load_workpiece(part, units=wp.get("units", "m"), pose=wp["pose_xyzrpy"],
                                table_z=config.table.top_z)
     if workpiece.sha256 != wp["sha256"]:
-        raise VpdrakeError(f"the workpiece file {wp['source']} changed since the plan was made; re-plan it")
-    spec = load_sensor_spec(config.sensor_file)
-    prep = prepare(config, workpiece, spec, doc["candidates"]["set"], progress)
+        raise VpdrakeError(f"the workpiece file {part} changed since the plan was made; re-plan it")
+    sensor = inp.folder / config.sensor_file if config.sensor_file else None
+    want = doc["sensor"].get("sha256")
+    if sensor is not None and want is not None and (not sensor.is_file() or mesh_sha256(sensor) != want):
+        raise VpdrakeError(f"the sensor file {sensor} is missing or changed since the plan was made; copy the "
+                           "whole program folder or re-plan it")
+    spec = load_sensor_spec(sensor)
+    # Verification needs the area basis, which is the same whatever set planned (reference and surface
+    # views); a policy's views are not regenerated: the replay takes the program's own joints.
+    name = doc["candidates"]["set"]
+    prep = prepare(config, workpiece, spec, name if name in CANDIDATE_SETS else "surface", progress)
     seg_lines = _segment_lines(prog, timeline)
     t, Q = timeline.sample(REPLAY_DT_S)
     checks: list[Check] = []
@@ -418,7 +444,10 @@ def replay(inp: VerifyInputs, prog: Program, timeline: Timeline, progress: Progr
                            f"; within the margin at {_where(t[first_hit], timeline, seg_lines)}")))
 
     q_capture = timeline.position(np.array(timeline.capture_times)).reshape(-1, 6)
-    replayed, covered, _ = replay_views(prep.engine, prep.basis, q_capture)
+    renders = (lambda d, n: progress("coverage", d, n)) if progress else None
+    if progress:
+        progress("coverage", 0, len(q_capture))
+    replayed, covered, _ = replay_views(prep.engine, prep.basis, q_capture, renders)
     coverage = prep.basis.coverage(covered)
     cov_check = Check("coverage", True, f"{coverage['reachable']:.4f} of the reachable area, plan.json "
                                         f"{doc['coverage']['reachable']:.4f}")
