@@ -298,7 +298,7 @@ def test_program_numbers_match_plan_and_cell(planned: Path) -> None:
     # Header: coverage, cycle, the part's and plan.json's sha256.
     assert f"# coverage: {doc['coverage']['reachable']:.4f} of the reachable area" in text
     assert f"# cycle: {doc['cycle']['total_s']:.3f} s" in text
-    part = Path(doc["workpiece"]["source"]).read_bytes()
+    part = (planned / doc["workpiece"]["source"]).read_bytes()  # the folder's copy of the mesh
     assert f"# part sha256: {hashlib.sha256(part).hexdigest()}\n" in text
     assert f"# plan.json sha256: {hashlib.sha256((planned / 'plan.json').read_bytes()).hexdigest()}\n" in text
     # The handshake the cell asks for: pulse, then wait for the acknowledgement with a timeout and a popup.

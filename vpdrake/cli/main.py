@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import signal
 import sys
 from collections.abc import Sequence
@@ -41,13 +42,25 @@ def build_parser() -> argparse.ArgumentParser:
         prog="vpdrake",
         description="View planning for robot-held 3D inspection: UR10e + Ensenso N35 cell in Drake.",
     )
-    parser.add_argument("--version", action="version", version=f"vpdrake {__version__}")
-    parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
+    parser.add_argument("-V", "--version", action="version", version=f"vpdrake {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true",
+                        help="log debug messages, Drake's info messages among them")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for module in (workpieces_cmd, cell_cmd, score_cmd, plan_cmd, verify_cmd, batch_cmd, train_cmd, sweep_cmd,
                    bench_cmd, dataset_cmd):
         module.register(sub)
     return parser
+
+
+def _drake_log_level(verbose: bool) -> None:
+    """Drake's C++ info chatter ("Allocating contexts ...", "Meshcat listening ...") only with -v.
+
+    pydrake ties its C++ log threshold to the "drake" logger's level from its import on, and does not
+    read a level set before: so it is imported first, then the level set.
+    """
+    import pydrake.common  # noqa: F401
+
+    logging.getLogger("drake").setLevel(logging.DEBUG if verbose else logging.WARNING)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -57,7 +70,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     handler = logging.StreamHandler(sys.stderr)
     handler.setFormatter(_OneLineFormatter())
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING, handlers=[handler], force=True)
-    logging.getLogger("drake").setLevel(logging.DEBUG if args.verbose else logging.WARNING)
     if args.command is None:
         parser.print_help()
         return 0
@@ -66,9 +78,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         grace = None if args.command in _NO_WATCHDOG else GRACE_S
         with stop_on_signals(said=lambda: bool(said), grace_s=grace):
             try:
-                if args.command not in _NO_CACHE:
+                if args.command not in _NO_CACHE:  # every command but `workpieces` runs Drake
                     from vpdrake.cli.checks import check_cache_folder
 
+                    _drake_log_level(args.verbose)
                     check_cache_folder()
                 return int(args.func(args) or 0)
             except KeyboardInterrupt as e:
@@ -79,6 +92,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except VpdrakeError as e:
         print(f"vpdrake: error: {printable(e)}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # The reader stopped reading (`vpdrake workpieces --json | head`): nothing to report. Python's
+        # own flush at exit would fail again, so stdout goes to devnull (the recipe in the signal docs).
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
     except OSError as e:
         # What the up-front checks could not foresee (a disk filling up, a folder removed under us).
         where = f"{e.filename}: " if e.filename else ""

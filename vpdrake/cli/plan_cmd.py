@@ -10,6 +10,8 @@ from vpdrake.cli.common import (add_cell_args, add_workpiece_args, load_setup, p
 from vpdrake.cli.escape import printable
 from vpdrake.util.errors import VpdrakeError
 
+GENERALIST_VIEWS = 10  # --planner generalist without --views
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     from vpdrake.planning.pipeline import CANDIDATE_SETS
@@ -21,9 +23,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--views", type=positive_int, default=None, metavar="K", help="most coverage with K views")
     g.add_argument("--coverage", type=unit_fraction, default=None, metavar="C",
                    help="fewest views covering C of the reachable area (default 0.95)")
-    p.add_argument("--planner", default="ilp", metavar="greedy|ilp|MODEL",
-                   help="greedy, ilp (HiGHS from the greedy start; default), or a trained runs/NAME/model.zip "
-                        "whose views become the program")
+    p.add_argument("--planner", default="ilp", metavar="greedy|ilp|generalist|MODEL",
+                   help="greedy, ilp (HiGHS from the greedy start; default), generalist (the shipped learned "
+                        "planner, --views K, any part) or a trained runs/NAME/model.zip whose views become the program")
     p.add_argument("--candidates", choices=CANDIDATE_SETS, default="surface", help="candidate view set")
     p.add_argument("--time-limit", type=positive_seconds, default=10.0, metavar="S", help="planner time limit (s)")
     p.add_argument("--out", default=None, metavar="DIR", help="output folder (default programs/<workpiece>)")
@@ -43,8 +45,12 @@ def run(args: argparse.Namespace) -> int:
     from vpdrake.planning.pipeline import plan_inspection
     from vpdrake.exports.view_clouds import simulated_view_clouds
 
-    policy = None
-    if args.planner not in ("greedy", "ilp"):
+    policy, planner_info = None, None
+    generalist = _is_generalist(args.planner)
+    if generalist and args.coverage is not None:
+        raise VpdrakeError("--coverage does not apply to the generalist: give --views K "
+                           f"(default {GENERALIST_VIEWS})")
+    if args.planner not in ("greedy", "ilp") and not generalist:
         if not args.planner.endswith(".zip") and not Path(args.planner).exists():
             raise VpdrakeError(f"--planner {args.planner!r}: use greedy, ilp or a trained runs/NAME/model.zip")
         if args.views or args.coverage is not None:
@@ -54,6 +60,12 @@ def run(args: argparse.Namespace) -> int:
 
     coverage = args.coverage if args.coverage is not None else (None if args.views else 0.95)
     config, workpiece, spec = load_setup(args)
+    if generalist:
+        from vpdrake.rl import generalist_views
+
+        found = generalist_views(args.planner, config, workpiece, spec, args.views or GENERALIST_VIEWS)
+        policy, coverage = found.candidates, None
+        planner_info = {"model": str(found.model), "model_sha256": found.sha256, "rollout_seconds": found.seconds}
     out = check_output_folder(Path(args.out) if args.out else PROGRAMS_DIR / sanitize_name(workpiece.name))
     progress, close = stage_progress()
     progress = with_build_estimate(progress, len(workpiece.mesh.faces))
@@ -63,24 +75,30 @@ def run(args: argparse.Namespace) -> int:
                                    planner="given" if policy else args.planner,
                                    candidates=policy or args.candidates, time_limit=args.time_limit,
                                    progress=progress, visibility_backend=backend)
+        if policy:
+            dropped = len(policy) - len(plan.views)
+            print(f"policy {printable(args.planner)}: {len(policy)} views; {len(plan.views)} reachable and adding "
+                  "coverage" + (f", {dropped} dropped (unreachable or seeing nothing new)" if dropped else ""))
+        if not all(plan.verified.values()):
+            failed = [k for k, v in plan.verified.items() if not v]
+            raise VpdrakeError(f"the plan failed verification ({', '.join(failed)}); no program written. "
+                               "Try another --pose or --candidates")
+        import numpy as np
+
+        poses = np.array([v.X_WS for v in plan.views])
+        joints = np.array([v.joints for v in plan.views])
+        progress("seed voxel", 0, len(poses))
+        seed_voxel = seed_voxel_coverage(plan.prepared.engine, poses,
+                                         progress=lambda d, n: progress("seed voxel", d, n))
+        progress("view clouds", 0, len(joints))
+        points = simulated_view_clouds(config, workpiece, spec, joints,
+                                       progress=lambda d, n: progress("view clouds", d, n))
+        files = write_plan_outputs(out, plan, workpiece, spec, config,
+                                   candidates=policy.name if policy else args.candidates, planner=args.planner,
+                                   seed_voxel=seed_voxel, view_points=points, progress=progress,
+                                   planner_info=planner_info)
     finally:
         close()
-    if policy:
-        dropped = len(policy) - len(plan.views)
-        print(f"policy {printable(args.planner)}: {len(policy)} views; {len(plan.views)} reachable and adding coverage"
-              + (f", {dropped} dropped (unreachable or seeing nothing new)" if dropped else ""))
-    if not all(plan.verified.values()):
-        failed = [k for k, v in plan.verified.items() if not v]
-        raise VpdrakeError(f"the plan failed verification ({', '.join(failed)}); no program written. "
-                           "Try another --pose or --candidates")
-    poses = [v.X_WS for v in plan.views]
-    joints = [v.joints for v in plan.views]
-    import numpy as np
-
-    seed_voxel = seed_voxel_coverage(plan.prepared.engine, np.array(poses))
-    points = simulated_view_clouds(config, workpiece, spec, np.array(joints))
-    files = write_plan_outputs(out, plan, workpiece, spec, config, candidates=policy.name if policy else args.candidates,
-                               planner=args.planner, seed_voxel=seed_voxel, view_points=points)
     if args.meshcat:
         _show(plan, workpiece, spec, config, out)
     a = plan.prepared.basis.areas_m2()
@@ -104,6 +122,19 @@ def run(args: argparse.Namespace) -> int:
     for f in files:
         print(f"wrote {printable(f)}")
     return 0
+
+
+def _is_generalist(planner: str) -> bool:
+    """--planner names the generalist: "generalist" (the shipped model) or a model.zip whose run says so."""
+    if planner == "generalist":
+        return True
+    config = Path(planner).with_name("config.yaml")
+    if not planner.endswith(".zip") or not config.is_file():
+        return False
+    import yaml
+
+    raw = yaml.safe_load(config.read_text())
+    return isinstance(raw, dict) and raw.get("planner") == "generalist"
 
 
 def _policy_views(args: argparse.Namespace):

@@ -26,16 +26,24 @@ def register(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--json", default=None, metavar="OUT")
     e.add_argument("--plan", default=None, metavar="FILE",
                    help="where the best rollout's views go (default: plan.json beside the model)")
+    # The generalist (MODEL = generalist or its model.zip) plans any part: these place it and set the budget.
+    e.add_argument("--units", choices=("m", "mm"), default="m", help="generalist: units of the mesh file")
+    e.add_argument("--pose", nargs=6, type=float, default=None, metavar=("X", "Y", "Z", "ROLL", "PITCH", "YAW"),
+                   help="generalist: where the mesh origin goes (m, rad; default: on the table, or the catalog's)")
+    e.add_argument("--views", type=int, default=None, metavar="K", help="generalist: the view budget K")
     e.set_defaults(func=run_evaluate)
 
 
 def run_train(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
+    from vpdrake.cli.progress import stage_progress
     from vpdrake.util.errors import VpdrakeError
     from vpdrake.rl.experiments import build_setup, load_experiment
     from vpdrake.rl.training import train
 
+    from vpdrake.cli import generalist_cmd
+
+    if generalist_cmd.is_generalist_config(args.config):
+        return generalist_cmd.run_train(args)
     cfg = load_experiment(args.config)
     if args.steps is not None and args.steps < 1:
         raise VpdrakeError("--steps must be positive")
@@ -46,17 +54,13 @@ def run_train(args: argparse.Namespace) -> int:
     n_envs = (os.cpu_count() or 1) if args.envs == 0 else args.envs
     setup = build_setup(cfg, args.workpiece)
     out = Path(args.out) if args.out else Path("runs") / cfg.name
-    bar = tqdm(total=args.steps or cfg.episodes * cfg.budget, desc="train", unit="step")
-
-    def progress(done: int, total: int) -> None:
-        bar.n = done
-        bar.refresh()
-
+    report, close = stage_progress()  # a bar on a terminal, one line when training ends
+    report("train", 0, args.steps or cfg.episodes * cfg.budget)  # the stage's time counts from here
     try:
-        info = train(setup, out, args.steps, progress, n_envs=n_envs, resume=args.resume,
-                     checkpoint_every=args.checkpoint_every)
+        info = train(setup, out, args.steps, lambda done, total: report("train", done, total), n_envs=n_envs,
+                     resume=args.resume, checkpoint_every=args.checkpoint_every)
     finally:
-        bar.close()
+        close()
     actions = (f"{info['reachable_actions']} of {info['num_actions']} actions reachable" if info["num_actions"]
                else "continuous actions")
     resumed = (f", resumed at {info['resumed_from']} (+{info['earlier_seconds']:.1f} s before)"
@@ -77,6 +81,10 @@ def run_evaluate(args: argparse.Namespace) -> int:
     from vpdrake.rl.evaluation import evaluate, rollout_document
     from vpdrake.rl.experiments import build_setup, load_experiment
 
+    from vpdrake.cli import generalist_cmd
+
+    if generalist_cmd.is_generalist_model(args.model):
+        return generalist_cmd.run_evaluate(args)
     model = Path(args.model)
     config_file = model.with_name("config.yaml")
     if not config_file.is_file():

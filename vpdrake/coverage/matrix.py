@@ -117,8 +117,10 @@ def cache_key(engine, poses: np.ndarray, qs: np.ndarray | None) -> str:
     meta = {"sensor": engine.spec.to_dict(), "camera": engine.camera_model,
             "occlusion_width": engine.occlusion_spec.width, "cell": engine.config.to_dict(),
             "spacing": engine.samples.spacing, "version": __version__, "code": code_version()}
-    for k in ("workpiece", "workpiece_pose", "noise", "noise_seed"):
+    for k in ("workpiece", "workpiece_pose", "noise", "noise_seed", "sensor_file"):
         meta["cell"].pop(k, None)  # geometry above, and the occlusion images are noise-free
+    # Where the sensor file lies is no property of the sensor (a program folder keeps a copy of it).
+    meta["sensor"].pop("source", None)
     h.update(json.dumps(meta, sort_keys=True, default=str).encode())
     h.update(np.ascontiguousarray(engine.samples.points).tobytes())
     h.update(np.ascontiguousarray(poses, dtype=np.float64).tobytes())

@@ -89,7 +89,7 @@ def _stamp(ns: int) -> Any:
 
 def _pose(X: np.ndarray) -> Any:
     """Foxglove Pose of a 4x4 transform."""
-    qx, qy, qz, qw = Rotation.from_matrix(X[:3, :3]).as_quat()
+    qx, qy, qz, qw = Rotation.from_matrix(X[:3, :3]).as_quat(canonical=True)  # w >= 0, as plan.json and poses.csv
     p = X[:3, 3]
     return fm.Pose(position=fm.Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
                    orientation=fm.Quaternion(x=float(qx), y=float(qy), z=float(qz), w=float(qw)))
@@ -112,7 +112,7 @@ def _point(p: np.ndarray) -> Any:
 
 def _transform(ns: int, parent: str, child: str, X_PC: np.ndarray) -> Any:
     """FrameTransform parent -> child at absolute time ns."""
-    qx, qy, qz, qw = Rotation.from_matrix(X_PC[:3, :3]).as_quat()
+    qx, qy, qz, qw = Rotation.from_matrix(X_PC[:3, :3]).as_quat(canonical=True)
     p = X_PC[:3, 3]
     return fm.FrameTransform(timestamp=_stamp(ns), parent_frame_id=parent, child_frame_id=child,
                              translation=fm.Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),

@@ -91,18 +91,29 @@ def prepare(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, candidat
     checker = ReachabilityChecker(config, workpiece, spec)
     ref = reference_views(engine)
     surface = make_candidates("surface", engine)
+    report = progress or (lambda stage, done, total: None)
     if roll_search:
-        cb = (lambda d, n: progress("roll search", d, n)) if progress else None
-        found = search_rolls(checker, surface, progress=cb)
+        report("roll search", 0, len(surface))
+        found = search_rolls(checker, surface, progress=lambda d, n: report("roll search", d, n))
         surface, surf_reach = found.candidates, found.reaches
     else:
+        report("reachability", 0, len(surface))
         surf_reach = checker.check_many(surface.poses)
+        report("reachability", len(surface), len(surface))
     if isinstance(candidates, CandidateSet):
         cand = candidates
     else:
         cand = surface if candidates == "surface" else make_candidates(candidates, engine)
+    # The reference views (and another set's candidates): one more reachability pass, seconds on a large part.
+    n_more = len(ref) + (0 if cand is surface else len(cand))
+    report("reachability", 0, n_more)
     ref_reach = checker.check_many(ref.poses)
-    cand_reach = surf_reach if cand is surface else checker.check_many(cand.poses)
+    if cand is surface:
+        cand_reach = surf_reach
+    else:
+        report("reachability", len(ref), n_more)
+        cand_reach = checker.check_many(cand.poses)
+    report("reachability", n_more, n_more)
     t1 = time.perf_counter()
     ok = lambda reaches: np.array([i for i, r in enumerate(reaches) if r.reachable], dtype=int)  # noqa: E731
     joints = lambda reaches, idx: np.array([reaches[i].q for i in idx]).reshape(-1, 6)  # noqa: E731
@@ -157,8 +168,12 @@ class InspectionPlan:
     timings: dict[str, float]
 
 
-def replay_views(engine: CoverageEngine, basis: AreaBasis, joints: np.ndarray) -> tuple[list[dict], np.ndarray, list]:
-    """Re-render each view with the robot at its joints; per-view gain and cumulative coverage."""
+def replay_views(engine: CoverageEngine, basis: AreaBasis, joints: np.ndarray,
+                 progress: Callable[[int, int], None] | None = None) -> tuple[list[dict], np.ndarray, list]:
+    """Re-render each view with the robot at its joints; per-view gain and cumulative coverage.
+
+    progress(done, total) after each view.
+    """
     s = engine.samples
     from vpdrake.cell.diagram import xyzrpy_to_transform
 
@@ -174,6 +189,8 @@ def replay_views(engine: CoverageEngine, basis: AreaBasis, joints: np.ndarray) -
         masks.append(m)
         out.append({"X_WS": X_WS, "gain": float(s.areas[new].sum() / reach_area) if reach_area else 0.0,
                     "coverage": basis.coverage(covered)})
+        if progress:
+            progress(len(out), len(joints))
     return out, covered, masks
 
 
@@ -204,7 +221,9 @@ def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, 
                            f"{len(prep.pool_index)} of {len(prep.candidates)} candidate views; "
                            "move the part closer to the robot (--pose) or check its units (--units mm)")
     weights = s.areas * basis.reachable
+    report = progress or (lambda stage, done, total: None)
     t1 = time.perf_counter()
+    report("planner", 0, 1)  # HiGHS reports nothing while it runs: the line says when it started and ended
     if planner == "given":
         from vpdrake.planning.greedy import greedy_max_coverage
 
@@ -228,12 +247,17 @@ def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, 
         except InfeasibleTargetError as e:
             raise VpdrakeError(f"coverage target cannot be met: {e}") from None
     t2 = time.perf_counter()
+    report("planner", 1, 1)
     chosen = [int(j) for j in cover.views]
     branches = [prep.pool_reach[j].branches for j in chosen]
     motion = MotionParams.from_cell(config)
+    renders = lambda d, n: report("verification", d, n)  # noqa: E731
+    report("ordering", 0, 1)
     seq, path = order_and_connect(prep.checker, Q_HOME, branches, motion, time_limit=min(5.0, time_limit))
+    report("ordering", 1, 1)
     # Verification: the ordered joints re-rendered in the cell, the path's collisions and the joint limits.
-    replay, covered, masks = replay_views(prep.engine, basis, seq.joints)
+    report("verification", 0, len(seq.joints))
+    replay, covered, masks = replay_views(prep.engine, basis, seq.joints, renders)
     # The matrix was rendered with the checker's branch; another branch, picked for a shorter order,
     # may put the arm into the view. Such views keep the rendered branch, and the order is redone.
     lost = [j for m, j in zip(masks, seq.order)
@@ -241,8 +265,11 @@ def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, 
     if lost:
         for j in lost:
             branches[j] = prep.pool_reach[chosen[j]].q[None, :]
+        report("ordering", 0, 1)
         seq, path = order_and_connect(prep.checker, Q_HOME, branches, motion, time_limit=min(5.0, time_limit))
-        replay, covered, masks = replay_views(prep.engine, basis, seq.joints)
+        report("ordering", 1, 1)
+        report("verification", 0, len(seq.joints))
+        replay, covered, masks = replay_views(prep.engine, basis, seq.joints, renders)
     t3 = time.perf_counter()
     first_view = np.full(len(s), -1, dtype=np.int64)
     for i in range(len(masks) - 1, -1, -1):

@@ -222,7 +222,7 @@ def rollout_document(setup: ExperimentSetup, model_path: Path, actions: list, re
     for i, X in enumerate(views.poses):
         r = checker.check(X)
         out.append({"index": i, "position": X[:3, 3].tolist(),
-                    "quaternion_wxyz": np.roll(Rotation.from_matrix(X[:3, :3]).as_quat(), 1).tolist(),
+                    "quaternion_wxyz": np.roll(Rotation.from_matrix(X[:3, :3]).as_quat(canonical=True), 1).tolist(),
                     "joints": r.q.tolist() if r.reachable else None, "reachability": r.reason})
     wp = (setup.env.engine if setup.prepared is None else setup.prepared.engine).workpiece
     return {"vpdrake_version": __version__,
