@@ -8,8 +8,9 @@ The IK follows the usual UR decomposition (Hawkins 2013, "Analytic Inverse Kinem
 Universal Robots UR-5/UR-10 Arms"): shoulder pan from the wrist centre, wrist 2 and wrist 3 from
 the orientation, then the planar shoulder/elbow/wrist-1 chain. One implementation of each, batched
 over poses with numpy (`fk_batch`, `ik_batch`, `ik_solutions`, `ik_status_batch`); `fk`, `ik` and
-`ik_status` are thin wrappers that run it on one pose. numpy's per-call overhead makes a one-pose call
-cost about 1.4 ms (80 us per pose in a batch of 1,000): callers with many poses batch them.
+`ik_status` are thin wrappers that run it on one pose. numpy's per-call overhead makes a one-pose `ik`
+cost about 8x the old scalar code and 17x a pose in a batch of 1,000 (docs/layout.md): callers with many
+poses batch them.
 
 Branch index b = 4*s + 2*w + e (s: shoulder left/right, w: wrist flip, e: elbow up/down) in
 `ik_batch`, so a branch keeps its meaning from pose to pose.
