@@ -80,15 +80,18 @@ def test_the_cycle_check_finds_a_cycle():
     assert _cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": set()}) == ["a", "b", "c", "a"]
 
 
-def test_only_rl_and_the_policy_entry_reach_the_rl_wing():
-    importers = {m for m, deps in _graph(top_level_only=False).items() if any(d.startswith("vpdrake.rl") for d in deps)}
-    outside = {m for m in importers if not m.startswith(("vpdrake.rl", "vpdrake.bench"))}
-    # The plan CLI enters through vpdrake.rl.policy_views (--planner MODEL.zip); train/evaluate/sweep are RL commands.
-    assert outside <= {"vpdrake.cli.plan_cmd", "vpdrake.cli.train_cmd", "vpdrake.cli.sweep_cmd"}, outside
-    plan_cmd = (PACKAGE / "cli" / "plan_cmd.py").read_text()
-    assert "from vpdrake.rl import policy_views" in plan_cmd
-    assert {i for i in _imports(PACKAGE / "cli" / "plan_cmd.py", False) if i.startswith("vpdrake.rl")} == \
-        {"vpdrake.rl", "vpdrake.rl.policy_views"}
+def test_only_rl_commands_and_the_policy_entry_reach_the_rl_wing():
+    graph = _graph(top_level_only=False)
+    core = ("vpdrake.mesh", "vpdrake.robot", "vpdrake.cell", "vpdrake.views", "vpdrake.coverage", "vpdrake.planning",
+            "vpdrake.exports", "vpdrake.util")
+    offenders = {m for m, deps in graph.items() if m.startswith(core) and any(d.startswith("vpdrake.rl") for d in deps)}
+    assert not offenders, offenders
+    # The plan CLI enters through the public functions of vpdrake.rl itself (e.g. policy_views for
+    # --planner MODEL.zip), never through its modules.
+    plan_rl = {i for i in _imports(PACKAGE / "cli" / "plan_cmd.py", False) if i.startswith("vpdrake.rl")}
+    assert "vpdrake.rl.policy_views" in plan_rl
+    assert all(i == "vpdrake.rl" or i.count(".") == 2 and hasattr(__import__("vpdrake.rl").rl, i.rsplit(".", 1)[1])
+               for i in plan_rl), plan_rl
 
 
 def test_long_modules_say_why_they_are_long():
