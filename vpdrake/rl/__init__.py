@@ -35,3 +35,29 @@ def policy_views(model: str | Path, workpiece_override: str | None = None) -> Po
     best, _ = rollout(setup.env, load_policy(model, setup.env), seed=0)
     return PolicyViews(rollout_views(setup, best), workpiece_path(cfg, workpiece_override),
                        list(cfg.pose_xyzrpy) if cfg.pose_xyzrpy is not None else None)
+
+
+@dataclass(frozen=True)
+class GeneralistViews:
+    """The generalist's views on a part (in the order it took them) and the model that chose them."""
+
+    candidates: object              # vpdrake.views.candidates.CandidateSet
+    model: Path
+    sha256: str
+    seconds: float                  # action set, reachability and the rollout (renders of the chosen views)
+
+
+def generalist_views(model: str | Path, config, workpiece, spec, views: int) -> GeneralistViews:
+    """Roll out a generalist model ("generalist": the shipped one, or a model.zip) for `views` views on any part."""
+    from vpdrake.rl.generalist.planning import load_model, model_file, prepare_actions, roll_out, sha256_of
+    from vpdrake.views.candidates import CandidateSet
+
+    path = model_file(model)
+    prepared = prepare_actions(config, workpiece, spec)
+    if not prepared.mask.any():
+        raise VpdrakeError(f"the robot reaches none of the generalist's {len(prepared.mask)} views of the part; "
+                           "move the part closer to the robot (--pose) or check its units (--units mm)")
+    run = roll_out(load_model(path), prepared, views)
+    poses = prepared.poses[run.actions]
+    return GeneralistViews(CandidateSet("generalist", poses, tuple(f"generalist action {a}" for a in run.actions)),
+                           path, sha256_of(path), prepared.seconds + run.seconds)

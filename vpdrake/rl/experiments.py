@@ -62,7 +62,8 @@ class ExperimentConfig:
 
 def bundled_configs() -> list[str]:
     """Names of the configs shipped with vpdrake."""
-    return sorted(p.stem for p in CONFIG_DIR.glob("*.yaml"))
+    # generalist-* configs are another schema (vpdrake.rl.generalist.training), not experiments.
+    return sorted(p.stem for p in CONFIG_DIR.glob("*.yaml") if not p.stem.startswith("generalist-"))
 
 
 def load_experiment(name_or_path: str) -> ExperimentConfig:

@@ -1,0 +1,84 @@
+"""`vpdrake train generalist-*` and `vpdrake evaluate generalist|MODEL --workpiece FILE --views K`."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import yaml
+
+from vpdrake.util.errors import VpdrakeError
+
+
+def is_generalist_config(config: str) -> bool:
+    """CONFIG names a generalist training config (bundled generalist-* or a YAML saying planner: generalist)."""
+    from vpdrake.rl.generalist.training import is_generalist_config as check
+
+    return check(config)
+
+
+def is_generalist_model(model: str) -> bool:
+    """MODEL is "generalist" (the shipped one) or a model.zip whose config.yaml says planner: generalist."""
+    if model == "generalist":
+        return True
+    config = Path(model).with_name("config.yaml")
+    if not config.is_file():
+        return False
+    raw = yaml.safe_load(config.read_text())
+    return isinstance(raw, dict) and raw.get("planner") == "generalist"
+
+
+def run_train(args: argparse.Namespace) -> int:
+    from vpdrake.cli.progress import stage_progress
+    from vpdrake.rl.generalist.training import load_config, train_generalist
+
+    if args.workpiece is not None:
+        raise VpdrakeError("--workpiece does not apply to a generalist config: it trains on its dataset's parts")
+    if args.steps is not None and args.steps < 1:
+        raise VpdrakeError("--steps must be positive")
+    if args.envs is not None and args.envs < 1:
+        raise VpdrakeError("--envs must be at least 1 for a generalist config (its envs share one process)")
+    cfg = load_config(args.config)
+    out = Path(args.out) if args.out else Path("runs") / cfg.name
+    report, close = stage_progress()
+    try:
+        info = train_generalist(cfg, out, args.steps, resume=args.resume, n_envs=args.envs,
+                                progress=lambda d, n: report("train", d, n))
+    finally:
+        close()
+    cov = info.get("last_100_episode_coverage")
+    print(f"{cfg.name}: maskable_ppo, {info['steps_done']} steps on {info['parts']} parts in {info['seconds']:.1f} s "
+          f"({info['n_envs']} envs)" + (f"; last 100 training episodes' coverage {cov:.3f}" if cov is not None else "")
+          + f"; wrote {out / 'model.zip'}")
+    return 0
+
+
+def run_evaluate(args: argparse.Namespace) -> int:
+    from vpdrake.cli.common import load_setup
+    from vpdrake.rl.generalist.evaluation import evaluate_on_part
+    from vpdrake.rl.generalist.planning import load_model, model_file, prepare_actions, sha256_of
+    from vpdrake.util.atomic import write_json_atomic
+
+    if args.views is None or args.views < 1:
+        raise VpdrakeError("the generalist needs --views K (K >= 1), the budget all planners are compared at")
+    if args.workpiece is None:
+        raise VpdrakeError("the generalist needs --workpiece NAME|FILE: the part to plan (it was not trained on it)")
+    path = model_file(args.model)
+    setup_args = argparse.Namespace(workpiece=args.workpiece, units=args.units, pose=args.pose, cell=None,
+                                    camera=None, no_noise=True, seed=0, sensor=None, on_table=False)
+    config, workpiece, spec = load_setup(setup_args)
+    prepared = prepare_actions(config, workpiece, spec)
+    if not prepared.mask.any():
+        raise VpdrakeError(f"the robot reaches none of the {len(prepared.mask)} views of {workpiece.name}; move the "
+                           "part closer to the robot (--pose) or check its units (--units mm)")
+    result = evaluate_on_part(load_model(path), prepared, [args.views])[args.views]
+    result.update(model=str(path), model_sha256=sha256_of(path), workpiece=workpiece.name,
+                  pose_xyzrpy=list(workpiece.pose_xyzrpy))
+    p, g, u, r = result["policy"], result["greedy"], result["uniform"], result["random"]
+    print(f"{workpiece.name}, K = {args.views}, {result['reachable_actions']} of {result['actions']} actions reachable "
+          f"(coverage of the inspectable area; seconds of planning, reachability included)")
+    print(f"policy {p['coverage']:.4f} in {p['seconds']:.1f} s; greedy {g['coverage']:.4f} in {g['seconds']:.1f} s; "
+          f"uniform {u['coverage']:.4f}; random {r['coverage']:.4f} +- {r['std']:.4f}")
+    if args.json:
+        write_json_atomic(args.json, result)
+    return 0

@@ -1,0 +1,95 @@
+"""The generalist's observation: a voxel grid of the part and what the views so far measured, plus the mask.
+
+Built from the part's surface samples (its CAD) and the masks of the views already taken, never from
+the visibility of views not taken. The grid is a cube around the part's world bounding box, axes along
+the world's (the robot's reach and the action directions are fixed in the world, so the grid and
+the actions share a frame), scaled so the part's largest extent fills it: the same grid for any size.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+GRID = 16
+CHANNELS = ("surface", "measured", "normal_x", "normal_y", "normal_z")
+MAX_BUDGET = 20          # step features are divided by it
+SIZE_SCALE_M = 0.6       # extents are divided by it (the generator's largest part)
+REACH_SCALE_M = 1.0      # the part centre's offset from the robot base is divided by it
+# The vector: [available actions (A)], step, views left, budget, coverage so far, extents (3), centre - base (2).
+EXTRA_FEATURES = 9
+
+
+def voxel_indices(points: np.ndarray, bounds: np.ndarray, grid: int = GRID) -> np.ndarray:
+    """Flat voxel index (n,) of each point (n, 3) in the cube of side max extent centred on bounds (2, 3)."""
+    lo, hi = np.asarray(bounds, dtype=float)
+    side = max(float((hi - lo).max()), 1e-6)
+    origin = (lo + hi) / 2 - side / 2
+    ijk = np.clip(np.floor((points - origin) / side * grid).astype(np.int64), 0, grid - 1)
+    return (ijk[:, 0] * grid + ijk[:, 1]) * grid + ijk[:, 2]
+
+
+class EpisodeState:
+    """One planning episode on one part: the static grid, what is measured, which actions are left.
+
+    weights (n,): each sample's inspectable area (0 on the table); mask (A,): reachable actions.
+    """
+
+    def __init__(self, points: np.ndarray, normals: np.ndarray, weights: np.ndarray, bounds: np.ndarray,
+                 mask: np.ndarray, budget: int, base_xy: np.ndarray, grid: int = GRID) -> None:
+        self.grid = grid
+        self.weights = np.asarray(weights, dtype=float)
+        self.voxel = voxel_indices(points, bounds, grid)
+        g3 = grid**3
+        self.voxel_area = np.bincount(self.voxel, self.weights, minlength=g3)
+        static = np.zeros((len(CHANNELS), g3), dtype=np.float32)
+        static[0] = self.voxel_area > 0
+        for k in range(3):  # area-weighted mean normal per voxel
+            static[2 + k] = np.bincount(self.voxel, self.weights * normals[:, k], minlength=g3) / np.maximum(
+                self.voxel_area, 1e-12)
+        self.static = static
+        self.mask = np.asarray(mask, dtype=bool)
+        self.budget = int(budget)
+        lo, hi = np.asarray(bounds, dtype=float)
+        self.extra = np.concatenate([(hi - lo) / SIZE_SCALE_M, ((lo + hi) / 2)[:2] - base_xy]).astype(np.float32)
+        self.extra[3:] /= REACH_SCALE_M
+        self.total = float(self.weights.sum())
+        self.covered = np.zeros(len(self.weights), dtype=bool)
+        self.taken = np.zeros(len(self.mask), dtype=bool)
+        self.step = 0
+
+    @property
+    def coverage(self) -> float:
+        """Fraction of the inspectable area measured so far."""
+        return float(self.weights[self.covered].sum() / self.total) if self.total > 0 else 0.0
+
+    def action_mask(self) -> np.ndarray:
+        """Actions still allowed (A,): reachable and not taken."""
+        return self.mask & ~self.taken
+
+    @property
+    def done(self) -> bool:
+        return self.step >= self.budget or not self.action_mask().any()
+
+    def take(self, action: int, measured: np.ndarray) -> float:
+        """Record action `action` and the samples (n,) it measured; returns the coverage it added."""
+        before = self.coverage
+        self.taken[action] = True
+        self.covered |= measured
+        self.step += 1
+        return self.coverage - before
+
+    def observation(self) -> dict[str, np.ndarray]:
+        """{"voxels": (C, G, G, G) float32, "vector": (A + EXTRA_FEATURES,) float32}."""
+        vox = self.static.copy()
+        measured = np.bincount(self.voxel[self.covered], self.weights[self.covered], minlength=self.grid**3)
+        vox[1] = measured / np.maximum(self.voxel_area, 1e-12)
+        steps = np.array([self.step, self.budget - self.step, self.budget], dtype=np.float32) / MAX_BUDGET
+        vector = np.concatenate([self.action_mask().astype(np.float32), steps,
+                                 np.array([self.coverage], dtype=np.float32), self.extra])
+        g = self.grid
+        return {"voxels": vox.reshape(len(CHANNELS), g, g, g), "vector": vector.astype(np.float32)}
+
+
+def observation_shapes(n_actions: int, grid: int = GRID) -> dict[str, tuple[int, ...]]:
+    """Shapes of the observation's two entries."""
+    return {"voxels": (len(CHANNELS), grid, grid, grid), "vector": (n_actions + EXTRA_FEATURES,)}

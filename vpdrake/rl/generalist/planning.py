@@ -1,0 +1,107 @@
+"""Plan a part with the generalist: its action set and reachability, then a rollout that renders only the views it takes."""
+
+from __future__ import annotations
+
+import hashlib
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from vpdrake.cell.config import CellConfig
+from vpdrake.cell.sensor import SensorSpec
+from vpdrake.mesh.workpieces import Workpiece
+from vpdrake.util.errors import VpdrakeError
+from vpdrake.util.folders import package_folder
+
+SHIPPED_NAME = "generalist"
+SHIPPED_MODEL = package_folder("rl", "models") / "generalist.zip"
+
+
+@dataclass(frozen=True)
+class PreparedActions:
+    """A part's action set after the roll search, its reachability and the engine that renders it."""
+
+    engine: object            # vpdrake.coverage.engine.CoverageEngine (the sensor's default sample spacing)
+    poses: np.ndarray         # (A, 4, 4) X_WS at the roll kept
+    mask: np.ndarray          # (A,) reachable
+    joints: np.ndarray        # (A, 6), NaN where unreachable
+    directions: np.ndarray    # (A, 3) unit direction from the part towards the sensor
+    base_xy: np.ndarray
+    seconds: float            # action set + reachability (IK, collisions, roll search)
+
+
+@dataclass(frozen=True)
+class Rollout:
+    """The views a policy took, what each measured, and the time it took (observation, inference, renders)."""
+
+    actions: list[int]
+    masks: list[np.ndarray]
+    coverage: float           # of the inspectable area
+    seconds: float
+
+
+def model_file(model: str | Path) -> Path:
+    """The model.zip a --planner / MODEL argument names ("generalist": the shipped one)."""
+    path = SHIPPED_MODEL if str(model) == SHIPPED_NAME else Path(model)
+    if not path.is_file():
+        raise VpdrakeError(f"generalist model {path} not found; pass a model.zip `vpdrake train generalist-...` wrote"
+                           + (" (or reinstall vpdrake, whose wheel ships it)" if str(model) == SHIPPED_NAME else ""))
+    return path
+
+
+def sha256_of(path: Path) -> str:
+    """Hex sha256 of a file."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def load_model(model: str | Path):
+    """MaskablePPO from a model.zip (or the shipped one), on the CPU with one torch thread."""
+    import torch
+    from sb3_contrib import MaskablePPO
+
+    torch.set_num_threads(1)
+    return MaskablePPO.load(model_file(model), device="cpu")
+
+
+def prepare_actions(config: CellConfig, workpiece: Workpiece, spec: SensorSpec) -> PreparedActions:
+    """Engine, checker, the part-relative actions and their best reachable roll (timed)."""
+    from vpdrake.cell.sanity import check_cell
+    from vpdrake.coverage.engine import CoverageEngine
+    from vpdrake.rl.generalist.actions import build_actions
+    from vpdrake.views.reachability import ReachabilityChecker
+    from vpdrake.views.roll_search import search_rolls
+
+    check_cell(config, workpiece, spec)
+    engine = CoverageEngine(replace(config, noise=False), workpiece, spec)
+    t0 = time.perf_counter()
+    checker = ReachabilityChecker(config, workpiece, spec)
+    actions = build_actions(engine.samples.points, workpiece.mesh_in_world().bounds, spec)
+    found = search_rolls(checker, actions.candidates())
+    mask = np.array([r.reachable for r in found.reaches])
+    joints = np.full((len(mask), 6), np.nan)
+    for a in np.flatnonzero(mask):
+        joints[a] = found.reaches[a].q
+    return PreparedActions(engine, found.candidates.poses, mask, joints, actions.directions,
+                           np.asarray(config.robot_base_xyzrpy[:2], dtype=float), time.perf_counter() - t0)
+
+
+def roll_out(policy, prepared: PreparedActions, budget: int) -> Rollout:
+    """The policy's deterministic rollout of `budget` views; each chosen view is rendered with the robot."""
+    from vpdrake.rl.generalist.observation import EpisodeState
+
+    t0 = time.perf_counter()
+    s = prepared.engine.samples
+    state = EpisodeState(s.points, s.normals, s.areas * s.inspectable, prepared.engine.workpiece.mesh_in_world().bounds,
+                         prepared.mask, budget, prepared.base_xy)
+    actions, masks = [], []
+    while not state.done:
+        obs = state.observation()
+        a, _ = policy.predict(obs, action_masks=state.action_mask(), deterministic=True)
+        a = int(a)
+        m = prepared.engine.measure(prepared.poses[a], prepared.joints[a])
+        state.take(a, m)
+        actions.append(a)
+        masks.append(m)
+    return Rollout(actions, masks, state.coverage, time.perf_counter() - t0)

@@ -1,0 +1,203 @@
+"""Train the generalist: MaskablePPO over the dataset's parts in vectorised envs, checkpoints and resume.
+
+MaskablePPO because the action set is discrete with a per-part mask (unreachable and taken views): the
+mask keeps the policy's probability off them instead of teaching it by penalties, and an on-policy
+method needs no replay buffer of 20k-float voxel observations.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from vpdrake.util.atomic import atomic_path, write_json_atomic, write_text_atomic
+from vpdrake.util.errors import VpdrakeError
+from vpdrake.util.folders import package_folder
+
+CONFIG_DIR = package_folder("rl", "configs")
+CONFIG_PREFIX = "generalist-"
+PLANNER_KIND = "generalist"  # the config key that marks a generalist run folder
+
+
+@dataclass(frozen=True)
+class GeneralistConfig:
+    """A generalist training run (YAML: vpdrake/rl/configs/generalist-*.yaml)."""
+
+    name: str
+    description: str = ""
+    planner: str = PLANNER_KIND
+    dataset: str = "runs/generalist-data"      # folder written by `vpdrake dataset build`
+    dataset_parts: int = 64
+    dataset_seed: int = 0
+    budgets: tuple[int, ...] = (5, 10, 20)      # an episode's budget is drawn from these
+    steps: int = 100_000
+    n_envs: int = 8                             # in this process: a step is a lookup, subprocesses would cost more
+    seed: int = 0
+    checkpoint_every: int = 10_000
+    cnn_channels: tuple[int, ...] = (32, 64)
+    features_dim: int = 256
+    net_arch: tuple[int, ...] = (256,)
+    hyperparameters: dict = field(default_factory=dict)
+
+
+def load_config(name_or_path: str) -> GeneralistConfig:
+    """A bundled generalist config by name (generalist-*) or a YAML file."""
+    path = Path(name_or_path)
+    if not path.is_file():
+        path = CONFIG_DIR / f"{name_or_path}.yaml"
+    if not path.is_file():
+        raise VpdrakeError(f"no generalist config {name_or_path!r}; use a file or one of: {', '.join(bundled())}")
+    raw = yaml.safe_load(path.read_text()) or {}
+    known = {f.name for f in fields(GeneralistConfig)}
+    if not isinstance(raw, dict) or set(raw) - known:
+        raise VpdrakeError(f"config {path}: unknown keys {sorted(set(raw) - known) if isinstance(raw, dict) else raw}; "
+                           f"known: {sorted(known)}")
+    for key in ("budgets", "cnn_channels", "net_arch"):
+        if key in raw:
+            raw[key] = tuple(int(v) for v in raw[key])
+    try:
+        cfg = GeneralistConfig(**raw)
+    except TypeError as e:
+        raise VpdrakeError(f"config {path}: {e}") from None
+    if cfg.planner != PLANNER_KIND:
+        raise VpdrakeError(f"config {path}: planner must be {PLANNER_KIND!r}")
+    return cfg
+
+
+def bundled() -> list[str]:
+    """Names of the bundled generalist configs."""
+    return sorted(p.stem for p in CONFIG_DIR.glob(f"{CONFIG_PREFIX}*.yaml"))
+
+
+def is_generalist_config(name_or_path: str) -> bool:
+    """True for a bundled generalist config name or a YAML file that says planner: generalist."""
+    if name_or_path in bundled():
+        return True
+    path = Path(name_or_path)
+    if path.suffix not in (".yaml", ".yml") or not path.is_file():
+        return False
+    raw = yaml.safe_load(path.read_text())
+    return isinstance(raw, dict) and raw.get("planner") == PLANNER_KIND
+
+
+def make_env(cfg: GeneralistConfig, parts: list, n_envs: int):
+    """`n_envs` GeneralistEnvs over the same parts (in this process), episode statistics recorded."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
+
+    from vpdrake.cell.config import CellConfig
+    from vpdrake.rl.generalist.env import GeneralistEnv
+
+    base_xy = CellConfig().robot_base_xyzrpy[:2]
+    makers = [(lambda k=k: GeneralistEnv(parts, base_xy, cfg.budgets, seed=cfg.seed * 1000 + k)) for k in range(n_envs)]
+    return VecMonitor(DummyVecEnv(makers))
+
+
+def new_model(cfg: GeneralistConfig, env):
+    """An untrained MaskablePPO with the voxel CNN."""
+    from sb3_contrib import MaskablePPO
+
+    from vpdrake.rl.generalist.features import VoxelCNN
+
+    kwargs = {"features_extractor_class": VoxelCNN,
+              "features_extractor_kwargs": {"channels": cfg.cnn_channels, "features_dim": cfg.features_dim},
+              "net_arch": list(cfg.net_arch)}
+    return MaskablePPO("MultiInputPolicy", env, policy_kwargs=kwargs, seed=cfg.seed, verbose=0, device="cpu",
+                       **cfg.hyperparameters)
+
+
+def train_generalist(cfg: GeneralistConfig, out: Path, steps: int | None = None, *, resume: bool = False,
+                     n_envs: int | None = None, parts: list | None = None,
+                     progress: Callable[[int, int], None] | None = None) -> dict:
+    """Train into `out` (model.zip, config.yaml, train.json, checkpoints/); `resume` continues the newest checkpoint.
+
+    `parts` (PartData) replaces the config's dataset folder (tests).
+    """
+    import torch
+    from sb3_contrib import MaskablePPO
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
+
+    from vpdrake.rl.dataset import dataset_files, load_part
+    from vpdrake.rl.experiments import latest_checkpoint
+
+    torch.set_num_threads(1)  # a small network next to the envs: one thread is faster on few cores
+    out = Path(out)
+    total = int(steps or cfg.steps)
+    n_envs = int(n_envs or cfg.n_envs)
+    if parts is None:
+        files = dataset_files(Path(cfg.dataset))
+        if len(files) < cfg.dataset_parts:
+            raise VpdrakeError(f"{cfg.dataset} holds {len(files)} parts, the config needs {cfg.dataset_parts}; run "
+                               f"`vpdrake dataset build --parts {cfg.dataset_parts} --seed {cfg.dataset_seed} "
+                               f"--out {cfg.dataset}`")
+        parts = [load_part(f) for f in files[:cfg.dataset_parts]]
+    start = latest_checkpoint(out) if resume else None
+    if resume:
+        saved = out / "config.yaml"
+        if not saved.is_file() or load_config(str(saved)) != cfg:
+            raise VpdrakeError(f"--resume: {saved} is missing or differs from this config; train into a new --out")
+        if start is None:
+            raise VpdrakeError(f"--resume: no checkpoint in {out / 'checkpoints'}; train without --resume")
+    out.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(out / "config.yaml", yaml.safe_dump(_plain(asdict(cfg)), sort_keys=False))
+    env = make_env(cfg, parts, n_envs)
+    model = MaskablePPO.load(start[0], env=env, device="cpu") if start else new_model(cfg, env)
+    info = {"config": cfg.name, "steps": total, "parts": len(parts), "n_envs": n_envs, "command": " ".join(sys.argv),
+            "resumed_from": start[1] if start else 0, "earlier_seconds": _earlier_seconds(out) if start else 0.0}
+    t0 = time.perf_counter()
+    every = max(1, cfg.checkpoint_every // n_envs)
+
+    finals: list[float] = []  # coverage at the end of each training episode
+
+    class _Report(BaseCallback):
+        def _on_step(self) -> bool:
+            for done, inf in zip(self.locals["dones"], self.locals["infos"]):
+                if done:
+                    finals.append(float(inf["coverage"]))
+            if progress:
+                progress(self.num_timesteps, total)
+            if self.n_calls % every == 0:
+                write_json_atomic(out / "train.json", {**info, "steps_done": self.num_timesteps,
+                                                       "seconds": time.perf_counter() - t0, "finished": False})
+            return True
+
+    saver = CheckpointCallback(save_freq=every, save_path=str(out / "checkpoints"), name_prefix="model")
+    try:
+        if total > model.num_timesteps:
+            model.learn(total - model.num_timesteps, callback=CallbackList([saver, _Report()]),
+                        reset_num_timesteps=start is None)
+    except KeyboardInterrupt:
+        model.save(out / "checkpoints" / f"model_{model.num_timesteps}_steps.zip")
+        raise VpdrakeError(f"interrupted at {model.num_timesteps} steps; continue with `vpdrake train CONFIG "
+                           f"--out {out} --resume`") from None
+    with atomic_path(out / "model.zip") as tmp:
+        model.save(tmp)
+    model.save(out / "checkpoints" / f"model_{model.num_timesteps}_steps.zip")
+    info.update(steps_done=int(model.num_timesteps), finished=True, seconds=time.perf_counter() - t0,
+                episodes=len(finals), last_100_episode_coverage=float(np.mean(finals[-100:])) if finals else None)
+    write_json_atomic(out / "train.json", info)
+    return info
+
+
+def _plain(value):
+    """Tuples as lists, so the saved config.yaml is plain YAML."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def _earlier_seconds(out: Path) -> float:
+    import json
+
+    try:
+        prev = json.loads((out / "train.json").read_text())
+        return float(prev.get("seconds", 0.0)) + float(prev.get("earlier_seconds", 0.0))
+    except (OSError, ValueError, TypeError, AttributeError):
+        return 0.0
