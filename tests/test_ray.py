@@ -118,18 +118,31 @@ def test_a_worker_killed_mid_build_costs_only_its_chunk(ray_local, parts):
     seen: set[int] = set()
 
     def kill_one(done: int, n: int) -> None:
-        seen.update(_actor_pids() - before)
-        if not killed and 0 < done < n // 2:
-            victim = min(_actor_pids() - before)
+        mine = _actor_pids() - before
+        seen.update(mine)
+        if not killed and mine and 0 < done < n // 2:
+            victim = min(mine)
             os.kill(victim, signal.SIGKILL)
             killed.append(victim)
 
     got = build_visibility_matrix(engine, poses, use_cache=False, chunk=8, backend="ray", progress=kill_one).matrix
-    assert killed, "the build finished before a worker could be killed"
+    assert killed, f"the build finished before a worker could be killed (actors seen {seen}, before {before})"
     assert killed[0] not in _actor_pids()
-    assert len(seen - set(killed)) >= 2  # the other actor and the one Ray restarted in the victim's place
+    # The other actor and the one Ray restarted in the victim's place.
+    assert len(seen - set(killed)) >= 2, (killed, seen)
     assert np.array_equal(got.indptr, expected.indptr) and np.array_equal(got.indices, expected.indices)
     assert expected.nnz > 0
+
+
+def test_workers_with_other_visibility_code_are_refused(ray_local, parts):
+    from vpdrake.coverage import matrix
+    from vpdrake.coverage.ray_build import measure_columns
+
+    # A "version" that differs in every process stands for a node with another vpdrake installed.
+    with pytest.raises(VpdrakeError, match="runs other visibility code"):
+        measure_columns(np.tile(np.eye(4), (4, 1, 1)), None, init=matrix._init_worker, init_args=(),
+                        measure_chunk=matrix._measure_chunk, chunk=4, workers=1,
+                        code_version=lambda: str(os.getpid()))
 
 
 def test_a_three_part_batch_with_a_bad_mesh(ray_local, parts, tmp_path):
@@ -261,7 +274,7 @@ def test_sweep_values_are_checked_against_the_config_schema(tmp_path, parts):
 def test_the_ray_bench_case_accounts_for_its_time(ray_local):
     from vpdrake.bench.suite import _ray_scaling_case
 
-    r = _ray_scaling_case(5_000, 48, 2)
+    r = _ray_scaling_case(1_000, 48, 2)  # the default part as it is, 2 chunks of 24 views
     assert r["backend"] == "ray" and r["workers"] == 2 and r["tasks"] == 2
     assert r["views_per_s"] == pytest.approx(48 / r["seconds"])
     # Each actor's start and work lie inside the build's wall time: nothing is counted twice.

@@ -257,7 +257,7 @@ def build_visibility_matrix(engine, poses: np.ndarray, qs: np.ndarray | None = N
 
         cols, report = measure_columns(poses, qs, init=_init_worker, init_args=worker_args(engine),
                                        measure_chunk=_measure_chunk, chunk=chunk, workers=workers_given,
-                                       progress=progress)
+                                       progress=progress, code_version=code_version)
         log.info("visibility on Ray: %d views, %d actors, %.1f s", n, report.actors, report.wall_s)
     elif workers == 1:
         for j in range(n):

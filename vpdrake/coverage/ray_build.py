@@ -60,8 +60,9 @@ def _peak_mb() -> float:
 class _CellWorker:
     """One cell per actor process: built at its first chunk, reused by every later chunk sent to it."""
 
-    def __init__(self, init: Callable[..., None], measure_chunk: MeasureChunk) -> None:
-        self.init, self.measure_chunk, self.ready = init, measure_chunk, False
+    def __init__(self, init: Callable[..., None], measure_chunk: MeasureChunk,
+                 code: tuple[Callable[[], str], str] | None = None) -> None:
+        self.init, self.measure_chunk, self.code, self.ready = init, measure_chunk, code, False
 
     def measure(self, cell: list, start: int, poses: np.ndarray,
                 qs: np.ndarray | None) -> tuple[int, list, int, float]:
@@ -71,6 +72,13 @@ class _CellWorker:
         import ray
 
         t0 = time.perf_counter()
+        if not self.ready and self.code is not None and self.code[0]() != self.code[1]:
+            import socket
+
+            # Another vpdrake or Drake on this node would fill the driver's cache entry with other columns.
+            raise VpdrakeError(f"the Ray worker on {socket.gethostname()} runs other visibility code "
+                               f"({self.code[0]()} against {self.code[1]} on the driver); install the same vpdrake "
+                               "and drake on every node")
         if not self.ready:
             # Each chunk carries the reference (the driver holds it for the build), so an actor that Ray
             # restarts builds its cell again from it.
@@ -85,12 +93,13 @@ class _CellWorker:
 
 def measure_columns(poses: np.ndarray, qs: np.ndarray | None, *, init: Callable[..., None], init_args: tuple,
                     measure_chunk: MeasureChunk, chunk: int, workers: int | None = None,
-                    progress: ProgressFn | None = None) -> tuple[list[np.ndarray], RayBuildReport]:
+                    progress: ProgressFn | None = None,
+                    code_version: Callable[[], str] | None = None) -> tuple[list[np.ndarray], RayBuildReport]:
     """Every view's measured sample indices, in view order, measured by Ray actors.
 
     Each actor runs `init(*init_args)` once, then `measure_chunk(start, poses, qs) -> (start, columns)`
     per chunk of `chunk` views. `workers`: actors to start (default: the cluster's CPUs), never more
-    than there are chunks.
+    than there are chunks. `code_version`: each actor must compute the driver's value of it, or the build stops.
     """
     import ray
 
@@ -104,7 +113,8 @@ def measure_columns(poses: np.ndarray, qs: np.ndarray | None, *, init: Callable[
     t0 = time.perf_counter()
     cell = ray.put(init_args)  # one copy in the object store, however many actors read it
     remote = ray.remote(num_cpus=1, max_restarts=MAX_RETRIES, max_task_retries=MAX_RETRIES)(_CellWorker)
-    actors = [remote.remote(init, measure_chunk) for _ in range(n_actors)]
+    code = (code_version, code_version()) if code_version else None
+    actors = [remote.remote(init, measure_chunk, code) for _ in range(n_actors)]
     cols: list[np.ndarray | None] = [None] * n
     todo = list(reversed(starts))
     running: dict = {}
@@ -136,6 +146,10 @@ def measure_columns(poses: np.ndarray, qs: np.ndarray | None, *, init: Callable[
             if progress:
                 progress(done, n)
         peak = max(ray.get([a.peak_mb.remote() for a in actors]))
+    except ray.exceptions.RayTaskError as e:
+        if isinstance(e.cause, VpdrakeError):
+            raise VpdrakeError(str(e.cause)) from None
+        raise
     except ray.exceptions.RayActorError as e:
         raise VpdrakeError(f"a Ray worker building the visibility matrix died {MAX_RETRIES + 1} times "
                            f"({type(e).__name__}); check the workers' memory (ray status) and retry") from None

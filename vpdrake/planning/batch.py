@@ -4,8 +4,8 @@ A catalogue is a YAML list of `{workpiece: NAME|FILE, units: m|mm, pose: [x, y, 
 options: {views: K | coverage: C, planner, candidates, time_limit}}`, all but `workpiece` optional;
 a relative mesh path is read relative to the catalogue's folder. A part that fails is one line in
 the summary and the others go on. Each finished part's folder holds `batch.json` (its summary entry
-and a hash of its inputs: the entry, the mesh's bytes, vpdrake's and the visibility code's versions),
-so a re-run, also after an interrupt, skips the parts already done with the same inputs.
+and a hash of its inputs: the entry, the mesh's bytes and vpdrake's version), so a re-run, also after
+an interrupt, skips the parts already done with the same inputs.
 
 On Ray (`backend="ray"`) each part is one task of one CPU (its visibility built in that process); the
 driver loads the meshes and writes every file, so the workers need no shared file system.
@@ -121,11 +121,8 @@ def load_catalogue(path: str | Path) -> list[CatalogueEntry]:
 
 
 def inputs_digest(entry: CatalogueEntry) -> str:
-    """Hash of what a part's program depends on: its entry, its mesh's bytes, vpdrake's and the visibility code's versions."""
-    from vpdrake.coverage.matrix import code_version
-
-    h = hashlib.sha256(json.dumps({**entry.as_dict(), "version": __version__, "code": code_version()},
-                                  sort_keys=True).encode())
+    """Hash of a part's inputs: its entry, its mesh's bytes and vpdrake's version."""
+    h = hashlib.sha256(json.dumps({**entry.as_dict(), "version": __version__}, sort_keys=True).encode())
     mesh = Path(entry.workpiece)
     if mesh.is_file():
         h.update(mesh.read_bytes())
@@ -221,7 +218,7 @@ def _record(entry: CatalogueEntry, digest: str, seconds: float, figures: dict | 
     base = {"workpiece": entry.workpiece, "folder": entry.folder, "ok": error is None, "error": error,
             "views": None, "coverage": None, "cycle_time_s": None}
     return {**base, **(figures or {}), "seconds": round(seconds, 3), "inputs_sha256": digest,
-            "options": entry.as_dict()}
+            "inputs": entry.as_dict()}
 
 
 def run_batch(entries: list[CatalogueEntry], out: str | Path, *, backend: str = "local",
