@@ -139,18 +139,25 @@ def test_verify_on_a_warm_cache_shows_no_absurd_rate(planned) -> None:
     assert float(visibility["s"]) < MIN_RATE_SECONDS and visibility["rate"] is None  # read from the plan's cache
 
 
-def test_drakes_info_messages_only_with_verbose(tmp_path: Path) -> None:
-    quiet = vpdrake("cell", "--workpiece", "flange", "--out", str(tmp_path / "a"))
-    loud = vpdrake("-v", "cell", "--workpiece", "flange", "--out", str(tmp_path / "b"))
-    assert quiet.returncode == loud.returncode == 0, quiet.stderr + loud.stderr
-    assert "Allocating contexts" not in quiet.stderr and quiet.stderr.strip() == ""
+def test_drakes_info_messages_only_with_verbose(planned, tmp_path: Path) -> None:
+    """The plan above built the collision checker quietly; with -v its "Allocating contexts" line shows."""
+    assert "Allocating contexts" not in planned[1].stderr
+    loud = vpdrake("-v", "cell", "--workpiece", "flange", "--out", str(tmp_path / "cell"))
+    assert loud.returncode == 0, loud.stderr
     assert "Allocating contexts" in loud.stderr
 
 
-def test_workpieces_json_lists_the_catalogue() -> None:
-    r = vpdrake("workpieces", "--json")
-    assert r.returncode == 0, r.stderr
-    rows = json.loads(r.stdout)
+def _run(argv: list[str]) -> int:
+    """A command in this process, parsed as the CLI parses it (without main's logging set-up)."""
+    from vpdrake.cli.main import build_parser
+
+    args = build_parser().parse_args(argv)
+    return args.func(args)
+
+
+def test_workpieces_json_lists_the_catalogue(capsys) -> None:
+    assert _run(["workpieces", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
     catalogue = yaml.safe_load((WORKPIECES_DIR / "catalog.yaml").read_text())["workpieces"]
     assert [row["name"] for row in rows] == [e["name"] for e in catalogue]
     assert [row["file"] for row in rows] == [e["file"] for e in catalogue]
@@ -162,12 +169,14 @@ def test_workpieces_json_lists_the_catalogue() -> None:
         assert row["triangles"] == len(mesh.faces)
         assert row["area_m2"] == pytest.approx(mesh.area, rel=1e-9)
         assert row["extents"] == pytest.approx(list(mesh.extents), abs=1e-9)
-    table = vpdrake("workpieces")
-    assert table.returncode == 0 and all(row["name"] in table.stdout for row in rows)
+    assert _run(["workpieces"]) == 0
+    table = capsys.readouterr().out
+    assert all(row["name"] in table for row in rows)
 
 
 @pytest.mark.parametrize("flag", ["-V", "--version"])
-def test_version_flag_prints_the_package_version(flag: str) -> None:
-    r = vpdrake(flag)
+def test_version_flag_prints_the_package_version(flag: str, capsys) -> None:
+    with pytest.raises(SystemExit) as stop:
+        _run([flag])
     version = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["version"]
-    assert r.returncode == 0 and r.stdout.strip() == f"vpdrake {version}"
+    assert stop.value.code == 0 and capsys.readouterr().out.strip() == f"vpdrake {version}"

@@ -183,7 +183,8 @@ def _quaternions(message) -> list:
     for field, value in message.ListFields():
         if field.message_type is None:
             continue
-        items = value if field.label == field.LABEL_REPEATED else [value]
+        # A message field holds a message; a repeated one a container of them (which has no DESCRIPTOR).
+        items = [value] if hasattr(value, "DESCRIPTOR") else list(value)
         for item in items:
             found += _quaternions(item)
     return found
