@@ -271,6 +271,25 @@ def test_sweep_values_are_checked_against_the_config_schema(tmp_path, parts):
         sweep_grid(cfg, [0], {"algorithm": ["magic"]})
 
 
+def test_a_dataset_built_on_ray_has_the_local_build_s_parts(ray_local, tmp_path):
+    from vpdrake.cell.config import CellConfig
+    from vpdrake.cell.sensor import load_sensor_spec
+    from vpdrake.rl.dataset import build_dataset
+    from vpdrake.rl.dataset_ray import build_dataset_ray
+
+    config, spec = CellConfig(), load_sensor_spec()
+    local = build_dataset(tmp_path / "local", 1, 0, config, spec)  # part 0 here
+    ray_index = build_dataset_ray(tmp_path / "ray", 2, 0, config, spec)  # parts 0 and 1 as Ray tasks
+    assert ray_index["parts"][:1] == local["parts"] and len(ray_index["parts"]) == 2
+    for name in local["parts"]:
+        with np.load(tmp_path / "local" / "parts" / name) as a, np.load(tmp_path / "ray" / "parts" / name) as b:
+            assert sorted(a.files) == sorted(b.files)
+            for k in a.files:  # unreachable actions' joints are NaN in both
+                assert np.array_equal(a[k], b[k], equal_nan=a[k].dtype.kind == "f"), k
+            mesh = str(a["mesh"])
+        assert (tmp_path / "ray" / "meshes" / mesh).read_bytes() == (tmp_path / "local" / "meshes" / mesh).read_bytes()
+
+
 def test_the_ray_bench_case_accounts_for_its_time(ray_local):
     from vpdrake.bench.suite import _ray_scaling_case
 

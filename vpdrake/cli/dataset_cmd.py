@@ -18,6 +18,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--cell", default=None, metavar="FILE", help="cell description YAML (default: the seed's cell)")
     b.add_argument("--sensor", default=None, metavar="FILE", help="sensor description YAML (default: Ensenso N35)")
     b.add_argument("--camera", choices=("stereo", "single"), default=None, help="camera model (default stereo)")
+    b.add_argument("--ray", action="store_true",
+                   help="one Ray task per part (the cluster at RAY_ADDRESS, else a local instance)")
     b.set_defaults(func=run_build)
 
 
@@ -41,7 +43,14 @@ def run_build(args: argparse.Namespace) -> int:
         bar.refresh()
 
     try:
-        index = build_dataset(Path(args.out), args.parts, args.seed, config, spec, progress)
+        if args.ray:
+            from vpdrake.rl.dataset_ray import build_dataset_ray
+            from vpdrake.util.cluster import ray_cluster
+
+            with ray_cluster():
+                index = build_dataset_ray(Path(args.out), args.parts, args.seed, config, spec, progress)
+        else:
+            index = build_dataset(Path(args.out), args.parts, args.seed, config, spec, progress)
     finally:
         bar.close()
     print(f"dataset {args.out}: {len(index['parts'])} parts (seed {args.seed}); held out: {', '.join(index['held_out'])}")
