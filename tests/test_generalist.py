@@ -16,6 +16,7 @@ from vpdrake.rl.generalist.actions import MIN_ELEVATION_DEG, build_actions, hemi
 from vpdrake.rl.generalist.observation import GRID, voxel_indices
 
 HELD_OUT_PART = "flange"  # the smallest bundled part: the cheapest rollout
+TEST_DIRECTIONS = 24      # 48 actions instead of 256: the same code, a sixth of the renders
 
 
 def test_generator_is_seeded_and_in_range():
@@ -73,7 +74,7 @@ def tiny_run(tmp_path_factory):
 
     root = tmp_path_factory.mktemp("generalist")
     config, spec = CellConfig(), load_sensor_spec()
-    index = build_dataset(root / "data", 2, 11, config, spec)
+    index = build_dataset(root / "data", 2, 11, config, spec, n_directions=TEST_DIRECTIONS)
     files = dataset_files(root / "data")
     cfg = GeneralistConfig(name="generalist-test", dataset=str(root / "data"), dataset_parts=2, budgets=(3, 4),
                            steps=256, n_envs=4, hyperparameters={"n_steps": 32, "batch_size": 64, "n_epochs": 1})
@@ -89,7 +90,7 @@ def test_dataset_resumes_and_matches_a_fresh_render(tiny_run):
 
     root, index, files, _ = tiny_run
     before = [f.stat().st_mtime_ns for f in files]
-    assert build_dataset(root / "data", 2, 11, CellConfig(), load_sensor_spec()) == index
+    assert build_dataset(root / "data", 2, 11, CellConfig(), load_sensor_spec(), n_directions=TEST_DIRECTIONS) == index
     assert [f.stat().st_mtime_ns for f in files] == before
     part = load_part(files[0])
     with np.load(files[0]) as z:
@@ -106,7 +107,7 @@ def test_rollout_on_a_held_out_part(tiny_run):
     collision free, and coverage equal to an independent re-measurement of the views."""
     from vpdrake.coverage.engine import CoverageEngine
     from vpdrake.mesh.workpieces import load_workpiece
-    from vpdrake.rl.generalist.planning import load_model, prepare_actions, roll_out
+    from vpdrake.rl.generalist.planning import action_directions, load_model, prepare_actions, roll_out
     from vpdrake.robot.ur_kinematics import fk
     from vpdrake.views.reachability import ReachabilityChecker
 
@@ -114,8 +115,10 @@ def test_rollout_on_a_held_out_part(tiny_run):
     assert info["finished"] and info["steps_done"] >= 256 and (root / "run" / "model.zip").is_file()
     config, spec = CellConfig(), load_sensor_spec()
     wp = load_workpiece(HELD_OUT_PART)
-    prepared = prepare_actions(config, wp, spec)
-    run = roll_out(load_model(root / "run" / "model.zip"), prepared, 4)
+    policy = load_model(root / "run" / "model.zip")
+    prepared = prepare_actions(config, wp, spec, action_directions(policy))
+    assert len(prepared.mask) == 2 * TEST_DIRECTIONS
+    run = roll_out(policy, prepared, 4)
     assert len(run.actions) == 4 and len(set(run.actions)) == 4
     assert all(prepared.mask[a] for a in run.actions)
     checker = ReachabilityChecker(config, wp, spec)

@@ -56,7 +56,7 @@ def run_train(args: argparse.Namespace) -> int:
 def run_evaluate(args: argparse.Namespace) -> int:
     from vpdrake.cli.common import load_setup
     from vpdrake.rl.generalist.evaluation import evaluate_on_part
-    from vpdrake.rl.generalist.planning import load_model, model_file, prepare_actions, sha256_of
+    from vpdrake.rl.generalist.planning import action_directions, load_model, model_file, prepare_actions, sha256_of
     from vpdrake.util.atomic import write_json_atomic
 
     if args.views is None or args.views < 1:
@@ -67,11 +67,12 @@ def run_evaluate(args: argparse.Namespace) -> int:
     setup_args = argparse.Namespace(workpiece=args.workpiece, units=args.units, pose=args.pose, cell=None,
                                     camera=None, no_noise=True, seed=0, sensor=None, on_table=False)
     config, workpiece, spec = load_setup(setup_args)
-    prepared = prepare_actions(config, workpiece, spec)
+    policy = load_model(path)
+    prepared = prepare_actions(config, workpiece, spec, action_directions(policy))
     if not prepared.mask.any():
         raise VpdrakeError(f"the robot reaches none of the {len(prepared.mask)} views of {workpiece.name}; move the "
                            "part closer to the robot (--pose) or check its units (--units mm)")
-    result = evaluate_on_part(load_model(path), prepared, [args.views])[args.views]
+    result = evaluate_on_part(policy, prepared, [args.views])[args.views]
     result.update(model=str(path), model_sha256=sha256_of(path), workpiece=workpiece.name,
                   pose_xyzrpy=list(workpiece.pose_xyzrpy))
     p, g, u, r = result["policy"], result["greedy"], result["uniform"], result["random"]

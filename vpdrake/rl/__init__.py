@@ -49,15 +49,17 @@ class GeneralistViews:
 
 def generalist_views(model: str | Path, config, workpiece, spec, views: int) -> GeneralistViews:
     """Roll out a generalist model ("generalist": the shipped one, or a model.zip) for `views` views on any part."""
-    from vpdrake.rl.generalist.planning import load_model, model_file, prepare_actions, roll_out, sha256_of
+    from vpdrake.rl.generalist.planning import (action_directions, load_model, model_file, prepare_actions, roll_out,
+                                                sha256_of)
     from vpdrake.views.candidates import CandidateSet
 
     path = model_file(model)
-    prepared = prepare_actions(config, workpiece, spec)
+    policy = load_model(path)
+    prepared = prepare_actions(config, workpiece, spec, action_directions(policy))
     if not prepared.mask.any():
         raise VpdrakeError(f"the robot reaches none of the generalist's {len(prepared.mask)} views of the part; "
                            "move the part closer to the robot (--pose) or check its units (--units mm)")
-    run = roll_out(load_model(path), prepared, views)
+    run = roll_out(policy, prepared, views)
     poses = prepared.poses[run.actions]
     return GeneralistViews(CandidateSet("generalist", poses, tuple(f"generalist action {a}" for a in run.actions)),
                            path, sha256_of(path), prepared.seconds + run.seconds)

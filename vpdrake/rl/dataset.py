@@ -23,6 +23,7 @@ from vpdrake.cell.sensor import SensorSpec
 from vpdrake.mesh.loading import write_obj_with_normals
 from vpdrake.mesh.part_generator import generate_part
 from vpdrake.mesh.workpieces import Workpiece, load_workpiece
+from vpdrake.rl.generalist.actions import N_DIRECTIONS
 from vpdrake.util.atomic import atomic_path, write_json_atomic
 from vpdrake.util.errors import VpdrakeError
 
@@ -33,8 +34,8 @@ DATASET_VERSION = 1
 # Training samples every 8 mm instead of the planner's 4: each sample stands for the same area
 # (systematic sampling), so coverage fractions agree to well under a point at a quarter of the samples.
 TRAIN_SPACING_M = 0.008
-# A placement whose part fewer actions than this can reach is drawn again (a part at the edge of reach).
-MIN_REACHABLE_ACTIONS = 24
+# A placement whose part less than this share of the actions can reach is drawn again (at the edge of reach).
+MIN_REACHABLE_SHARE = 0.1
 MAX_ATTEMPTS = 12
 
 
@@ -57,9 +58,10 @@ class PartData:
         return float(self.weights[covered].sum() / self.weights.sum())
 
 
-def part_recipe(seed: int, index: int) -> dict:
+def part_recipe(seed: int, index: int, n_directions: int = N_DIRECTIONS) -> dict:
     """What decides a part file's content; a file with another recipe is rebuilt."""
-    return {"version": DATASET_VERSION, "seed": int(seed), "index": int(index), "spacing_m": TRAIN_SPACING_M}
+    return {"version": DATASET_VERSION, "seed": int(seed), "index": int(index), "spacing_m": TRAIN_SPACING_M,
+            "n_directions": int(n_directions)}
 
 
 def load_part(path: Path) -> PartData:
@@ -74,7 +76,8 @@ def load_part(path: Path) -> PartData:
 def _recipe_of(path: Path) -> dict | None:
     try:
         with np.load(path) as z:
-            return json.loads(str(z["recipe"]))
+            # Version-1 files written before the direction count was a parameter all had the default.
+            return {"n_directions": N_DIRECTIONS, **json.loads(str(z["recipe"]))}
     except (OSError, ValueError, KeyError):
         return None
 
@@ -99,7 +102,8 @@ def place_part(config: CellConfig, spec: SensorSpec, seed: int, index: int, mesh
     raise RuntimeError(f"part {index} of seed {seed}: no accepted placement in {MAX_ATTEMPTS} draws")
 
 
-def build_part(config: CellConfig, spec: SensorSpec, seed: int, index: int, out: Path) -> Path:
+def build_part(config: CellConfig, spec: SensorSpec, seed: int, index: int, out: Path,
+               n_directions: int = N_DIRECTIONS) -> Path:
     """Generate, place, check reach and render part `index`; returns its .npz path."""
     from vpdrake.coverage.engine import CoverageEngine
     from vpdrake.rl.generalist.actions import build_actions
@@ -114,10 +118,10 @@ def build_part(config: CellConfig, spec: SensorSpec, seed: int, index: int, out:
         engine = CoverageEngine(replace(config, noise=False), wp, spec, spacing=TRAIN_SPACING_M)
         checker = ReachabilityChecker(config, wp, spec)
         bounds = wp.mesh_in_world().bounds
-        actions = build_actions(engine.samples.points, bounds, spec)
+        actions = build_actions(engine.samples.points, bounds, spec, n_directions)
         found = search_rolls(checker, actions.candidates())
         mask = np.array([r.reachable for r in found.reaches])
-        if mask.sum() >= MIN_REACHABLE_ACTIONS:
+        if mask.sum() >= MIN_REACHABLE_SHARE * len(mask):
             break
         log.info("%s: only %d reachable actions, drawn again", wp.name, int(mask.sum()))
         wp.source.unlink()
@@ -132,7 +136,7 @@ def build_part(config: CellConfig, spec: SensorSpec, seed: int, index: int, out:
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
         np.savez_compressed(
-            f, name=wp.name, recipe=json.dumps(part_recipe(seed, index)), mesh=wp.source.name,
+            f, name=wp.name, recipe=json.dumps(part_recipe(seed, index, n_directions)), mesh=wp.source.name,
             pose=np.array(wp.pose_xyzrpy), poses=found.candidates.poses, mask=mask, joints=joints,
             points=s.points.astype(np.float32), normals=s.normals.astype(np.float32),
             weights=(s.areas * s.inspectable).astype(np.float32), bounds=bounds,
@@ -140,39 +144,44 @@ def build_part(config: CellConfig, spec: SensorSpec, seed: int, index: int, out:
     return path
 
 
-def existing_parts(out: Path, seed: int) -> dict[int, Path]:
+def existing_parts(out: Path, seed: int, n_directions: int = N_DIRECTIONS) -> dict[int, Path]:
     """Part files in `out` built with this seed and the current recipe, by index."""
     found = {}
     for path in sorted((out / "parts").glob("*.npz")):
         recipe = _recipe_of(path)
-        if recipe and recipe == part_recipe(seed, recipe.get("index", -1)):
+        if recipe and recipe == part_recipe(seed, recipe.get("index", -1), n_directions):
             found[int(recipe["index"])] = path
     return found
 
 
 def build_dataset(out: Path, parts: int, seed: int, config: CellConfig, spec: SensorSpec,
-                  progress: Callable[[int, int], None] | None = None) -> dict:
-    """Build (or finish) a dataset of `parts` generated parts; writes out/dataset.json and returns it."""
+                  progress: Callable[[int, int], None] | None = None, n_directions: int = N_DIRECTIONS) -> dict:
+    """Build (or finish) a dataset of `parts` generated parts (n_directions x the stand-offs actions each);
+    writes out/dataset.json and returns it."""
     out = Path(out)
     if parts < 1:
         raise VpdrakeError("--parts must be at least 1")
-    have = existing_parts(out, seed)
+    have = existing_parts(out, seed, n_directions)
     done = [have[i] for i in range(parts) if i in have]
     if progress:
         progress(len(done), parts)
     for i in range(parts):
         if i in have:
             continue
-        done.append(build_part(config, spec, seed, i, out))
-        index = {"seed": seed, "version": DATASET_VERSION, "spacing_m": TRAIN_SPACING_M, "parts_requested": parts,
-                 "parts": sorted(p.name for p in done), "held_out": held_out_names()}
+        done.append(build_part(config, spec, seed, i, out, n_directions))
+        index = _index(seed, parts, n_directions, done)
         write_json_atomic(out / "dataset.json", index)  # after each part: an interrupted build says how far it got
         if progress:
             progress(len(done), parts)
-    index = {"seed": seed, "version": DATASET_VERSION, "spacing_m": TRAIN_SPACING_M, "parts_requested": parts,
-             "parts": sorted(p.name for p in done), "held_out": held_out_names()}
+    index = _index(seed, parts, n_directions, done)
     write_json_atomic(out / "dataset.json", index)
     return index
+
+
+def _index(seed: int, parts: int, n_directions: int, done: list[Path]) -> dict:
+    """dataset.json: the recipe, the part files and the held-out parts."""
+    return {"seed": seed, "version": DATASET_VERSION, "spacing_m": TRAIN_SPACING_M, "n_directions": n_directions,
+            "parts_requested": parts, "parts": sorted(p.name for p in done), "held_out": held_out_names()}
 
 
 def held_out_names() -> list[str]:

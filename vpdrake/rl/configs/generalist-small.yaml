@@ -9,7 +9,7 @@ dataset: runs/generalist-data
 dataset_parts: 64
 dataset_seed: 0
 budgets: [5, 10, 20]
-steps: 150000
+steps: 200000
 n_envs: 8
 seed: 0
 checkpoint_every: 10000

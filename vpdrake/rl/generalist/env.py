@@ -13,7 +13,8 @@ import gymnasium as gym
 import numpy as np
 
 from vpdrake.rl.dataset import PartData
-from vpdrake.rl.generalist.observation import EpisodeState, observation_shapes
+from vpdrake.rl.generalist.actions import STANDOFF_FRACTIONS, hemisphere_directions
+from vpdrake.rl.generalist.observation import EpisodeState, PartGrid, observation_shapes
 
 DEFAULT_BUDGETS = (5, 10, 20)
 
@@ -23,15 +24,18 @@ class GeneralistEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, parts: Sequence[PartData], base_xy: Sequence[float], budgets: Sequence[int] = DEFAULT_BUDGETS,
-                 seed: int | None = None) -> None:
+    def __init__(self, parts: Sequence[PartData], base_xy: Sequence[float], max_incidence_deg: float,
+                 budgets: Sequence[int] = DEFAULT_BUDGETS, seed: int | None = None,
+                 grids: dict[int, PartGrid] | None = None) -> None:
         if not parts:
             raise ValueError("GeneralistEnv needs at least one part")
         self.parts = list(parts)
         self.budgets = tuple(int(b) for b in budgets)
         self.base_xy = np.asarray(base_xy, dtype=float)
         n_actions = len(self.parts[0].mask)
-        shapes = observation_shapes(n_actions)
+        self.directions = hemisphere_directions(n_actions // len(STANDOFF_FRACTIONS))
+        self.max_incidence_deg = float(max_incidence_deg)
+        shapes = observation_shapes(n_actions, len(self.directions))
         self.action_space = gym.spaces.Discrete(n_actions)
         self.observation_space = gym.spaces.Dict({
             "voxels": gym.spaces.Box(-1.0, 1.0, shapes["voxels"], dtype=np.float32),
@@ -39,6 +43,8 @@ class GeneralistEnv(gym.Env):
         self._rng = np.random.default_rng(seed)
         self.part: PartData | None = None
         self.state: EpisodeState | None = None
+        # Per part, built at its first episode; envs over the same parts may share one dict.
+        self._grids: dict[int, PartGrid] = grids if grids is not None else {}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -48,7 +54,10 @@ class GeneralistEnv(gym.Env):
         i = int(options.get("part", self._rng.integers(len(self.parts))))
         budget = int(options.get("budget", self._rng.choice(self.budgets)))
         p = self.part = self.parts[i]
-        self.state = EpisodeState(p.points, p.normals, p.weights, p.bounds, p.mask, budget, self.base_xy)
+        if i not in self._grids:
+            self._grids[i] = PartGrid(p.points, p.normals, p.weights, p.bounds, self.base_xy, self.directions,
+                                      self.max_incidence_deg)
+        self.state = EpisodeState(self._grids[i], p.mask, budget)
         return self.state.observation(), {"part": p.name, "budget": budget, "coverage": 0.0}
 
     def step(self, action):

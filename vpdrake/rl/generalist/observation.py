@@ -4,6 +4,9 @@ Built from the part's surface samples (its CAD) and the masks of the views alrea
 the visibility of views not taken. The grid is a cube around the part's world bounding box, axes along
 the world's (the robot's reach and the action directions are fixed in the world, so the grid and
 the actions share a frame), scaled so the part's largest extent fills it: the same grid for any size.
+Beside it, per view direction of the action set, the share of the inspectable area not yet measured
+whose normal faces that direction within the sensor's incidence limit (a spherical histogram of the
+unmeasured surface's normals: CAD and measured state only, no occlusion, no frustum).
 """
 
 from __future__ import annotations
@@ -15,7 +18,8 @@ CHANNELS = ("surface", "measured", "normal_x", "normal_y", "normal_z")
 MAX_BUDGET = 20          # step features are divided by it
 SIZE_SCALE_M = 0.6       # extents are divided by it (the generator's largest part)
 REACH_SCALE_M = 1.0      # the part centre's offset from the robot base is divided by it
-# The vector: [available actions (A)], step, views left, budget, coverage so far, extents (3), centre - base (2).
+# The vector: [available actions (A)], [unmeasured area facing each direction (D)], step, views left, budget,
+# coverage so far, extents (3), centre - base (2).
 EXTRA_FEATURES = 9
 
 
@@ -28,14 +32,15 @@ def voxel_indices(points: np.ndarray, bounds: np.ndarray, grid: int = GRID) -> n
     return (ijk[:, 0] * grid + ijk[:, 1]) * grid + ijk[:, 2]
 
 
-class EpisodeState:
-    """One planning episode on one part: the static grid, what is measured, which actions are left.
+class PartGrid:
+    """What an observation needs of one part and does not change in an episode (built once per part).
 
-    weights (n,): each sample's inspectable area (0 on the table); mask (A,): reachable actions.
+    weights (n,): each sample's inspectable area (0 on the table); directions (D, 3): the action set's
+    view directions; max_incidence_deg: the sensor's limit; base_xy: the robot base's position.
     """
 
     def __init__(self, points: np.ndarray, normals: np.ndarray, weights: np.ndarray, bounds: np.ndarray,
-                 mask: np.ndarray, budget: int, base_xy: np.ndarray, grid: int = GRID) -> None:
+                 base_xy: np.ndarray, directions: np.ndarray, max_incidence_deg: float, grid: int = GRID) -> None:
         self.grid = grid
         self.weights = np.asarray(weights, dtype=float)
         self.voxel = voxel_indices(points, bounds, grid)
@@ -47,20 +52,34 @@ class EpisodeState:
             static[2 + k] = np.bincount(self.voxel, self.weights * normals[:, k], minlength=g3) / np.maximum(
                 self.voxel_area, 1e-12)
         self.static = static
-        self.mask = np.asarray(mask, dtype=bool)
-        self.budget = int(budget)
         lo, hi = np.asarray(bounds, dtype=float)
         self.extra = np.concatenate([(hi - lo) / SIZE_SCALE_M, ((lo + hi) / 2)[:2] - base_xy]).astype(np.float32)
         self.extra[3:] /= REACH_SCALE_M
         self.total = float(self.weights.sum())
-        self.covered = np.zeros(len(self.weights), dtype=bool)
+        facing = (np.asarray(normals) @ np.asarray(directions).T) >= np.cos(np.radians(max_incidence_deg))
+        self.facing = facing.astype(np.float32)  # (n, D)
+        self.facing_area = (self.weights.astype(np.float32) @ self.facing) / max(self.total, 1e-12)
+
+
+class EpisodeState:
+    """One planning episode on one part: what is measured, which actions are left (mask (A,): reachable)."""
+
+    def __init__(self, part: PartGrid, mask: np.ndarray, budget: int) -> None:
+        self.part = part
+        self.mask = np.asarray(mask, dtype=bool)
+        self.budget = int(budget)
+        # Kept up to date by take(): an observation costs O(grid + actions), not O(samples).
+        self.left_facing = part.facing_area.copy()
+        self.measured_area = np.zeros(len(part.voxel_area))
+        self.covered_area = 0.0
+        self.covered = np.zeros(len(part.weights), dtype=bool)
         self.taken = np.zeros(len(self.mask), dtype=bool)
         self.step = 0
 
     @property
     def coverage(self) -> float:
         """Fraction of the inspectable area measured so far."""
-        return float(self.weights[self.covered].sum() / self.total) if self.total > 0 else 0.0
+        return self.covered_area / self.part.total if self.part.total > 0 else 0.0
 
     def action_mask(self) -> np.ndarray:
         """Actions still allowed (A,): reachable and not taken."""
@@ -73,23 +92,29 @@ class EpisodeState:
     def take(self, action: int, measured: np.ndarray) -> float:
         """Record action `action` and the samples (n,) it measured; returns the coverage it added."""
         before = self.coverage
+        p = self.part
+        new = np.flatnonzero(measured & ~self.covered)
+        w = p.weights[new]
+        self.measured_area += np.bincount(p.voxel[new], w, minlength=len(self.measured_area))
+        self.left_facing -= (w.astype(np.float32) @ p.facing[new]) / max(p.total, 1e-12)
+        self.covered_area += float(w.sum())
         self.taken[action] = True
-        self.covered |= measured
+        self.covered[new] = True
         self.step += 1
         return self.coverage - before
 
     def observation(self) -> dict[str, np.ndarray]:
         """{"voxels": (C, G, G, G) float32, "vector": (A + EXTRA_FEATURES,) float32}."""
-        vox = self.static.copy()
-        measured = np.bincount(self.voxel[self.covered], self.weights[self.covered], minlength=self.grid**3)
-        vox[1] = measured / np.maximum(self.voxel_area, 1e-12)
+        p = self.part
+        vox = p.static.copy()
+        vox[1] = self.measured_area / np.maximum(p.voxel_area, 1e-12)
         steps = np.array([self.step, self.budget - self.step, self.budget], dtype=np.float32) / MAX_BUDGET
-        vector = np.concatenate([self.action_mask().astype(np.float32), steps,
-                                 np.array([self.coverage], dtype=np.float32), self.extra])
-        g = self.grid
+        vector = np.concatenate([self.action_mask().astype(np.float32), self.left_facing, steps,
+                                 np.array([self.coverage], dtype=np.float32), p.extra])
+        g = p.grid
         return {"voxels": vox.reshape(len(CHANNELS), g, g, g), "vector": vector.astype(np.float32)}
 
 
-def observation_shapes(n_actions: int, grid: int = GRID) -> dict[str, tuple[int, ...]]:
+def observation_shapes(n_actions: int, n_directions: int, grid: int = GRID) -> dict[str, tuple[int, ...]]:
     """Shapes of the observation's two entries."""
-    return {"voxels": (len(CHANNELS), grid, grid, grid), "vector": (n_actions + EXTRA_FEATURES,)}
+    return {"voxels": (len(CHANNELS), grid, grid, grid), "vector": (n_actions + n_directions + EXTRA_FEATURES,)}

@@ -65,11 +65,19 @@ def load_model(model: str | Path):
     return MaskablePPO.load(model_file(model), device="cpu")
 
 
-def prepare_actions(config: CellConfig, workpiece: Workpiece, spec: SensorSpec) -> PreparedActions:
-    """Engine, checker, the part-relative actions and their best reachable roll (timed)."""
+def action_directions(policy) -> int:
+    """How many view directions the policy's action set has (its actions are directions x stand-offs)."""
+    from vpdrake.rl.generalist.actions import STANDOFF_FRACTIONS
+
+    return int(policy.action_space.n) // len(STANDOFF_FRACTIONS)
+
+
+def prepare_actions(config: CellConfig, workpiece: Workpiece, spec: SensorSpec,
+                    n_directions: int | None = None) -> PreparedActions:
+    """Engine, checker, the part-relative actions (n_directions per stand-off) and their best reachable roll (timed)."""
     from vpdrake.cell.sanity import check_cell
     from vpdrake.coverage.engine import CoverageEngine
-    from vpdrake.rl.generalist.actions import build_actions
+    from vpdrake.rl.generalist.actions import N_DIRECTIONS, build_actions
     from vpdrake.views.reachability import ReachabilityChecker
     from vpdrake.views.roll_search import search_rolls
 
@@ -77,7 +85,8 @@ def prepare_actions(config: CellConfig, workpiece: Workpiece, spec: SensorSpec) 
     engine = CoverageEngine(replace(config, noise=False), workpiece, spec)
     t0 = time.perf_counter()
     checker = ReachabilityChecker(config, workpiece, spec)
-    actions = build_actions(engine.samples.points, workpiece.mesh_in_world().bounds, spec)
+    actions = build_actions(engine.samples.points, workpiece.mesh_in_world().bounds, spec,
+                            n_directions or N_DIRECTIONS)
     found = search_rolls(checker, actions.candidates())
     mask = np.array([r.reachable for r in found.reaches])
     joints = np.full((len(mask), 6), np.nan)
@@ -89,12 +98,15 @@ def prepare_actions(config: CellConfig, workpiece: Workpiece, spec: SensorSpec) 
 
 def roll_out(policy, prepared: PreparedActions, budget: int) -> Rollout:
     """The policy's deterministic rollout of `budget` views; each chosen view is rendered with the robot."""
-    from vpdrake.rl.generalist.observation import EpisodeState
+    from vpdrake.rl.generalist.actions import STANDOFF_FRACTIONS
+    from vpdrake.rl.generalist.observation import EpisodeState, PartGrid
 
     t0 = time.perf_counter()
     s = prepared.engine.samples
-    state = EpisodeState(s.points, s.normals, s.areas * s.inspectable, prepared.engine.workpiece.mesh_in_world().bounds,
-                         prepared.mask, budget, prepared.base_xy)
+    grid = PartGrid(s.points, s.normals, s.areas * s.inspectable, prepared.engine.workpiece.mesh_in_world().bounds,
+                    prepared.base_xy, prepared.directions[:len(prepared.mask) // len(STANDOFF_FRACTIONS)],
+                    prepared.engine.spec.max_incidence_deg)
+    state = EpisodeState(grid, prepared.mask, budget)
     actions, masks = [], []
     while not state.done:
         obs = state.observation()

@@ -91,10 +91,14 @@ def make_env(cfg: GeneralistConfig, parts: list, n_envs: int):
     from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
     from vpdrake.cell.config import CellConfig
+    from vpdrake.cell.sensor import load_sensor_spec
     from vpdrake.rl.generalist.env import GeneralistEnv
 
     base_xy = CellConfig().robot_base_xyzrpy[:2]
-    makers = [(lambda k=k: GeneralistEnv(parts, base_xy, cfg.budgets, seed=cfg.seed * 1000 + k)) for k in range(n_envs)]
+    incidence = load_sensor_spec().max_incidence_deg
+    grids: dict = {}  # one observation grid per part for all the envs
+    makers = [(lambda k=k: GeneralistEnv(parts, base_xy, incidence, cfg.budgets, seed=cfg.seed * 1000 + k,
+                                         grids=grids)) for k in range(n_envs)]
     return VecMonitor(DummyVecEnv(makers))
 
 
