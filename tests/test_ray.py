@@ -134,6 +134,21 @@ def test_a_worker_killed_mid_build_costs_only_its_chunk(ray_local, parts):
     assert expected.nnz > 0
 
 
+def test_a_cluster_address_that_answers_nothing_is_one_line(tmp_path):
+    import socket
+
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    (tmp_path / "parts.yaml").write_text("- flange\n")
+    r = subprocess.run([sys.executable, "-m", "vpdrake.cli.main", "batch", str(tmp_path / "parts.yaml"), "--out",
+                        str(tmp_path / "o"), "--ray"], env={**os.environ, "RAY_ADDRESS": f"127.0.0.1:{port}"},
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.strip().splitlines() == [r.stderr.strip()] and f"RAY_ADDRESS=127.0.0.1:{port}" in r.stderr
+    assert not (tmp_path / "o" / "summary.json").exists()
+
+
 def test_workers_with_other_visibility_code_are_refused(ray_local, parts):
     from vpdrake.coverage import matrix
     from vpdrake.coverage.ray_build import measure_columns

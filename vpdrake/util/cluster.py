@@ -34,6 +34,21 @@ def _import_ray(local: bool):
     return ray
 
 
+def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
+    """Refuse a HOST:PORT that accepts no connection at once (Ray itself would retry for minutes)."""
+    import socket
+
+    host, sep, port = address.rpartition(":")
+    if not sep or not port.isdigit() or "://" in address:
+        return  # "auto", "ray://..." and the like: Ray resolves those itself
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout_s).close()
+    except OSError as e:
+        raise VpdrakeError(f"no Ray cluster answers at RAY_ADDRESS={address} ({e.strerror or e}); start one with "
+                           "`ray start --head` and use the address it prints, or unset RAY_ADDRESS for a local "
+                           "instance") from None
+
+
 @contextmanager
 def ray_cluster(num_cpus: int | None = None) -> Iterator[str]:
     """Connect to the cluster at RAY_ADDRESS, or start a local loopback instance (no dashboard); yields
@@ -46,6 +61,7 @@ def ray_cluster(num_cpus: int | None = None) -> Iterator[str]:
         return
     try:
         if address:
+            _check_reachable(address)
             ray.init(address=address, logging_level=logging.ERROR, log_to_driver=False,
                      runtime_env={"env_vars": WORKER_ENV})
         else:
