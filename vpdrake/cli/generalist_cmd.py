@@ -56,7 +56,8 @@ def run_train(args: argparse.Namespace) -> int:
 def run_evaluate(args: argparse.Namespace) -> int:
     from vpdrake.cli.common import load_setup
     from vpdrake.rl.generalist.evaluation import evaluate_on_part
-    from vpdrake.rl.generalist.planning import action_directions, load_model, model_file, prepare_actions, sha256_of
+    from vpdrake.rl.generalist.planning import (action_directions, load_model, model_file, prepare_actions,
+                                                prepare_lazy, sha256_of)
     from vpdrake.util.atomic import write_json_atomic
 
     if args.views is None or args.views < 1:
@@ -68,11 +69,13 @@ def run_evaluate(args: argparse.Namespace) -> int:
                                     camera=None, no_noise=True, seed=0, sensor=None, on_table=False)
     config, workpiece, spec = load_setup(setup_args)
     policy = load_model(path)
-    prepared = prepare_actions(config, workpiece, spec, action_directions(policy))
+    n = action_directions(policy)
+    prepared = prepare_actions(config, workpiece, spec, n)
     if not prepared.mask.any():
         raise VpdrakeError(f"the robot reaches none of the {len(prepared.mask)} views of {workpiece.name}; move the "
                            "part closer to the robot (--pose) or check its units (--units mm)")
-    result = evaluate_on_part(policy, prepared, [args.views])[args.views]
+    lazy = lambda: prepare_lazy(config, workpiece, spec, n)  # noqa: E731
+    result = evaluate_on_part(policy, prepared, [args.views], lazy=lazy)[args.views]
     result.update(model=str(path), model_sha256=sha256_of(path), workpiece=workpiece.name,
                   pose_xyzrpy=list(workpiece.pose_xyzrpy))
     p, g, u, r = result["policy"], result["greedy"], result["uniform"], result["random"]

@@ -49,13 +49,13 @@ class GeneralistViews:
 
 def generalist_views(model: str | Path, config, workpiece, spec, views: int) -> GeneralistViews:
     """Roll out a generalist model ("generalist": the shipped one, or a model.zip) for `views` views on any part."""
-    from vpdrake.rl.generalist.planning import (action_directions, load_model, model_file, prepare_actions, roll_out,
-                                                sha256_of)
+    from vpdrake.rl.generalist.planning import action_directions, load_model, model_file, prepare_lazy, roll_out, sha256_of
     from vpdrake.views.candidates import CandidateSet
 
     path = model_file(model)
     policy = load_model(path)
-    prepared = prepare_actions(config, workpiece, spec, action_directions(policy))
+    # Only the views the policy picks are collision-checked (and rolled); the plan pipeline checks them again.
+    prepared = prepare_lazy(config, workpiece, spec, action_directions(policy))
     if not prepared.mask.any():
         raise VpdrakeError(f"the robot reaches none of the generalist's {len(prepared.mask)} views of the part; "
                            "move the part closer to the robot (--pose) or check its units (--units mm)")

@@ -23,6 +23,9 @@ STANDOFF_FRACTIONS = (0.2, 0.75)
 MIN_ELEVATION_DEG = 15.0
 # Samples within this share of the image's half-height footprint of the axis set h(u).
 AXIS_RADIUS_SHARE = 0.5
+# h(u) is read from at most this many surface points (an even stride through them): about the density of
+# the 8 mm training samples on a large part, and a fifth of the time on the planner's 4 mm samples.
+MAX_REACH_POINTS = 10_000
 
 
 @dataclass(frozen=True)
@@ -56,13 +59,16 @@ def hemisphere_directions(n: int = N_DIRECTIONS, min_elevation_deg: float = MIN_
     return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
 
 
-def surface_reach(points: np.ndarray, centre: np.ndarray, u: np.ndarray, radius: float) -> float:
-    """How far (m) along u from centre the surface points within `radius` of the axis reach (0 if none)."""
+def surface_reach(points: np.ndarray, centre: np.ndarray, u: np.ndarray, radii: list[float]) -> list[float]:
+    """How far (m) along u from centre the surface points within each radius of the axis reach (0 if none)."""
     rel = points - centre
     along = rel @ u
     off_axis = np.linalg.norm(rel - np.outer(along, u), axis=1)
-    near = along[off_axis <= radius]
-    return float(max(near.max(), 0.0)) if len(near) else 0.0
+    out = []
+    for radius in radii:
+        near = along[off_axis <= radius]
+        out.append(float(max(near.max(), 0.0)) if len(near) else 0.0)
+    return out
 
 
 def build_actions(points_W: np.ndarray, bounds_W: np.ndarray, spec: SensorSpec,
@@ -72,12 +78,14 @@ def build_actions(points_W: np.ndarray, bounds_W: np.ndarray, spec: SensorSpec,
     dirs = hemisphere_directions(n_directions)
     standoffs = [spec.depth_min + f * (spec.depth_max - spec.depth_min) for f in STANDOFF_FRACTIONS]
     pts = np.asarray(points_W, dtype=float)
+    pts = pts[::max(1, -(-len(pts) // MAX_REACH_POINTS))]
+    radii = [AXIS_RADIUS_SHARE * (spec.height / 2) / spec.fy * d for d in standoffs]
+    reach = np.array([surface_reach(pts, centre, u, radii) for u in dirs])  # (D, stand-offs)
     poses, us, ds = [], [], []
-    for d in standoffs:
-        radius = AXIS_RADIUS_SHARE * (spec.height / 2) / spec.fy * d
-        for u in dirs:
+    for k, d in enumerate(standoffs):
+        for i, u in enumerate(dirs):
             X = np.eye(4)
             X[:3, :3] = look_at_rotation(-u)
-            X[:3, 3] = centre + u * (surface_reach(pts, centre, u, radius) + d)
+            X[:3, 3] = centre + u * (reach[i, k] + d)
             poses.append(X), us.append(u), ds.append(d)
     return ActionSet(np.array(poses), np.array(us), np.array(ds), centre)

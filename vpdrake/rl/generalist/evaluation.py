@@ -8,6 +8,7 @@ it takes; greedy renders every reachable action (the full visibility matrix) and
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -39,8 +40,13 @@ def coverage_of(columns: list[np.ndarray], weights: np.ndarray) -> float:
     return float(weights[covered].sum() / weights.sum())
 
 
-def evaluate_on_part(policy, prepared: PreparedActions, budgets: list[int], seed: int = 0) -> dict[int, dict]:
-    """Per budget K: {policy, greedy, uniform: {coverage, seconds}, random: {coverage, std}}; one matrix build for all K."""
+def evaluate_on_part(policy, prepared: PreparedActions, budgets: list[int], seed: int = 0,
+                     lazy: Callable[[], PreparedActions] | None = None) -> dict[int, dict]:
+    """Per budget K: {policy, greedy, uniform: {coverage, seconds}, random: {coverage, std}}; one matrix build for all K.
+
+    `lazy` makes a fresh action set with an IK-only mask (planning.prepare_lazy) for each policy rollout, which
+    then checks only the actions it picks; without it the policy plans on `prepared` (every action checked).
+    """
     from vpdrake.coverage.matrix import build_visibility_matrix
     from vpdrake.planning.greedy import greedy_max_coverage
 
@@ -56,7 +62,10 @@ def evaluate_on_part(policy, prepared: PreparedActions, budgets: list[int], seed
     col = {int(a): dense[:, j] for j, a in enumerate(idx)}
     out = {}
     for budget in budgets:
-        run = roll_out(policy, prepared, budget)
+        own = lazy() if lazy is not None else prepared
+        run = roll_out(policy, own, budget)
+        if not all(prepared.mask[a] and np.allclose(own.poses[a], prepared.poses[a]) for a in run.actions):
+            raise RuntimeError("a lazily checked action differs from the full roll search's")
         t1 = time.perf_counter()
         cover = greedy_max_coverage(M, weights, k=min(budget, M.shape[1]))
         greedy_s = time.perf_counter() - t1
@@ -69,8 +78,9 @@ def evaluate_on_part(policy, prepared: PreparedActions, budgets: list[int], seed
                  for _ in range(RANDOM_DRAWS)]
         out[budget] = {
             "budget": budget, "actions": int(len(prepared.mask)), "reachable_actions": int(len(idx)),
-            "policy": {"coverage": run.coverage, "seconds": prepared.seconds + run.seconds, "actions": run.actions,
-                       "matrix_coverage": coverage_of([col[a] for a in run.actions], weights)},
+            "policy": {"coverage": run.coverage, "seconds": own.seconds + run.seconds, "actions": run.actions,
+                       "matrix_coverage": coverage_of([col[a] for a in run.actions], weights),
+                       "actions_checked": int(own.checked.sum()), "lazy": lazy is not None},
             "greedy": {"coverage": coverage_of([col[a] for a in greedy_views], weights),
                        "seconds": prepared.seconds + matrix_s + greedy_s, "actions": greedy_views,
                        "matrix_seconds": matrix_s},

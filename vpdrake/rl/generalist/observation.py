@@ -66,7 +66,7 @@ class EpisodeState:
 
     def __init__(self, part: PartGrid, mask: np.ndarray, budget: int) -> None:
         self.part = part
-        self.mask = np.asarray(mask, dtype=bool)
+        self.mask = np.array(mask, dtype=bool)  # a copy: forbid() changes it
         self.budget = int(budget)
         # Kept up to date by take(): an observation costs O(grid + actions), not O(samples).
         self.left_facing = part.facing_area.copy()
@@ -84,6 +84,10 @@ class EpisodeState:
     def action_mask(self) -> np.ndarray:
         """Actions still allowed (A,): reachable and not taken."""
         return self.mask & ~self.taken
+
+    def forbid(self, action: int) -> None:
+        """Mask an action found unreachable after the episode started (lazy reachability)."""
+        self.mask[action] = False
 
     @property
     def done(self) -> bool:

@@ -30,6 +30,9 @@ class PreparedActions:
     directions: np.ndarray    # (A, 3) unit direction from the part towards the sensor
     base_xy: np.ndarray
     seconds: float            # action set + reachability (IK, collisions, roll search)
+    checked: np.ndarray       # (A,) the mask entry is final (roll search and collisions done)
+    checker: object = None    # vpdrake.views.reachability.ReachabilityChecker, for lazy checks
+    nominal: np.ndarray | None = None  # (A, 4, 4) the actions at their nominal roll, for lazy checks
 
 
 @dataclass(frozen=True)
@@ -93,11 +96,54 @@ def prepare_actions(config: CellConfig, workpiece: Workpiece, spec: SensorSpec,
     for a in np.flatnonzero(mask):
         joints[a] = found.reaches[a].q
     return PreparedActions(engine, found.candidates.poses, mask, joints, actions.directions,
-                           np.asarray(config.robot_base_xyzrpy[:2], dtype=float), time.perf_counter() - t0)
+                           np.asarray(config.robot_base_xyzrpy[:2], dtype=float), time.perf_counter() - t0,
+                           np.ones(len(mask), dtype=bool), checker, actions.poses)
+
+
+def prepare_lazy(config: CellConfig, workpiece: Workpiece, spec: SensorSpec,
+                 n_directions: int | None = None) -> PreparedActions:
+    """The actions with an IK-only mask (some roll has an IK solution within the joint limits); collisions and
+    the roll search run later, for the actions the policy picks (verify_action): a plan checks K views, not all."""
+    from vpdrake.cell.sanity import check_cell
+    from vpdrake.coverage.engine import CoverageEngine
+    from vpdrake.rl.generalist.actions import N_DIRECTIONS, build_actions
+    from vpdrake.robot.ur_kinematics import Q_HOME, UR10E, ik_solutions
+    from vpdrake.views.reachability import ReachabilityChecker, flange_target, rotate_about_optical_axis
+    from vpdrake.views.roll_search import ROLL_OFFSETS_DEG
+
+    check_cell(config, workpiece, spec)
+    engine = CoverageEngine(replace(config, noise=False), workpiece, spec)
+    t0 = time.perf_counter()
+    checker = ReachabilityChecker(config, workpiece, spec)
+    actions = build_actions(engine.samples.points, workpiece.mesh_in_world().bounds, spec,
+                            n_directions or N_DIRECTIONS)
+    rolled = np.array([[rotate_about_optical_axis(X, np.radians(o)) for o in ROLL_OFFSETS_DEG] for X in actions.poses])
+    sols = ik_solutions(flange_target(rolled.reshape(-1, 4, 4), checker.X_WB, checker.X_FS), UR10E, q_ref=Q_HOME)
+    mask = np.array([len(b) > 0 for b in sols]).reshape(len(actions), -1).any(axis=1)
+    return PreparedActions(engine, actions.poses.copy(), mask, np.full((len(mask), 6), np.nan), actions.directions,
+                           np.asarray(config.robot_base_xyzrpy[:2], dtype=float), time.perf_counter() - t0,
+                           np.zeros(len(mask), dtype=bool), checker, actions.poses)
+
+
+def verify_action(prepared: PreparedActions, a: int) -> bool:
+    """The roll search of one action (the same result as the full search gives it); updates its pose, joints and
+    mask entry; True if reachable."""
+    from vpdrake.views.candidates import CandidateSet
+    from vpdrake.views.roll_search import search_rolls
+
+    found = search_rolls(prepared.checker, CandidateSet("generalist", prepared.nominal[a:a + 1]))
+    reach = found.reaches[0]
+    prepared.checked[a] = True
+    prepared.mask[a] = reach.reachable
+    if reach.reachable:
+        prepared.poses[a] = found.candidates.poses[0]
+        prepared.joints[a] = reach.q
+    return reach.reachable
 
 
 def roll_out(policy, prepared: PreparedActions, budget: int) -> Rollout:
-    """The policy's deterministic rollout of `budget` views; each chosen view is rendered with the robot."""
+    """The policy's deterministic rollout of `budget` views; each chosen view is checked (if not yet) and rendered
+    with the robot."""
     from vpdrake.rl.generalist.actions import STANDOFF_FRACTIONS
     from vpdrake.rl.generalist.observation import EpisodeState, PartGrid
 
@@ -112,6 +158,9 @@ def roll_out(policy, prepared: PreparedActions, budget: int) -> Rollout:
         obs = state.observation()
         a, _ = policy.predict(obs, action_masks=state.action_mask(), deterministic=True)
         a = int(a)
+        if not prepared.checked[a] and not verify_action(prepared, a):
+            state.forbid(a)  # in collision at every roll: not a step, ask again
+            continue
         m = prepared.engine.measure(prepared.poses[a], prepared.joints[a])
         state.take(a, m)
         actions.append(a)

@@ -1,0 +1,82 @@
+"""The generalist on the six held-out parts at several budgets: `python -m vpdrake.rl.generalist.benchmark`.
+
+Writes a JSON list of rows (one per part and budget, as `vpdrake evaluate generalist` reports them)
+after each part, so an interrupted run keeps what it measured, and prints the markdown table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from vpdrake.util.folders import SEED_MESHES_DIR
+
+# The held-out parts: the bundled catalog at its poses, the seed's meshes at the seed's poses (docs/planning.md).
+HELD_OUT: tuple[tuple[str, tuple[float, ...] | None], ...] = (
+    ("bracket", None), ("ribbed_housing", None), ("welded_frame", None), ("flange", None),
+    (str(SEED_MESHES_DIR / "workpiece_1.STL"), (1.29, -1.03, 1.06, 0.0, 0.0, 0.0)),
+    (str(SEED_MESHES_DIR / "abc_mesh_1_scale_4.STL"), (1.3, -1.1, 1.13, 0.0, 0.0, 0.0)),
+)
+
+
+def evaluate_parts(model: str, budgets: Sequence[int], parts=HELD_OUT, out: Path | None = None) -> list[dict]:
+    """Rows {part, budget, policy, greedy, uniform, random, ...} for each part and budget."""
+    from vpdrake.cell.config import CellConfig
+    from vpdrake.cell.sensor import load_sensor_spec
+    from vpdrake.mesh.workpieces import load_workpiece
+    from vpdrake.rl.generalist.evaluation import evaluate_on_part
+    from vpdrake.rl.generalist.planning import (action_directions, load_model, model_file, prepare_actions,
+                                                prepare_lazy, sha256_of)
+    from vpdrake.util.atomic import write_json_atomic
+
+    config, spec = CellConfig(), load_sensor_spec()
+    path = model_file(model)
+    policy = load_model(path)
+    rows: list[dict] = []
+    for name, pose in parts:
+        wp = load_workpiece(name, pose=pose, table_z=config.table.top_z)
+        t0 = time.perf_counter()
+        n = action_directions(policy)
+        prepared = prepare_actions(config, wp, spec, n)
+        lazy = lambda: prepare_lazy(config, wp, spec, n)  # noqa: E731
+        for budget, row in evaluate_on_part(policy, prepared, list(budgets), lazy=lazy).items():
+            rows.append({"part": wp.name, "pose_xyzrpy": list(wp.pose_xyzrpy), "model_sha256": sha256_of(path),
+                         "machine": platform.processor() or platform.machine(), **row})
+        if out is not None:
+            write_json_atomic(out, rows)
+        print(f"{wp.name}: {time.perf_counter() - t0:.0f} s", flush=True)
+    return rows
+
+
+def table_markdown(rows: list[dict]) -> str:
+    """The docs table: coverage of the inspectable area per planner, the policy's share of greedy, seconds."""
+    lines = ["| part | K | reachable actions | policy | greedy | uniform | random | policy / greedy | "
+             "policy - uniform | policy s | greedy s |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        p, g, u, x = r["policy"], r["greedy"], r["uniform"], r["random"]
+        share = p["coverage"] / g["coverage"] if g["coverage"] > 0 else float("nan")
+        lines.append(f"| {r['part']} | {r['budget']} | {r['reachable_actions']} / {r['actions']} | {p['coverage']:.3f} | "
+                     f"{g['coverage']:.3f} | {u['coverage']:.3f} | {x['coverage']:.3f} | {share:.1%} | "
+                     f"{100 * (p['coverage'] - u['coverage']):+.1f} pt | {p['seconds']:.1f} | {g['seconds']:.1f} |")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """CLI: evaluate a model on the held-out parts and print the table."""
+    parser = argparse.ArgumentParser(prog="python -m vpdrake.rl.generalist.benchmark", description=__doc__.splitlines()[0])
+    parser.add_argument("--model", default="generalist", help="model.zip or generalist (the shipped one)")
+    parser.add_argument("--budgets", type=int, nargs="+", default=[5, 10, 20])
+    parser.add_argument("--parts", nargs="+", default=None, help="a subset of the held-out parts (names or files)")
+    parser.add_argument("--json", type=Path, default=None, help="write the rows here (after each part)")
+    args = parser.parse_args(argv)
+    parts = HELD_OUT if args.parts is None else [p for p in HELD_OUT if any(Path(p[0]).stem == Path(a).stem
+                                                                            for a in args.parts)]
+    print(table_markdown(evaluate_parts(args.model, args.budgets, parts, args.json)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
