@@ -54,12 +54,12 @@ def ray_cluster(num_cpus: int | None = None) -> Iterator[str]:
     """Connect to the cluster at RAY_ADDRESS, or start a local loopback instance (no dashboard); yields
     where. Shuts down only what it started; an already connected driver (a test, a notebook) is reused."""
     address = os.environ.get("RAY_ADDRESS", "").strip()
-    # Ray's own start-up notices (instance started, token generated) would break the one-line output.
     ray = _import_ray(local=not address)
     if ray.is_initialized():
         yield "the connected Ray cluster"
         return
     try:
+        # logging_level=ERROR: Ray's start-up notices (instance started, token made) are not the command's output.
         if address:
             _check_reachable(address)
             ray.init(address=address, logging_level=logging.ERROR, log_to_driver=False,
@@ -69,6 +69,9 @@ def ray_cluster(num_cpus: int | None = None) -> Iterator[str]:
                      log_to_driver=False, runtime_env={"env_vars": WORKER_ENV})
     except (ConnectionError, RuntimeError, ValueError) as e:
         first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        if not address:
+            raise VpdrakeError(f"cannot start a local Ray instance ({first}); check free memory and space in /tmp, "
+                               "or name a running cluster with RAY_ADDRESS") from None
         raise VpdrakeError(f"cannot connect to Ray at RAY_ADDRESS={address!r} ({first}); start a cluster with "
                            "`ray start --head` and use the address it prints, or unset RAY_ADDRESS for a local "
                            "instance") from None
