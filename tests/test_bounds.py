@@ -135,10 +135,11 @@ def test_greedy_bounds_against_brute_force_and_closed_form():
         assert set_cover_lower_bound(A, w, target) <= brute_fewest(A, w, target)
 
 
-def _mip_out_of_time(task, side) -> MipResult:
+def _mip_out_of_time(task, side, done) -> MipResult:
     """A HiGHS stand-in that finds nothing and proves nothing while the Lagrangian runs to its end."""
     for _ in side:
-        pass
+        if done():
+            break
     return MipResult(views=None, dual_bound=math.nan, optimal=False)
 
 

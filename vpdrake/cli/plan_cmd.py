@@ -109,8 +109,11 @@ def run(args: argparse.Namespace) -> int:
     r = plan.prepared.candidate_reasons
     print(f"candidates ({policy.name if policy else args.candidates}): {len(plan.prepared.candidates)}, reachable {r['ok']}, "
           f"out of reach {r['out_of_reach']}, joint limits {r['joint_limits']}, collision {r['collision']}")
+    cover = plan.cover  # the bound as proven, and how (plan.json planner.bound / method)
+    bound = f">= {cover.bound:.0f} views" if cover.objective == "set_cover" else f"<= {cover.bound:.4g} m2"
     gap = ("the policy's views" if policy else
-           f"proven gap {plan.cover.gap:.2%}" if not plan.cover.optimal else "proven optimal")
+           f"proven gap {cover.gap:.2%}, {bound} by {cover.bound_method}" if not cover.optimal
+           else f"proven optimal, {bound} by {cover.bound_method}")
     print(f"views: {len(plan.views)} ({args.planner}, {gap}); coverage {c['reachable']:.4f} of reachable, "
           f"{c['inspectable']:.4f} of inspectable, {c['total_area']:.4f} of the whole mesh (seed's normalisation), "
           f"seed voxel method {seed_voxel:.4f}")

@@ -66,7 +66,7 @@ def plan_document(plan, workpiece, spec, config, candidates: str, planner: str, 
                        "reachability": plan.prepared.candidate_reasons},
         "planner": {"name": planner, "objective": cover.objective, "solver": cover.solver,
                     "optimal": bool(cover.optimal), "gap": float(cover.gap), "bound": float(cover.bound),
-                    "seconds": float(cover.seconds), **(planner_info or {})},
+                    "method": cover.bound_method, "seconds": float(cover.seconds), **(planner_info or {})},
         "views": [{"index": v.index, "position": v.X_WS[:3, 3].tolist(),
                    "quaternion_wxyz": wxyz(v.X_WS[:3, :3]),
                    "joints": v.joints.tolist(), "gain": v.gain, "coverage": v.coverage} for v in plan.views],
@@ -80,7 +80,8 @@ def plan_document(plan, workpiece, spec, config, candidates: str, planner: str, 
         "sequence": {"method": plan.sequence.method, "optimal": bool(plan.sequence.optimal)},
         # Everything program.script is made of beyond the cell and sensor above (urscript.program_from_plan).
         "program": {"waypoints": [{"kind": w.kind, "joints": np.asarray(w.q, float).tolist(),
-                                   **({"view": int(w.view_index)} if w.kind == "view" else {})}
+                                   **({"view": int(w.view_index)} if w.kind == "view" else {}),
+                                   **({"blend_m": float(w.blend_m)} if w.kind == "via" else {})}
                                   for w in plan.path.waypoints],
                     "payload": load_payload(spec).to_dict()},
         "verified": plan.verified,

@@ -12,7 +12,7 @@ from collections.abc import Iterator
 import numpy as np
 import scipy.sparse as sp
 
-from vpdrake.planning.cover_plan import AREA_RTOL, coverage_curve, union_mask
+from vpdrake.planning.cover_plan import AREA_RTOL, union_mask
 
 # Polyak step length factor to start from: 2 is the top of the range (0, 2] where the method converges.
 _STEP0 = 2.0
@@ -65,14 +65,35 @@ class CoverageDual:
 
     def __init__(self, M: sp.csc_matrix, w: np.ndarray):
         self.w = w
-        self._At = M.T.tocsr().astype(np.float64)
-        self._A = M.tocsr().astype(np.float64)
+        self._M = sp.csc_matrix(M)
+        self._At = self._M.T.tocsr().astype(np.float64)
+        self._last: tuple = (None, None)  # (u, A^T u) of the latest product: the descent asks twice per step
+
+    def _scores(self, u: np.ndarray) -> np.ndarray:
+        """A^T u, the multiplier mass each view collects."""
+        if self._last[0] is not u:
+            self._last = (u, self._At @ u)
+        return self._last[1]
 
     def value(self, u: np.ndarray, t: int) -> tuple[float, np.ndarray]:
         """(Upper bound (m^2) on any t-view coverage, the t columns attaining it)."""
-        s = self._At @ u
+        s = self._scores(u)
         top = np.argpartition(-s, t - 1)[:t] if t < len(s) else np.arange(len(s))
         return float((self.w - u).sum() + s[top].sum()), top
+
+    def values(self, u: np.ndarray, t_max: int) -> np.ndarray:
+        """(t_max,) upper bounds (m^2) on any t-view coverage for t = 1..t_max, from the one multiplier u."""
+        s = self._scores(u)
+        t_max = min(t_max, len(s))
+        top = np.sort(s[np.argpartition(-s, t_max - 1)[:t_max]] if t_max < len(s) else s)[::-1]
+        return float((self.w - u).sum()) + np.cumsum(top)
+
+    def _subgradient(self, u: np.ndarray, top: np.ndarray) -> np.ndarray:
+        """d/du_i of the bound at u with `top` chosen: (#chosen views covering i) - 1, projected on the box."""
+        rows = [self._M.indices[self._M.indptr[j]:self._M.indptr[j + 1]] for j in top]
+        g = np.bincount(np.concatenate(rows), minlength=len(u)).astype(np.float64) - 1.0 if rows else -np.ones(len(u))
+        g[((u <= 0.0) & (g > 0.0)) | ((u >= self.w) & (g < 0.0))] = 0.0
+        return g
 
     def descend(self, u: np.ndarray, t: int, target: float) -> Iterator[tuple[float, np.ndarray]]:
         """Polyak steps towards `target` (a t-view coverage achieved): yields (best bound so far, its u)."""
@@ -88,10 +109,7 @@ class CoverageDual:
             yield best, best_u
             if best <= target:
                 return  # the bound meets an achieved coverage: nothing left to prove
-            ind = np.zeros(self._At.shape[0])
-            ind[top] = 1.0
-            g = self._A @ ind - 1.0  # d/du_i: (#chosen columns covering i) - 1
-            g[((u <= 0.0) & (g > 0.0)) | ((u >= self.w) & (g < 0.0))] = 0.0  # projected on the box
+            g = self._subgradient(u, top)
             nn = float(g @ g)
             if nn == 0.0:
                 return
@@ -104,26 +122,31 @@ def max_coverage_dual(dual: CoverageDual, covered: np.ndarray, k: int, area: flo
         yield val
 
 
+def refuted_counts(values: np.ndarray, target: float) -> int:
+    """Largest t whose bound values[t - 1] lies below target (0 if none): no t views reach the target."""
+    below = np.flatnonzero(values < target * (1.0 - _PROGRESS_RTOL))
+    return int(below[-1] + 1) if len(below) else 0
+
+
 def set_cover_dual(dual: CoverageDual, M: sp.csc_matrix, order: np.ndarray, target: float,
                    lb: int) -> Iterator[int]:
-    """Lower bounds on #views: t is refuted once some u bounds every t-view coverage below target.
+    """Lower bounds on #views (non-decreasing, from lb): t is refuted once some u bounds every t-view coverage
+    below target, and one u bounds every t at once.
 
-    `order` is a cover in greedy order; its prefixes give the achieved t-view coverages to aim at.
+    `order` is a cover in greedy order. The descent aims straight at len(order) - 1 views (refuting it
+    proves the cover optimal) and, where that does not go below the target, at one view fewer, warm.
     """
-    curve = coverage_curve(M, dual.w, order)
-    u = None
-    t = lb
-    while 0 < t < len(order):
-        if u is None:
-            u = np.where(union_mask(M, order[:t]), 0.0, dual.w)
-        refuted = False
-        for val, u in dual.descend(u, t, float(curve[t - 1])):
-            # the margin keeps a bound equal to the target up to rounding from refuting t
-            if val < target * (1.0 - _PROGRESS_RTOL):
-                refuted = True
-                break
-            yield t
-        if not refuted:
-            return
-        t += 1
-        yield t
+    best = lb
+    aim = len(order) - 1
+    u = np.where(union_mask(M, order[:aim]), 0.0, dual.w) if aim > 0 else dual.w.copy()
+    while aim >= best:
+        seen = None
+        # Polyak steps aim a little below the target: the bound must fall under it, not onto it.
+        for _, u in dual.descend(u, aim, target * (1.0 - 2 * _PROGRESS_RTOL)):
+            if u is not seen:  # a new best multiplier: what it refutes for every count at once
+                seen = u
+                best = max(best, refuted_counts(dual.values(u, aim), target) + 1)
+            yield best
+            if best > aim:
+                return
+        aim -= 1

@@ -36,6 +36,9 @@ class CoverPlan:
     bound: float  # upper bound on covered area (max_coverage) / lower bound on #views (set_cover)
     solver: str  # "greedy" | "highs"
     seconds: float  # wall time of the call
+    # How the bound was proven: "greedy" (the (1-1/e) / online submodular bound), "counting" (view areas),
+    # "lagrangian" (the LP dual by subgradient), "mip" (HiGHS's dual bound), "exhaustive" (covers all).
+    bound_method: str = "greedy"
 
 
 class InfeasibleTargetError(ValueError):
@@ -151,8 +154,11 @@ def check_target(target_area: float, coverable_m2: float) -> float:
 
 
 def finish_plan(w: np.ndarray, views: list[int], gains: list[float], covered: np.ndarray, *, objective: str,
-                bound: float, optimal: bool, solver: str, t0: float) -> CoverPlan:
-    """Assemble a CoverPlan; the gap (and optimality once it closes) follows from the bound, here only."""
+                bound: float, optimal: bool, solver: str, t0: float, method: str) -> CoverPlan:
+    """Assemble a CoverPlan; the gap (and optimality once it closes) follows from the bound, here only.
+
+    `method` names how the bound was proven (CoverPlan.bound_method).
+    """
     area = float(w[covered].sum())
     n = len(views)
     if objective == "max_coverage":
@@ -166,4 +172,4 @@ def finish_plan(w: np.ndarray, views: list[int], gains: list[float], covered: np
     return CoverPlan(views=np.asarray(views, dtype=np.int64), covered_area=area,
                      gains=np.asarray(gains, dtype=np.float64), objective=objective, optimal=bool(optimal),
                      gap=float(max(gap, 0.0)), bound=float(bound), solver=solver,
-                     seconds=time.perf_counter() - t0)
+                     seconds=time.perf_counter() - t0, bound_method=method)

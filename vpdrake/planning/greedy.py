@@ -112,12 +112,13 @@ def greedy_plan(A: sp.csc_matrix, w: np.ndarray, coverable_m2: float, *, k: int 
         views, gains, covered = lazy_greedy(A, w, k=k)
         bound = max_coverage_bound(A, w, k, covered, float(w[covered].sum()), coverable_m2)
         return finish_plan(w, views, gains, covered, objective="max_coverage", bound=bound, optimal=False,
-                           solver="greedy", t0=t0)
+                           solver="greedy", t0=t0, method="greedy")
     target = coverable_m2 if target_area is None else float(target_area)
     target_eff = check_target(target, coverable_m2)
     views, gains, covered = lazy_greedy(A, w, k=k, target=target_eff)
     plan = finish_plan(w, views, gains, covered, objective="set_cover",
-                       bound=set_cover_lower_bound(A, w, target_eff), optimal=False, solver="greedy", t0=t0)
+                       bound=set_cover_lower_bound(A, w, target_eff), optimal=False, solver="greedy", t0=t0,
+                       method="counting")
     if plan.covered_area < target_eff:  # stopped by k short of the target: not a cover at all
         plan = replace(plan, optimal=False)
     return plan

@@ -28,6 +28,10 @@ from vpdrake.planning.cover_plan import union_mask
 
 MIP_REL_GAP = 1e-4  # HiGHS stops (and calls the plan optimal) once the proven relative gap is below this
 SUBPROCESS_MIN_NNZ = 20_000  # merged-matrix nonzeros from which the MIP runs in a worker process
+# Beyond this many merged-matrix nonzeros HiGHS cannot finish its root LP within a plan's time limit (the
+# default part's 5.8 M took 290 s with dual simplex on the shared 2-core machine, docs/planning-at-scale.md):
+# the core it would take goes to the Lagrangian bound instead.
+MIP_MAX_NNZ = 1_500_000
 HIGHS_MARGIN_S = 0.3  # HiGHS's own limit ends this much before the deadline, to hand its result over
 _SEED = 0
 _WORKER_CMD = "from vpdrake.planning.mip import _worker_main; _worker_main()"
@@ -194,8 +198,11 @@ def _worker_main() -> None:
     out.close()
 
 
-def solve_in_subprocess(task: MipTask, side: Iterator) -> MipResult:
-    """Solve the task's MIP in a worker process killed at task.deadline, stepping `side` while it runs."""
+def solve_in_subprocess(task: MipTask, side: Iterator, done: Callable[[], bool] = lambda: False) -> MipResult:
+    """Solve the task's MIP in a worker process killed at task.deadline, stepping `side` while it runs.
+
+    The worker is killed early too once `done()` (checked after each side step) says nothing is left to prove.
+    """
     env = dict(os.environ)
     root = str(Path(__file__).resolve().parents[2])  # so the worker imports this very vpdrake
     env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
@@ -227,11 +234,13 @@ def solve_in_subprocess(task: MipTask, side: Iterator) -> MipResult:
             proc.stdin.close()
         except BrokenPipeError:
             pass  # the worker died at start-up; its exit code tells below
+        finished = False
         for _ in side:  # this process would only wait: bound meanwhile
-            if proc.poll() is not None or time.time() >= task.deadline:
+            finished = done()
+            if finished or proc.poll() is not None or time.time() >= task.deadline:
                 break
         try:
-            proc.wait(timeout=max(task.deadline - time.time(), 0.0))
+            proc.wait(timeout=0.0 if finished else max(task.deadline - time.time(), 0.0))
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
@@ -248,18 +257,27 @@ def solve_in_subprocess(task: MipTask, side: Iterator) -> MipResult:
     return MipResult(views=state["views"], dual_bound=state["bound"], optimal=False)
 
 
-def solve_mip(task: MipTask, side: Iterator) -> MipResult:
-    """Solve in-process when small, else in a worker process that cannot overrun the deadline.
+def solve_mip(task: MipTask, side: Iterator, done: Callable[[], bool] = lambda: False) -> MipResult:
+    """Solve in-process when small, in a worker process that cannot overrun the deadline when large, and not
+    at all beyond MIP_MAX_NNZ, where only `side` runs.
 
     `side` (a Lagrangian bound iterator) is stepped while the worker runs, or after an in-process
-    solve that did not prove optimality, until the deadline.
+    solve that did not prove optimality, until the deadline or until `done()`.
     """
+    if len(task.indices) > MIP_MAX_NNZ:
+        _step_until(side, task.deadline, done)
+        return MipResult(views=None, dual_bound=math.nan, optimal=False)
     if len(task.indices) >= SUBPROCESS_MIN_NNZ:
         # leave a core to the Lagrangian bound computed here meanwhile (HiGHS's MIP is mostly serial)
-        return solve_in_subprocess(replace(task, threads=max(1, cpu_threads() - 1)), side)
+        return solve_in_subprocess(replace(task, threads=max(1, cpu_threads() - 1)), side, done)
     res = solve_in_process(task)
     if not res.optimal:
-        for _ in side:
-            if time.time() >= task.deadline:
-                break
+        _step_until(side, task.deadline, done)
     return res
+
+
+def _step_until(side: Iterator, deadline: float, done: Callable[[], bool]) -> None:
+    """Step `side` until it ends, the deadline passes or `done()`."""
+    for _ in side:
+        if done() or time.time() >= deadline:
+            break

@@ -29,7 +29,7 @@ from vpdrake.planning.cover_plan import (
     union_mask,
 )
 from vpdrake.planning.greedy import greedy_plan, lazy_greedy, shrink_cover, swap_search
-from vpdrake.planning.mip import MipResult, MipTask, solve_mip
+from vpdrake.planning.mip import MIP_REL_GAP, MipResult, MipTask, solve_mip
 
 PLANNERS = ("greedy", "ilp")
 _POLISH_SHARE = 1 / 3  # at most this share of an ILP's time goes to local search on its start
@@ -123,22 +123,30 @@ def _improve_by_mip(A: sp.csc_matrix, w: np.ndarray, greedy: CoverPlan, coverabl
         rhs = target / scale
     task = MipTask(kind=greedy.objective, indptr=M.indptr, indices=M.indices, shape=M.shape,
                    weights=wm / scale, rhs=rhs, start=start, deadline=deadline)
-    res = solve_mip(task, _record(side, latest))
+    if k is not None:  # nothing left to prove once the bound meets the start's area (to HiGHS's gap)
+        done = lambda: latest[0] <= float(wm[covered_m].sum()) * (1.0 + MIP_REL_GAP)  # noqa: E731
+    else:  # or once no cover with fewer views than the start exists
+        done = lambda: latest[0] >= len(start)  # noqa: E731
+    res = solve_mip(task, _record(side, latest), done)
     if k is not None:
         chosen = _better_max_coverage(A, w, k, start, res)
         views, gains, covered = lazy_greedy(A, w, candidates=chosen)
-        bound = min(greedy.bound, online_bound(A, w, k, covered, float(w[covered].sum()), coverable_m2),
-                    latest[0])
+        online = online_bound(A, w, k, covered, float(w[covered].sum()), coverable_m2)
+        found = [(greedy.bound, greedy.bound_method), (online, "greedy"), (latest[0], "lagrangian")]
         if not math.isnan(res.dual_bound):
-            bound = min(bound, res.dual_bound * scale)
+            found.append((res.dual_bound * scale, "mip"))
+        bound, method = min(found, key=lambda b: b[0])
     else:
         chosen = _better_cover(A, w, target, start, res)
         views, gains, covered = lazy_greedy(A, w, candidates=chosen)
-        bound = max(int(greedy.bound), latest[0])
+        found = [(int(greedy.bound), greedy.bound_method), (latest[0], "lagrangian")]
         if not math.isnan(res.dual_bound):
-            bound = max(bound, math.ceil(res.dual_bound - _VIEW_BOUND_SLACK))
+            found.append((math.ceil(res.dual_bound - _VIEW_BOUND_SLACK), "mip"))
+        bound, method = max(found, key=lambda b: b[0])  # the first of equal bounds: the cheapest proof
+    if res.optimal:
+        method = "mip"
     return finish_plan(w, views, gains, covered, objective=greedy.objective, bound=bound, optimal=res.optimal,
-                       solver="highs", t0=t0)
+                       solver="highs", t0=t0, method=method)
 
 
 def _better_max_coverage(A: sp.csc_matrix, w: np.ndarray, k: int, start: np.ndarray, res: MipResult) -> np.ndarray:
