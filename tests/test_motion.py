@@ -10,7 +10,9 @@ import pytest
 
 from vpdrake.cell.config import CellConfig, MotionConfig, cell_config_from_dict
 from vpdrake.planning.movej import (
+    REACH_M,
     MotionParams,
+    blend_overlap,
     movej_position,
     movej_time,
     movej_time_matrix,
@@ -124,6 +126,107 @@ def test_timeline_cycle_is_the_sum_of_its_parts():
         np.testing.assert_allclose(tl.position(np.array([tc, tc + 0.1])), tl.position(np.array([tc - 0.3] * 2)))
 
 
+# ---- blends through via-points: closed-form cases, limits by fine sampling, never at views ----------
+
+CELL = MotionParams(speed=2.0, accel=4.0, settle_s=0.3, capture_s=0.1)
+E = np.eye(6)
+
+
+def test_collinear_blend_is_one_long_move():
+    # 2 rad + 2 rad on the base at v = 2, a = 4: each move 1.5 s (0.5 s ramps of 0.5 rad). A radius
+    # whose joint arc is a full ramp (rho = 0.5 rad, tau = sqrt(2 rho / a) = 0.5 s) overlaps the first
+    # move's braking with the second's speeding up: exactly one 4 rad trapezoid, 2 s + 0.5 s.
+    r = 0.5 * REACH_M
+    assert blend_overlap(np.zeros(6), 2 * E[0], 4 * E[0], r, 2.0, 4.0) == pytest.approx(0.5)
+    tl = program_timeline([("home", np.zeros(6), None), ("via", 2 * E[0], None, r), ("home", 4 * E[0], None)], CELL)
+    assert tl.total_s == pytest.approx(2.5) and tl.cycle["motion_s"] == pytest.approx(2.5)
+    t = np.linspace(0.0, 2.5, 251)
+    np.testing.assert_allclose(tl.position(t), movej_position(np.zeros(6), 4 * E[0], 2.0, 4.0, t), atol=1e-12)
+    # a radius beyond a ramp is capped at it: the moves never overlap their cruise
+    assert blend_overlap(np.zeros(6), 2 * E[0], 4 * E[0], 5.0, 2.0, 4.0) == pytest.approx(0.5)
+
+
+def test_right_angle_blend_by_hand():
+    # Base 0 -> 2 rad, then shoulder 0 -> 2 rad. r = 0.13 m: rho = 0.1 rad, tau = sqrt(0.2 / 4) s.
+    tau = np.sqrt(0.05)
+    wps = [("home", np.zeros(6), None), ("via", 2 * E[0], None, 0.13), ("home", 2 * E[0] + 2 * E[1], None)]
+    tl = program_timeline(wps, CELL)
+    assert tl.total_s == pytest.approx(3.0 - tau)
+    # In the overlap [1.5 - tau, 1.5] the base brakes (2 - 2 (1.5 - t)^2) while the shoulder starts
+    # (2 (t - 1.5 + tau)^2); at the overlap's middle each is 0.5 a (tau / 2)^2 = rho / 4 from the via.
+    t = np.linspace(1.5 - tau, 1.5, 11)
+    q = tl.position(t)
+    np.testing.assert_allclose(q[:, 0], 2 - 2 * (1.5 - t) ** 2, atol=1e-12)
+    np.testing.assert_allclose(q[:, 1], 2 * (t - 1.5 + tau) ** 2, atol=1e-12)
+    mid = tl.position(tl.arrival_times[1])
+    np.testing.assert_allclose(mid[:2], [2 - 0.1 / 4, 0.1 / 4], atol=1e-12)
+    # outside the overlap each move is its own straight trapezoid
+    t_out = np.array([0.3, 1.0, 1.5 - tau - 1e-9])
+    np.testing.assert_allclose(tl.position(t_out), movej_position(np.zeros(6), 2 * E[0], 2.0, 4.0, t_out), atol=1e-9)
+    end = np.array([2.0, 3.0 - tau])
+    np.testing.assert_allclose(tl.position(end), movej_position(2 * E[0], 2 * E[0] + 2 * E[1], 2.0, 4.0, end - 1.5 + tau),
+                               atol=1e-12)
+
+
+def test_no_blend_where_a_joint_would_exceed_the_acceleration():
+    # The base reverses: braking and speeding up the other way add to 2 a, so no overlap is granted.
+    assert blend_overlap(np.zeros(6), E[0], np.zeros(6), 0.2, 2.0, 4.0) == 0.0
+    # a right angle needs exactly a on each joint (allowed); a 120 degree turn in joint space does not
+    assert blend_overlap(np.zeros(6), E[0], E[0] + E[1], 0.2, 2.0, 4.0) > 0.0
+    assert blend_overlap(np.zeros(6), E[0], 0.5 * E[0] + E[1], 0.2, 2.0, 4.0) == 0.0
+    assert blend_overlap(np.zeros(6), E[0], 2 * E[0], 0.0, 2.0, 4.0) == 0.0
+
+
+def test_no_blend_at_views_or_home():
+    q = [np.zeros(6), E[0], 2 * E[0]]
+    for kind in ("view", "home"):
+        with pytest.raises(ValueError, match="only via-points blend"):
+            program_timeline([("home", q[0], None), (kind, q[1], 0, 0.05), ("home", q[2], None)], CELL)
+    # the cell's blend_m alone blends nothing: each via carries the radius it was granted
+    params = MotionParams(2.0, 4.0, 0.3, 0.1, blend_m=0.3)
+    tl = program_timeline([("home", q[0], None), ("view", q[1], 0), ("via", q[2], None), ("home", q[0], None)],
+                          params)
+    assert tl.total_s == pytest.approx(sum(movej_time(a, b, 2.0, 4.0) for a, b in zip(q[:2] + q[2:], q[1:] + q[:1]))
+                                       + 0.4)
+
+
+def test_blended_timeline_keeps_speed_acceleration_and_views():
+    rng = np.random.default_rng(11)
+    home = np.zeros(6)
+    wps, k = [("home", home, None)], 0
+    for n in range(12):
+        if n % 3 == 2:
+            wps.append(("view", rng.uniform(-2, 2, 6), k))
+            k += 1
+        else:
+            # two vias in a row heading the same way (every joint's sign kept), so the first always blends
+            if n % 3 == 0:
+                heading = np.sign(rng.normal(size=6))
+            step = rng.uniform(0.1, 1.5) * heading * rng.uniform(0.2, 1, 6)
+            wps.append(("via", wps[-1][1] + step, None, rng.uniform(0.02, 0.4)))
+    wps.append(("home", home, None))
+    tl = program_timeline(wps, CELL)
+    flat = program_timeline([w[:3] for w in wps], CELL)
+    assert np.count_nonzero(tl.blends) >= 3
+    # the program is exactly the overlaps shorter
+    assert tl.total_s == pytest.approx(flat.total_s - tl.blends.sum(), rel=1e-12)
+    dt = 1e-4
+    t = np.arange(0.0, tl.total_s + dt, dt)
+    q = tl.position(t)
+    vel = np.diff(q, axis=0) / dt
+    acc = np.diff(vel, axis=0) / dt
+    assert np.max(np.abs(vel)) <= CELL.speed * (1 + 1e-6)
+    assert np.max(np.abs(acc)) <= CELL.accel * (1 + 1e-3)  # a kink inside one step averages the two slopes
+    # the sensor stands still at every view from its arrival through settle and capture; a blended via is missed
+    for i, w in enumerate(wps):
+        if w[0] == "view":
+            ts = tl.arrival_times[i] + np.linspace(0.0, 0.4, 9)
+            np.testing.assert_allclose(tl.position(ts), np.repeat(w[1][None], 9, axis=0), atol=1e-12)
+        elif tl.blends[i] > 0:
+            assert np.max(np.abs(tl.position(tl.arrival_times[i]) - w[1])) > 1e-4
+    np.testing.assert_allclose(q[-1], home, atol=1e-12)
+
+
 def test_motion_config_round_trip_and_errors():
     c = CellConfig(motion=MotionConfig(speed=1.5, accel=3.0, settle_s=0.2, capture_s=0.05))
     assert cell_config_from_dict(c.to_dict()) == c
@@ -214,6 +317,40 @@ def test_planned_moves_are_collision_free_densely(bracket_checker, seed):
     # the straight move it replaces does collide in the same independent check
     n = int(np.ceil(np.max(np.abs(qb - qa)) / 0.01))
     assert min(sd(qa + s * (qb - qa)) for s in np.linspace(0, 1, n + 1)) <= CellConfig().collision_margin_m
+
+
+class _StricterMargin:
+    """The cell's checker with a larger margin: every rounded corner counts as too close."""
+
+    def __init__(self, checker, margin: float) -> None:
+        self._checker, self.margin = checker, margin
+
+    def clearance(self, q: np.ndarray) -> float:
+        return self._checker.clearance(q)
+
+
+def test_blended_corners_keep_the_margin_or_get_no_blend(bracket_checker):
+    from vpdrake.planning.motion import Waypoint, _blend_vias
+    from vpdrake.robot.ur_kinematics import Q_HOME
+
+    # A free straight move near home with two vias just off it: corners a joint needs < a to round.
+    qa, qb = Q_HOME.copy(), Q_HOME + np.array([0.8, -0.3, 0.4, 0.2, 0.5, 0.6])
+    assert bracket_checker.edge_free(qa, qb)
+    vias = [qa + f * (qb - qa) + 0.03 * E[k] for f, k in ((1 / 3, 2), (2 / 3, 4))]
+    wps = [Waypoint("home", qa), *(Waypoint("via", v) for v in vias), Waypoint("view", qb, 0), Waypoint("home", qa)]
+    params = MotionParams(2.0, 4.0, 0.3, 0.1, blend_m=0.1)
+    out, tl, corner_clearance = _blend_vias(bracket_checker, wps, params)
+    assert [w.blend_m for w in out] == [0.0, 0.1, 0.1, 0.0, 0.0] and np.all(tl.blends[1:3] > 0)
+    flat = program_timeline(wps, params)
+    assert tl.total_s == pytest.approx(flat.total_s - tl.blends.sum(), rel=1e-12) and tl.total_s < flat.total_s
+    # the blended path sampled every 2 ms, checked with SceneGraph's signed distances directly
+    sd = SignedDistance(bracket_checker)
+    t = np.arange(0.0, tl.total_s, 0.002)
+    worst = min(sd(q) for q in tl.position(t))
+    assert worst >= bracket_checker.margin - 1e-3 and corner_clearance >= bracket_checker.margin
+    # with a margin no corner keeps, every via stops (r = 0) and the timeline is the unblended one
+    out, tl, _ = _blend_vias(_StricterMargin(bracket_checker, 10.0), wps, params)
+    assert all(w.blend_m == 0.0 for w in out) and tl.total_s == pytest.approx(flat.total_s, rel=1e-15)
 
 
 def test_order_and_connect_matches_brute_force(bracket_checker):

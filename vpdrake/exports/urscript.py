@@ -42,6 +42,7 @@ class ProgramStep:
     kind: str
     joints: np.ndarray
     view_index: int | None = None
+    blend_m: float | None = None  # m, r at a via (None: the cell's blend_m); plan.json records each via's own
 
 
 @dataclass(frozen=True)
@@ -197,9 +198,10 @@ def render_urscript(steps: Sequence[ProgramStep], *, motion: MotionParams, captu
     ]
     for s in steps:
         q = _list(s.joints)
-        if s.kind == "via" and motion.blend_m > 0:
+        r = motion.blend_m if s.blend_m is None else s.blend_m
+        if s.kind == "via" and r > 0:
             # Blends only through via-points: at a view the sensor must stand still.
-            lines.append(f"  movej([{q}], a=accel, v=speed, r={_scalar(motion.blend_m)})  # via")
+            lines.append(f"  movej([{q}], a=accel, v=speed, r={_scalar(r)})  # via")
         elif s.kind == "view":
             # movej blocks until the robot stops, so only the mechanical settling time remains.
             lines += [f"  movej([{q}], a=accel, v=speed)  # view {int(s.view_index)}", "  sleep(settle)",
@@ -212,7 +214,8 @@ def render_urscript(steps: Sequence[ProgramStep], *, motion: MotionParams, captu
 
 def program_steps(doc: Mapping[str, Any]) -> list[ProgramStep]:
     """The movej targets a plan.json document lists (program.waypoints), home to home."""
-    return [ProgramStep(w["kind"], np.asarray(w["joints"], dtype=float), w.get("view"))
+    return [ProgramStep(w["kind"], np.asarray(w["joints"], dtype=float), w.get("view"),
+                        float(w["blend_m"]) if "blend_m" in w else None)
             for w in doc["program"]["waypoints"]]
 
 

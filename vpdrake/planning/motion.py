@@ -20,6 +20,7 @@ from vpdrake.planning.sequencing import Sequence, order_views, turn_variants
 from vpdrake.robot.ur_kinematics import UR10E
 
 CLEARANCE_STEP_RAD = 0.05
+BLEND_STEP_S = 0.004      # s between samples of a blend's rounded corner (<= 0.01 rad at the cell's speed)
 RESTARTS = 4              # seeded RRT-Connect runs per colliding move; the fastest after shortcutting is kept
 SEGMENT_TIME_LIMIT = 5.0  # s of OMPL search per run before the move counts as failed
 _REFINE_ROUNDS = 60       # local-search trials per via
@@ -30,6 +31,7 @@ class Waypoint:
     kind: str                 # "home" | "via" | "view"
     q: np.ndarray             # (6,) rad
     view_index: int | None = None
+    blend_m: float = 0.0      # m, movej's r at a via-point (0: stop there); never at a view or home
 
 
 @dataclass(frozen=True)
@@ -215,8 +217,38 @@ def plan_joint_path(checker, q_home: np.ndarray, view_joints: np.ndarray, params
             waypoints += [Waypoint("via", q) for q in found]
         waypoints.append(b)
     qs = [w.q for w in waypoints]
-    return JointPath(waypoints, program_timeline(waypoints, params), path_clearance(checker, qs), ok,
+    waypoints, timeline, blend_clearance = _blend_vias(checker, waypoints, params)
+    return JointPath(waypoints, timeline, min(path_clearance(checker, qs), blend_clearance), ok,
                      time.perf_counter() - t0)
+
+
+def _blend_vias(checker, waypoints: list[Waypoint], params: MotionParams) -> tuple[list[Waypoint], Timeline, float]:
+    """Give each via the cell's blend radius where its rounded corner keeps the margin; r = 0 elsewhere.
+
+    Returns the waypoints, their timeline and the smallest clearance (m) sampled on the kept corners.
+    A rounded corner leaves the straight moves the edge checker passed, so it is sampled every
+    BLEND_STEP_S along the blended timeline and checked with the checker's distance query. A via
+    movej.blend_overlap grants no overlap (a joint would exceed the acceleration) also gets r = 0,
+    so the program never asks the controller for a blend the model does not time.
+    """
+    if params.blend_m <= 0 or not any(w.kind == "via" for w in waypoints):
+        return waypoints, program_timeline(waypoints, params), np.inf
+    wps = [Waypoint(w.kind, w.q, w.view_index, params.blend_m if w.kind == "via" else 0.0) for w in waypoints]
+    timeline = program_timeline(wps, params)
+    worst = np.inf
+    for i, w in enumerate(wps):
+        if w.kind == "via" and timeline.blends[i] <= 0:
+            wps[i] = Waypoint(w.kind, w.q, w.view_index, 0.0)
+    for i in np.flatnonzero(timeline.blends > 0):
+        mid, tau = timeline.arrival_times[i], timeline.blends[i]
+        t = np.linspace(mid - 0.5 * tau, mid + 0.5 * tau, max(2, int(np.ceil(tau / BLEND_STEP_S)) + 1))
+        c = min(checker.clearance(q) for q in timeline.position(t))
+        if c < checker.margin:
+            wps[i] = Waypoint(wps[i].kind, wps[i].q, wps[i].view_index, 0.0)
+        else:
+            worst = min(worst, c)
+    # A corner's shape depends on its via and two neighbours only, so dropping one leaves the others as checked.
+    return wps, program_timeline(wps, params), worst
 
 
 _NO_PATH_S = 1e4  # s: the cost of a move no path was found for, so the ordering avoids it

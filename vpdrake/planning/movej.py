@@ -7,6 +7,18 @@ movej on a UR controller: the joint with the largest travel D (the leading axis)
 speed profile with acceleration `accel` up to `speed` (a triangle when D < speed^2 / accel); every
 other joint follows the same normalised profile scaled by its own travel, so all start and stop
 together and the path is a straight line in joint space.
+
+Blends (`movej(..., r=...)`, only at via-points): the next move starts while the previous one
+decelerates into the via, and during that overlap the two moves' displacements add (superposition,
+the parabolic blend of LSPB: the velocity runs linearly from the first move's to the second's), so
+the joint path rounds the via's corner and the program is exactly the overlap time τ shorter.
+UR's r is a TCP radius; here it is converted by one stated rule (an approximation of the
+controller, whose blend is not published): the blend starts when the incoming move's leading joint
+has ρ = r / REACH_M rad left to its via (REACH_M = 1.3 m, the UR10e's reach, so ρ is an arc of the
+arm's own length), i.e. τ = sqrt(2ρ / accel), capped at both moves' ramp times so that only a
+ramp overlaps a ramp. It is granted only where no joint needs more than the program's
+acceleration during the overlap (max_j |dq2_j / D2 − dq1_j / D1| <= 1 with D the leading travel);
+joint speeds stay within `speed` because the overlap never exceeds a ramp.
 """
 
 from __future__ import annotations
@@ -18,13 +30,14 @@ import numpy as np
 
 MOVE, SETTLE, CAPTURE = "move", "settle", "capture"
 WAYPOINT_KINDS = ("home", "via", "view")
+REACH_M = 1.3  # m, the UR10e's reach: converts a TCP blend radius r (m) into a joint-space radius r / REACH_M (rad)
 
 
 @dataclass(frozen=True)
 class MotionParams:
     """How the controller runs the program: leading-joint speed (rad/s) and acceleration (rad/s^2),
-    settle and capture time (s) at every view, and movej's blend radius r (m) at via-points
-    (0 = every move stops at its target)."""
+    settle and capture time (s) at every view, and the blend radius r (m) the planner asks for at
+    via-points (0 = every move stops at its target; each via carries the r it was granted)."""
 
     speed: float
     accel: float
@@ -107,9 +120,36 @@ def movej_time_matrix(Q: np.ndarray, speed: float, accel: float) -> np.ndarray:
     return np.where(D >= knee, D / speed + speed / accel, 2.0 * np.sqrt(D / accel))
 
 
+def ramp_time(distance: float, speed: float, accel: float) -> float:
+    """Duration (s) of one ramp (acceleration or deceleration) of the rest-to-rest profile over `distance`."""
+    return min(speed, float(np.sqrt(max(distance, 0.0) * accel))) / accel
+
+
+def blend_overlap(q_prev: np.ndarray, q_via: np.ndarray, q_next: np.ndarray, r: float, speed: float,
+                  accel: float) -> float:
+    """Overlap τ (s) of movej q_prev -> q_via and q_via -> q_next under a blend of TCP radius r (m); 0 if none.
+
+    τ = sqrt(2 (r / REACH_M) / accel), capped at both moves' ramps; 0 where a joint would need more
+    than `accel` during the overlap (see the module docstring) or either move is empty.
+    """
+    q_prev, q_via, q_next = (np.asarray(q, dtype=np.float64) for q in (q_prev, q_via, q_next))
+    d1, d2 = q_via - q_prev, q_next - q_via
+    D1, D2 = float(np.max(np.abs(d1))), float(np.max(np.abs(d2)))
+    if r <= 0.0 or D1 <= 0.0 or D2 <= 0.0:
+        return 0.0
+    # During the overlap the first move decelerates (-accel * d1 / D1) while the second accelerates.
+    if float(np.max(np.abs(d2 / D2 - d1 / D1))) > 1.0 + 1e-12:
+        return 0.0
+    tau = float(np.sqrt(2.0 * (r / REACH_M) / accel))
+    return min(tau, ramp_time(D1, speed, accel), ramp_time(D2, speed, accel))
+
+
 @dataclass(frozen=True)
 class Segment:
-    """One piece of the program's timeline: a movej (q0 -> q1), or standing still at q0 (settle, capture)."""
+    """One piece of the program's timeline: a movej (q0 -> q1), or standing still at q0 (settle, capture).
+
+    A move that leaves a blended via starts before the previous move ends: the two overlap by the blend's τ.
+    """
 
     kind: str             # MOVE | SETTLE | CAPTURE
     t0: float             # start (s)
@@ -126,18 +166,21 @@ class Timeline:
     segments: list[Segment]
     params: MotionParams
     arrival_times: np.ndarray = field(repr=False)  # (n_waypoints,) s: when the robot reaches each waypoint
+    # (a blended via: the middle of its overlap, where the path passes nearest it)
+    blends: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)  # (n_waypoints,) overlap τ (s)
 
     @property
     def total_s(self) -> float:
         """Program duration (s), home to home."""
-        return self.segments[-1].t0 + self.segments[-1].duration if self.segments else 0.0
+        return max(s.t0 + s.duration for s in self.segments) if self.segments else 0.0
 
     @property
     def cycle(self) -> dict[str, float]:
-        """{motion_s, settle_s, capture_s, total_s}: where the cycle time goes."""
-        part = {kind: sum(s.duration for s in self.segments if s.kind == kind) for kind in (MOVE, SETTLE, CAPTURE)}
-        return {"motion_s": part[MOVE], "settle_s": part[SETTLE], "capture_s": part[CAPTURE],
-                "total_s": self.total_s}
+        """{motion_s, settle_s, capture_s, total_s}: where the cycle time goes (blend overlaps counted once)."""
+        part = {kind: sum(s.duration for s in self.segments if s.kind == kind) for kind in (SETTLE, CAPTURE)}
+        total = self.total_s
+        return {"motion_s": float(total - part[SETTLE] - part[CAPTURE]), "settle_s": float(part[SETTLE]),
+                "capture_s": float(part[CAPTURE]), "total_s": float(total)}
 
     @property
     def capture_times(self) -> list[float]:
@@ -145,21 +188,24 @@ class Timeline:
         return [s.t0 for s in self.segments if s.kind == CAPTURE]
 
     def position(self, t) -> np.ndarray:
-        """Joint positions at time(s) t (s): (6,) or (n, 6); clipped to the program's span."""
+        """Joint positions at time(s) t (s): (6,) or (n, 6); clipped to the program's span.
+
+        The start plus every move's displacement scaled by its profile's progress at t, so where two
+        moves overlap (a blend) their displacements add.
+        """
         if not self.segments:
             raise ValueError("an empty timeline (fewer than two waypoints and no view) has no positions")
-        t_arr = np.atleast_1d(np.asarray(t, dtype=np.float64))
-        starts = np.array([s.t0 for s in self.segments])
-        k = np.clip(np.searchsorted(starts, t_arr, side="right") - 1, 0, len(self.segments) - 1)
-        out = np.empty((len(t_arr), 6))
+        t_arr = np.clip(np.atleast_1d(np.asarray(t, dtype=np.float64)), 0.0, self.total_s)
+        out = np.broadcast_to(self.segments[0].q0, (len(t_arr), 6)).copy()
         p = self.params
-        for i in np.unique(k):
-            s = self.segments[i]
-            sel = k == i
-            if s.kind == MOVE:
-                out[sel] = movej_position(s.q0, s.q1, p.speed, p.accel, t_arr[sel] - s.t0)
-            else:
-                out[sel] = s.q0
+        for s in self.segments:
+            if s.kind != MOVE:
+                continue
+            dq = s.q1 - s.q0
+            D = float(np.max(np.abs(dq)))
+            if D <= 0.0:
+                continue
+            out += (profile_distance(D, p.speed, p.accel, t_arr - s.t0) / D)[:, None] * dq
         return out if np.ndim(t) else out[0]
 
     def sample(self, dt: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
@@ -173,39 +219,50 @@ class Timeline:
         return t, self.position(t)
 
 
-def _as_waypoint(w) -> tuple[str, np.ndarray, int | None]:
-    """(kind, q, view_index) from a tuple or an object with those attributes."""
+def _as_waypoint(w) -> tuple[str, np.ndarray, int | None, float]:
+    """(kind, q, view_index, blend_m) from a tuple (blend_m optional) or an object with those attributes."""
     if hasattr(w, "kind"):
-        kind, q, idx = w.kind, w.q, w.view_index
+        kind, q, idx, r = w.kind, w.q, w.view_index, getattr(w, "blend_m", 0.0)
     else:
-        kind, q, idx = w
+        kind, q, idx, *rest = w
+        r = rest[0] if rest else 0.0
     if kind not in WAYPOINT_KINDS:
         raise ValueError(f"waypoint kind must be one of {WAYPOINT_KINDS}, got {kind!r}")
     q = np.asarray(q, dtype=np.float64)
     if q.shape != (6,) or not np.all(np.isfinite(q)):
         raise ValueError(f"waypoint joints must be 6 finite values (rad), got {q!r}")
-    return kind, q, idx
+    r = float(r or 0.0)
+    if not (np.isfinite(r) and r >= 0):
+        raise ValueError(f"a waypoint's blend radius must be a non-negative number (m), got {r!r}")
+    if r > 0 and kind != "via":
+        # At a view the sensor must stand still for settle and capture; home is where the program starts and ends.
+        raise ValueError(f"only via-points blend; a {kind} waypoint has blend radius {r:g} m")
+    return kind, q, idx, r
 
 
 def program_timeline(waypoints: Iterable | Sequence, params: MotionParams) -> Timeline:
-    """The timeline of a path's waypoints [(kind, q, view_index), ...]: a movej to each, settle + capture at views."""
-    if params.blend_m > 0:
-        raise ValueError("blended moves (blend_m > 0) are not modelled: every movej here stops at its target")
+    """The timeline of a path's waypoints [(kind, q, view_index[, blend_m]), ...]: a movej to each, settle +
+    capture at views, and the next move starting early at a via with a blend radius (see blend_overlap)."""
     wps = [_as_waypoint(w) for w in waypoints]
+    taus = np.zeros(len(wps))
+    for i in range(1, len(wps) - 1):
+        if wps[i][3] > 0:
+            taus[i] = blend_overlap(wps[i - 1][1], wps[i][1], wps[i + 1][1], wps[i][3], params.speed, params.accel)
     segments: list[Segment] = []
     arrivals = []
-    t = 0.0
-    for i, (kind, q, idx) in enumerate(wps):
+    t = 0.0  # when the move into the current waypoint ends
+    for i, (kind, q, idx, _) in enumerate(wps):
         if i > 0:
             q_prev = wps[i - 1][1]
             d = movej_time(q_prev, q, params.speed, params.accel)
-            segments.append(Segment(MOVE, t, d, q_prev, q, idx if kind == "view" else None))
-            t += d
-        arrivals.append(t)
+            start = t - taus[i - 1]  # a blended via lets this move start during the previous one's ramp
+            segments.append(Segment(MOVE, start, d, q_prev, q, idx if kind == "view" else None))
+            t = start + d
+        arrivals.append(t - 0.5 * taus[i])
         if kind == "view":
             # movej blocks until the robot stops; the sensor then waits for the arm to settle and captures.
             segments.append(Segment(SETTLE, t, params.settle_s, q, q, idx))
             t += params.settle_s
             segments.append(Segment(CAPTURE, t, params.capture_s, q, q, idx))
             t += params.capture_s
-    return Timeline(segments, params, np.asarray(arrivals))
+    return Timeline(segments, params, np.asarray(arrivals), taus)

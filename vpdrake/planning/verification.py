@@ -219,14 +219,17 @@ def _motion_check(prog: Program, config: CellConfig) -> tuple[Check, MotionParam
         if not 0 < a <= m.accel * (1 + LIMIT_SLACK):
             return Check("speed and acceleration", False, f"line {s.line}: movej a = {a:g} rad/s^2{source(s, 'a')}, "
                                                           f"the cell allows 0 < a <= {m.accel:g}"), None
-        values.add((a, v, r or 0.0))
+        if r is not None and not 0 <= r <= m.blend_m * (1 + LIMIT_SLACK):
+            return Check("speed and acceleration", False, f"line {s.line}: movej r = {r:g} m, the cell blends "
+                                                          f"with 0 <= r <= {m.blend_m:g}"), None
+        values.add((a, v))
     if len(values) != 1:
-        return Check("speed and acceleration", False, f"the moves use {len(values)} different (a, v, r); "
+        return Check("speed and acceleration", False, f"the moves use {len(values)} different (a, v); "
                                                       "vpdrake writes one for all"), None
-    a, v, r = values.pop()
+    a, v = values.pop()
     settles = {float(s.args[0]) for s in prog.statements if s.kind == "sleep" and _number(s.args[0]) is not None}
     settle = settles.pop() if len(settles) == 1 else m.settle_s
-    params = MotionParams(speed=v, accel=a, settle_s=settle, capture_s=m.capture_s, blend_m=r)
+    params = MotionParams(speed=v, accel=a, settle_s=settle, capture_s=m.capture_s, blend_m=m.blend_m)
     return Check("speed and acceleration", True, f"v = {v:g} rad/s, a = {a:g} rad/s^2 on {len(prog.moves)} moves "
                                                  f"(cell limits {m.speed:g}, {m.accel:g})"), params
 
@@ -312,12 +315,12 @@ def _targets_check(prog: Program, doc: dict[str, Any], config: CellConfig) -> Ch
 
 
 def _program_timeline(prog: Program, params: MotionParams) -> Timeline:
-    """The program's own timeline: its movej targets, a and v, its settle sleep, the cell's capture time."""
+    """The program's own timeline: its movej targets, a, v and r (blends), its settle sleep, the cell's capture time."""
     seq = _sequence(prog)
     wps = []
     for k, (move, _, cap) in enumerate(seq):
         kind = "home" if k in (0, len(seq) - 1) else ("view" if cap is not None else "via")
-        wps.append((kind, move.q, int(cap.args[0]) if cap is not None else None))
+        wps.append((kind, move.q, int(cap.args[0]) if cap is not None else None, _number(move.kwargs.get("r")) or 0.0))
     return program_timeline(wps, params)
 
 
@@ -365,7 +368,7 @@ def static_checks(inp: VerifyInputs) -> tuple[list[Check], Program | None, Timel
     try:
         timeline = _program_timeline(prog, params)
     except ValueError as e:
-        # movej.py models stop-at-target moves only; a program that blends has no timeline to compare.
+        # movej.py blends only at via-points; a program blending at a view or home has no timeline to compare.
         return checks + [Check("cycle time", False, f"no timeline for this program: {e}")], None, None
     checks.append(_cycle_check(timeline, inp.doc, fraction))
     return checks, (prog if all(c.ok for c in checks) else None), timeline
