@@ -345,7 +345,7 @@ def _cycle_check(timeline: Timeline, doc: dict[str, Any], fraction: float) -> Ch
     # v * f and a * f^2 run every move's profile 1/f times as long; settle and capture do not scale.
     expected = plan["motion_s"] / fraction + plan["settle_s"] + plan["capture_s"]
     got = timeline.total_s
-    ok = abs(got - expected) <= CYCLE_TOLERANCE * expected
+    ok = bool(abs(got - expected) <= CYCLE_TOLERANCE * expected)  # a numpy bool would not go into --json
     return Check("cycle time", ok, f"{got:.3f} s by the program's own moves and waits, plan.json "
                                    f"{expected:.3f} s (tolerance {100 * CYCLE_TOLERANCE:g} %)")
 
