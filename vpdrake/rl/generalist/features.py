@@ -33,3 +33,46 @@ class VoxelCNN(BaseFeaturesExtractor):
 
     def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
         return self.head(torch.cat([self.cnn(observations["voxels"]), self.vector(observations["vector"])], dim=1))
+
+
+class VoxelCNNWithVector(VoxelCNN):
+    """VoxelCNN's features followed by the raw vector, for a head that scores each action from its own entries."""
+
+    def __init__(self, observation_space: gym.spaces.Dict, channels: tuple[int, ...] = (32, 64),
+                 vector_features: int = 128, features_dim: int = 128) -> None:
+        super().__init__(observation_space, channels, vector_features, features_dim)
+        self.context_dim = features_dim
+        self._features_dim = features_dim + observation_space["vector"].shape[0]
+
+    def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
+        return torch.cat([super().forward(observations), observations["vector"]], dim=1)
+
+
+class PerActionHead(nn.Module):
+    """Logits from one small MLP shared by all actions: each sees its direction (3), its stand-off, whether it is
+    available, the unmeasured area facing its direction, and a context from the whole observation.
+
+    Sharing the scorer across actions means what one direction learns (view where unmeasured surface faces)
+    holds for every direction, instead of 256 output rows learning it apart.
+    """
+
+    def __init__(self, context_dim: int, directions: torch.Tensor, n_standoffs: int, hidden: int = 64,
+                 context: int = 32) -> None:
+        super().__init__()
+        n_dir = directions.shape[0]
+        self.context_dim, self.n_dir, self.n_actions = context_dim, n_dir, n_dir * n_standoffs
+        standoff = torch.arange(self.n_actions) // n_dir
+        self.register_buffer("constant", torch.cat(
+            [directions.repeat(n_standoffs, 1), (standoff.float() / max(1, n_standoffs - 1))[:, None]], dim=1))
+        self.register_buffer("direction_index", torch.arange(self.n_actions) % n_dir)
+        self.context = nn.Sequential(nn.Linear(context_dim, context), nn.ReLU())
+        self.score = nn.Sequential(nn.Linear(context + 6, hidden), nn.ReLU(), nn.Linear(hidden, 1))
+
+    def forward(self, latent: torch.Tensor) -> torch.Tensor:
+        g, vec = latent[:, :self.context_dim], latent[:, self.context_dim:]
+        available = vec[:, :self.n_actions]
+        facing = vec[:, self.n_actions:self.n_actions + self.n_dir][:, self.direction_index]
+        b = latent.shape[0]
+        x = torch.cat([self.constant.expand(b, -1, -1), available[..., None], facing[..., None],
+                       self.context(g)[:, None, :].expand(-1, self.n_actions, -1)], dim=2)
+        return self.score(x).squeeze(-1)

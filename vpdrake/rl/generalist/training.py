@@ -43,6 +43,7 @@ class GeneralistConfig:
     cnn_channels: tuple[int, ...] = (32, 64)
     features_dim: int = 256
     net_arch: tuple[int, ...] = (256,)
+    head: str = "mlp"                           # "mlp": SB3's output layer; "per_action": one scorer shared by all actions
     hyperparameters: dict = field(default_factory=dict)
 
 
@@ -106,12 +107,20 @@ def new_model(cfg: GeneralistConfig, env):
     """An untrained MaskablePPO with the voxel CNN."""
     from sb3_contrib import MaskablePPO
 
-    from vpdrake.rl.generalist.features import VoxelCNN
+    from vpdrake.rl.generalist.features import VoxelCNN, VoxelCNNWithVector
 
-    kwargs = {"features_extractor_class": VoxelCNN,
+    if cfg.head not in ("mlp", "per_action"):
+        raise VpdrakeError(f"config {cfg.name}: head must be mlp or per_action, not {cfg.head!r}")
+    per_action = cfg.head == "per_action"
+    kwargs = {"features_extractor_class": VoxelCNNWithVector if per_action else VoxelCNN,
               "features_extractor_kwargs": {"channels": cfg.cnn_channels, "features_dim": cfg.features_dim},
-              "net_arch": list(cfg.net_arch)}
-    return MaskablePPO("MultiInputPolicy", env, policy_kwargs=kwargs, seed=cfg.seed, verbose=0, device="cpu",
+              "net_arch": {"pi": [], "vf": list(cfg.net_arch)} if per_action else list(cfg.net_arch)}
+    policy: object = "MultiInputPolicy"
+    if per_action:
+        from vpdrake.rl.generalist.policy import PerActionPolicy
+
+        policy = PerActionPolicy
+    return MaskablePPO(policy, env, policy_kwargs=kwargs, seed=cfg.seed, verbose=0, device="cpu",
                        **cfg.hyperparameters)
 
 
