@@ -16,6 +16,7 @@ from scipy.optimize import linprog
 from vpdrake.planning import selection
 from vpdrake.planning.bounds import (
     CoverageDual,
+    core_views,
     max_coverage_bound,
     max_coverage_dual,
     online_bound,
@@ -23,7 +24,7 @@ from vpdrake.planning.bounds import (
     set_cover_lower_bound,
 )
 from vpdrake.planning.cover_plan import coverable_area, merge_identical_rows, union_mask
-from vpdrake.planning.greedy import greedy_max_coverage, lazy_greedy
+from vpdrake.planning.greedy import greedy_max_coverage, lazy_greedy, shrink_cover
 from vpdrake.planning.mip import MipResult
 from vpdrake.planning.selection import select_views
 
@@ -108,7 +109,7 @@ def test_set_cover_dual_lower_bounds_never_exceed_the_fewest_views(seed):
     fewest = brute_fewest(A, w, target)
     order = np.asarray(lazy_greedy(M, wm, target=target)[0])
     counting = set_cover_lower_bound(M, wm, target)
-    bounds = list(set_cover_dual(CoverageDual(M, wm), M, order, target, counting))
+    bounds = [b for b, _ in set_cover_dual(CoverageDual(M, wm), M, order, target, counting)]
     assert bounds and np.all(np.diff(bounds) >= 0)
     assert counting <= max(bounds) <= fewest <= len(order)
     assert max(bounds) >= fewest - 1  # within one view of the optimum on every one of these instances
@@ -161,3 +162,46 @@ def test_select_views_reports_the_lagrangian_bound_when_the_mip_proves_nothing(m
     counting = greedy_max_coverage(A, w, target_area=target).bound
     cover = select_views(A, w, target_area=target, time_limit=20)
     assert counting < cover.bound <= brute_fewest(A, w, target) <= len(cover.views)
+
+
+def _subsets_reaching(A: sp.csc_matrix, w: np.ndarray, t: int, target: float) -> list[tuple[int, ...]]:
+    """Every t-subset of views whose union reaches target (dense brute force)."""
+    D = A.toarray()
+    return [c for c in itertools.combinations(range(A.shape[1]), t)
+            if float(w[D[:, list(c)].any(axis=1)].sum()) >= target * (1 - 1e-12)]
+
+
+@pytest.mark.parametrize("seed", [13, 205, 213])
+def test_core_views_hold_every_selection_that_reaches_the_target(seed):
+    A, w = random_instance(seed, n_samples=60, n_views=16, density=0.15)
+    target = 0.9 * coverable_area(A, w)
+    M, wm = merge_identical_rows(A, w)
+    dual = CoverageDual(M, wm)
+    fewest = brute_fewest(A, w, target)
+    order = np.asarray(lazy_greedy(M, wm, target=target)[0])
+    _, u_end = list(set_cover_dual(dual, M, order, target, 1))[-1]
+    rng = np.random.default_rng(seed)
+    for t in (fewest, fewest + 1):
+        reaching = _subsets_reaching(A, w, t, target)
+        assert reaching  # the check below is not vacuous
+        for u in [u_end] + [wm * rng.random(len(wm)) for _ in range(10)]:
+            core = set(core_views(dual, u, t, target).tolist())
+            assert all(set(c) <= core for c in reaching)
+    # Where no selection reaches the target, the descent's multipliers do drop views: a smaller core MIP.
+    assert len(core_views(dual, u_end, fewest - 1, target)) < M.shape[1]
+
+
+@pytest.mark.parametrize("seed", [205, 213, 218, 222, 225, 228, 234])
+def test_core_mip_proves_the_fewest_views_where_the_lagrangian_stops_one_short(monkeypatch, seed):
+    A, w = random_instance(seed, n_samples=60, n_views=16, density=0.15)
+    target = 0.9 * coverable_area(A, w)
+    M, wm = merge_identical_rows(A, w)
+    order = shrink_cover(M, wm, np.asarray(lazy_greedy(M, wm, target=target)[0]), target, math.inf)
+    lagrangian = max(b for b, _ in set_cover_dual(CoverageDual(M, wm), M, order, target, 1))
+    fewest = brute_fewest(A, w, target)
+    assert lagrangian < fewest or len(order) > fewest  # the Lagrangian alone does not settle these
+    monkeypatch.setattr(selection, "MIP_MAX_NNZ", 0)  # take the large-model path: Lagrangian, then core MIP
+    plan = select_views(A, w, target_area=target, time_limit=20)
+    assert len(plan.views) == fewest == plan.bound and plan.optimal and plan.gap == 0.0
+    assert plan.covered_area >= target * (1 - 1e-9)
+    assert plan.bound_method == ("core mip" if lagrangian < fewest else "lagrangian")

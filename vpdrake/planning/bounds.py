@@ -21,6 +21,8 @@ _STALL_ITERATIONS = 40
 _STEP_MIN = 1e-3
 # A bound must improve by this relative amount to count as progress (below it is float noise).
 _PROGRESS_RTOL = 1e-9
+# Slack (relative to the target) keeping float rounding of the reduced costs from dropping a view.
+_CORE_SLACK_RTOL = 1e-9
 # Floor of the Polyak numerator (relative to the bound) once the bound meets the target, so steps stay > 0.
 _STEP_FLOOR_RTOL = 1e-12
 
@@ -129,12 +131,13 @@ def refuted_counts(values: np.ndarray, target: float) -> int:
 
 
 def set_cover_dual(dual: CoverageDual, M: sp.csc_matrix, order: np.ndarray, target: float,
-                   lb: int) -> Iterator[int]:
-    """Lower bounds on #views (non-decreasing, from lb): t is refuted once some u bounds every t-view coverage
-    below target, and one u bounds every t at once.
+                   lb: int) -> Iterator[tuple[int, np.ndarray]]:
+    """(lower bound on #views, the multiplier u behind the latest) per step; bounds non-decreasing from lb.
 
-    `order` is a cover in greedy order. The descent aims straight at len(order) - 1 views (refuting it
-    proves the cover optimal) and, where that does not go below the target, at one view fewer, warm.
+    t is refuted once some u bounds every t-view coverage below target, and one u bounds every t at
+    once. `order` is a cover in greedy order. The descent aims straight at len(order) - 1 views
+    (refuting it proves the cover optimal) and, where that does not go below the target, at one view
+    fewer, warm.
     """
     best = lb
     aim = len(order) - 1
@@ -146,7 +149,21 @@ def set_cover_dual(dual: CoverageDual, M: sp.csc_matrix, order: np.ndarray, targ
             if u is not seen:  # a new best multiplier: what it refutes for every count at once
                 seen = u
                 best = max(best, refuted_counts(dual.values(u, aim), target) + 1)
-            yield best
+            yield best, u
             if best > aim:
                 return
         aim -= 1
+
+
+def core_views(dual: CoverageDual, u: np.ndarray, t: int, target: float) -> np.ndarray:
+    """Sorted views that can belong to a t-view selection reaching `target`, by reduced cost at u.
+
+    Forcing view j into the Lagrangian bound gives sum(w - u) + s_j + top_(t-1)(s without j) with
+    s = A^T u; where that lies below the target, no t views containing j reach it, so every such
+    selection uses only the views returned (those at or above the threshold, with float slack).
+    """
+    s = dual._scores(u)
+    t = max(1, min(t, len(s)))
+    others = np.sort(s[np.argpartition(-s, t - 2)[:t - 1]]).sum() if t > 1 else 0.0
+    threshold = target - float((dual.w - u).sum()) - others
+    return np.flatnonzero(s >= threshold - _CORE_SLACK_RTOL * target)

@@ -53,6 +53,7 @@ class MipTask:
     start: np.ndarray  # MIP-start view indices
     deadline: float  # time.time() by which the result must be back
     threads: int | None = None  # HiGHS threads (None: all cores)
+    max_views: int | None = None  # set_cover only: at most this many views (infeasible: no such cover)
 
     def matrix(self) -> sp.csc_matrix:
         """The merged (m, n) visibility matrix."""
@@ -67,6 +68,7 @@ class MipResult:
     views: np.ndarray | None
     dual_bound: float  # in the (scaled) objective units; nan when HiGHS reported none
     optimal: bool
+    infeasible: bool = False  # proven: no selection meets the constraints (e.g. the target within max_views)
 
 
 def _new_highs(threads: int | None = None) -> highspy.Highs:
@@ -117,21 +119,25 @@ def _mip_lp(task: MipTask) -> highspy.HighsLp:
         C = sp.bmat([coverage, [sp.csc_matrix(np.ones((1, n))), None]], format="csc")
         cost = np.concatenate([np.zeros(n), task.weights])
         row_lower, row_upper = np.full(m + 1, -np.inf), np.concatenate([np.zeros(m), [task.rhs]])
-    else:  # min sum x_j, row m: sum_i w_i y_i >= target
-        C = sp.bmat([coverage, [None, sp.csc_matrix(task.weights[None, :])]], format="csc")
-        cost = np.concatenate([np.ones(n), np.zeros(m)])
+    else:  # min sum x_j, row m: sum_i w_i y_i >= target (and row m + 1: sum_j x_j <= max_views)
+        blocks = [coverage, [None, sp.csc_matrix(task.weights[None, :])]]
         row_lower = np.concatenate([np.full(m, -np.inf), [task.rhs]])
         row_upper = np.concatenate([np.zeros(m), [np.inf]])
+        if task.max_views is not None:
+            blocks.append([sp.csc_matrix(np.ones((1, n))), None])
+            row_lower, row_upper = np.append(row_lower, -np.inf), np.append(row_upper, task.max_views)
+        C = sp.bmat(blocks, format="csc")
+        cost = np.concatenate([np.ones(n), np.zeros(m)])
     C.sort_indices()
     lp = highspy.HighsLp()
-    lp.num_col_, lp.num_row_ = n + m, m + 1
+    lp.num_col_, lp.num_row_ = n + m, C.shape[0]
     lp.col_cost_ = cost
     lp.col_lower_ = np.zeros(n + m)
     lp.col_upper_ = np.ones(n + m)
     lp.row_lower_ = row_lower
     lp.row_upper_ = row_upper
     lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
-    lp.a_matrix_.num_col_, lp.a_matrix_.num_row_ = n + m, m + 1
+    lp.a_matrix_.num_col_, lp.a_matrix_.num_row_ = n + m, C.shape[0]
     lp.a_matrix_.start_ = C.indptr.astype(np.int32)
     lp.a_matrix_.index_ = C.indices.astype(np.int32)
     lp.a_matrix_.value_ = C.data
@@ -178,8 +184,10 @@ def solve_in_process(task: MipTask, report: Callable[[tuple], None] | None = Non
     views = None
     if info.primal_solution_status == 2:  # kSolutionStatusFeasible
         views = np.flatnonzero(np.asarray(h.getSolution().col_value[:n]) > 0.5)
+    status = h.getModelStatus()
     return MipResult(views=views, dual_bound=_finite_or_nan(info.mip_dual_bound),
-                     optimal=h.getModelStatus() == highspy.HighsModelStatus.kOptimal)
+                     optimal=status == highspy.HighsModelStatus.kOptimal,
+                     infeasible=status == highspy.HighsModelStatus.kInfeasible)
 
 
 def _worker_main() -> None:

@@ -29,7 +29,8 @@ from vpdrake.planning.cover_plan import (
     union_mask,
 )
 from vpdrake.planning.greedy import greedy_plan, lazy_greedy, shrink_cover, swap_search
-from vpdrake.planning.mip import MIP_REL_GAP, MipResult, MipTask, solve_mip
+from vpdrake.planning.core_cover import prove_cover
+from vpdrake.planning.mip import MIP_MAX_NNZ, MIP_REL_GAP, MipResult, MipTask, solve_mip
 
 PLANNERS = ("greedy", "ilp")
 _POLISH_SHARE = 1 / 3  # at most this share of an ILP's time goes to local search on its start
@@ -118,7 +119,13 @@ def _improve_by_mip(A: sp.csc_matrix, w: np.ndarray, greedy: CoverPlan, coverabl
     else:
         target = check_target(float(target_area), coverable_m2)
         start = shrink_cover(M, wm, greedy.views, target, polish_deadline)
-        side = set_cover_dual(dual, M, start, target, int(greedy.bound))  # start is in greedy order
+        if len(M.indices) > MIP_MAX_NNZ:  # too large for HiGHS whole: the Lagrangian, then the core MIP
+            proof = prove_cover(dual, M, start, target, int(greedy.bound), greedy.bound_method, deadline)
+            chosen = _better_cover(A, w, target, start, proof.mip)
+            views, gains, covered = lazy_greedy(A, w, candidates=chosen)
+            return finish_plan(w, views, gains, covered, objective="set_cover", bound=proof.bound, optimal=False,
+                               solver="highs", t0=t0, method=proof.method)
+        side = (b for b, _ in set_cover_dual(dual, M, start, target, int(greedy.bound)))  # start: greedy order
         latest = [int(greedy.bound)]
         rhs = target / scale
     task = MipTask(kind=greedy.objective, indptr=M.indptr, indices=M.indices, shape=M.shape,
