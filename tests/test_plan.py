@@ -122,10 +122,12 @@ def test_mcap_log_has_the_foxglove_channels(planned):
     assert counts["/views/points"] == 4 and counts["/robot/joints"] > 10
 
 
-def test_a_part_out_of_reach_is_refused_with_how_much_is_reachable(tmp_path):
+def test_a_part_out_of_reach_is_refused_before_any_work(tmp_path):
+    # 3.0 m from the base: beyond what the arm (1.3 m), the mount and the sensor's range can span.
     r = vpdrake("plan", "flange", "--pose", "3.5", "-0.6", "1.02", "0", "0", "0", "--out", str(tmp_path / "o"))
     assert r.returncode == 2
-    assert "reaches 0.0 % of the inspectable surface" in r.stderr
+    assert "from the robot's shoulder" in r.stderr and "move the part closer to the robot" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
     assert "Traceback" not in r.stderr
     assert not (tmp_path / "o").exists()
 
