@@ -172,6 +172,42 @@ def test_a_via_points_base_joint_moved_fails_and_says_where(planned: Path, tmp_p
     assert "base joint" in r.stdout
 
 
+def test_a_blended_program_verifies_and_its_blend_is_checked(planned: Path, tmp_path: Path) -> None:
+    """The via-point plan with the cell blending (r = 0.05 m at the via): the replay passes on the
+    blended timeline, its cycle is the blend's overlap shorter, and the via's r removed by hand fails."""
+    from vpdrake.cell.config import cell_config_from_dict
+    from vpdrake.exports.urscript import program_from_plan
+    from vpdrake.planning.movej import MotionParams, program_timeline
+
+    folder = _with_a_via_point(planned, tmp_path)
+    doc = json.loads((folder / "plan.json").read_text())
+    flat_total = doc["cycle"]["total_s"]
+    doc["cell"]["motion"]["blend_m"] = 0.05
+    wps = doc["program"]["waypoints"]
+    for w in wps:
+        if w["kind"] == "via":
+            w["blend_m"] = 0.05
+    params = MotionParams.from_cell(cell_config_from_dict(doc["cell"]))
+    timeline = program_timeline([(w["kind"], w["joints"], w.get("view"), w.get("blend_m", 0.0)) for w in wps], params)
+    assert timeline.blends.max() > 0  # a via on the straight move: the blend is granted
+    doc["cycle"] = timeline.cycle
+    assert doc["cycle"]["total_s"] == pytest.approx(flat_total - timeline.blends.sum(), rel=1e-12)
+    text = json.dumps(doc, indent=2) + "\n"
+    (folder / "plan.json").write_text(text)
+    (folder / "program.script").write_text(program_from_plan(doc, text))
+    lines = _lines(folder)
+    i = _index(lines, r"# via$")
+    assert ", r=0.05)" in lines[i]
+    r = vpdrake("verify", str(folder / "program.script"))
+    assert r.returncode == 0, r.stdout + r.stderr
+    lines[i] = lines[i].replace(", r=0.05)", ")")
+    _write(folder, lines)
+    r = vpdrake("verify", str(folder / "program.script"))
+    assert r.returncode == 1, r.stdout + r.stderr
+    # One 0.14 s overlap is within the cycle check's 2 %: the regenerated text is what catches it.
+    assert f"FAILED: program text: line {i + 1} " in r.stdout and "not replayed" in r.stdout
+
+
 def test_speed_fraction_is_the_one_edit_allowed(planned: Path, tmp_path: Path) -> None:
     from vpdrake.planning.verification import load_inputs, static_checks
 
