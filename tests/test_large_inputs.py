@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import pytest
 import trimesh
 
@@ -38,5 +40,7 @@ def test_score_prints_the_estimate_first_and_shows_progress(tmp_path, capfd, mon
     err = capfd.readouterr().err
     line = next(ln for ln in err.replace("\r", "\n").splitlines() if "views x 12 triangles" in ln)
     assert "about" in line and "GB" in line
-    assert err.index("views x 12 triangles") < err.index("visibility  :")  # before the build's first bar
-    assert "score       :" in err and "2/2" in err
+    # Off a terminal each stage is one line when it ends: the estimate comes before the build's line.
+    built = re.search(r"visibility: \d+ views in", err)
+    assert built and err.index("views x 12 triangles") < built.start()
+    assert "score: 2 poses in" in err
