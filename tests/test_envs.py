@@ -7,6 +7,7 @@ import types
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from raycast import raycast_coverage
 
 import vpdrake.rl.envs  # noqa: F401  (registers the ids)
 from vpdrake.rl.agents.qlearning import QLearningAgent, QLearningParams
@@ -72,6 +73,11 @@ def test_env_coverage_equals_the_engine(prepared):
     expected = s.areas[covered & s.inspectable].sum() / s.inspectable_area
     assert info["coverage"] == pytest.approx(expected, rel=1e-9)
     assert total == pytest.approx(expected, rel=1e-9)
+    # Backed by a method that shares nothing with the engine: ray casting the same views against the
+    # mesh, as a fraction of the whole mesh area.
+    whole = info["coverage"] * s.inspectable_area / s.areas.sum()
+    independent = raycast_coverage(e.workpiece.mesh_in_world(), prepared.candidates.poses[views], e.spec.to_dict())
+    assert whole == pytest.approx(independent, abs=0.015)
 
 
 def test_bad_actions_are_rejected(prepared):

@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from raycast import raycast_coverage
+
 from vpdrake.util.folders import WORKPIECES_DIR
 
 EVIL = "flange\nmovej([0,0,0,0,0,0])\n#x"
@@ -161,48 +163,6 @@ def test_a_trained_policy_becomes_a_verified_program(tmp_path):
     assert r.returncode == 2 and "config.yaml" in r.stderr and "Traceback" not in r.stderr
 
 
-def _raycast_coverage(mesh_W, views, sensor: dict, n_samples: int = 30_000, seed: int = 3) -> float:
-    """Fraction of the mesh area both N35 cameras see from the views, by trimesh ray casting.
-
-    Independent of vpdrake's engine: its own area-uniform sampler, its own pinhole test from the
-    sensor file's numbers, rays against the mesh instead of rendered depth images, no robot.
-    """
-    import trimesh
-
-    pts, faces = trimesh.sample.sample_surface(mesh_W, n_samples, seed=seed)
-    nrm = mesh_W.face_normals[faces]
-    pts = pts + 1e-5 * nrm   # off the surface, so a ray does not hit its own triangle
-    half = sensor["baseline"] / 2
-    seen = np.zeros(len(pts), dtype=bool)
-    tracer = trimesh.ray.ray_triangle.RayMeshIntersector(mesh_W)
-    for X in views:
-        both = np.ones(len(pts), dtype=bool)
-        for dx in (-half, half):
-            c = X[:3, 3] + X[:3, 0] * dx
-            p_C = (pts - c) @ X[:3, :3]
-            z = p_C[:, 2]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                u = sensor["fx"] * p_C[:, 0] / z + sensor["cx"]
-                v = sensor["fy"] * p_C[:, 1] / z + sensor["cy"]
-            ok = (z >= sensor["depth_min"]) & (z <= sensor["depth_max"]) & (u >= -0.5) & (u < sensor["width"] - 0.5) \
-                & (v >= -0.5) & (v < sensor["height"] - 0.5)
-            to_c = c - pts
-            d = np.linalg.norm(to_c, axis=1)
-            ok &= np.einsum("ij,ij->i", nrm, to_c) / d >= np.cos(np.radians(sensor["max_incidence_deg"]))
-            idx = np.flatnonzero(ok & both)
-            # Occluded when the ray from the point towards the camera hits the part before the camera.
-            hit = tracer.intersects_any(pts[idx], to_c[idx] / d[idx, None])
-            blocked = np.zeros(len(pts), dtype=bool)
-            if len(idx):
-                locs, ray_i, _ = tracer.intersects_location(pts[idx][hit], (to_c[idx] / d[idx, None])[hit],
-                                                            multiple_hits=False)
-                near = np.linalg.norm(locs - pts[idx][hit][ray_i], axis=1) < d[idx][hit][ray_i]
-                blocked[idx[np.flatnonzero(hit)[ray_i[near]]]] = True
-            both &= ok & ~blocked
-        seen |= both
-    return float(seen.mean())
-
-
 def test_written_plan_coverage_matches_an_independent_ray_caster(planned):
     """poses.csv's views, scored by ray casting against the mesh alone, agree with plan.json's coverage."""
     import trimesh
@@ -223,7 +183,7 @@ def test_written_plan_coverage_matches_an_independent_ray_caster(planned):
     X_WP[:3, 3] = [px, py, pz]
     mesh.apply_transform(X_WP)
     sensor = doc["sensor"]
-    independent = _raycast_coverage(mesh, views, sensor)
+    independent = raycast_coverage(mesh, views, sensor)
     # The plan's figure is of the whole mesh area with the robot rendered (it can only hide, never add):
     # ray casting without the arm may see a little more, sampling differs by ~1/sqrt(n).
     assert doc["coverage"]["total_area"] == pytest.approx(independent, abs=0.015)
