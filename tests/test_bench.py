@@ -34,7 +34,7 @@ def test_bench_quick(tmp_path):
     values = []
     _numbers("", {k: v for k, v in res.items() if k not in ("machine", "quick", "stages")}, values)
     for name, v in values:
-        if name.endswith((".workpiece", ".dqn_config", ".backend")):
+        if name.endswith((".workpiece", ".dqn_config", ".backend", ".bound_method")):
             assert isinstance(v, str)
         elif name.endswith(".gap"):
             assert 0 <= v <= 1, name

@@ -80,29 +80,59 @@ def visibility_figures(n_views: int) -> dict:
     return {"visibility_views": len(ok), "visibility_views_per_s": len(ok) / (time.perf_counter() - t0)}
 
 
-def plan_figure() -> dict:
-    """`vpdrake plan` on the default part with an empty cache (the library call the CLI makes)."""
+PLAN_TIME_LIMIT_S = 10.0  # `vpdrake plan`'s default --time-limit
+LARGE_PART = ("abc_mesh_1_scale_4", (1.3, -1.1, 1.13, 0.0, 0.0, 0.0))  # the seed's mesh at its pose (#16)
+
+
+def _plan_case(part: str | None, pose: tuple | None) -> dict:
+    """One `vpdrake plan` (the library call the CLI makes) with an empty cache in this process: its time,
+    stage timings, plan quality and the peak memory of the process tree."""
     from vpdrake.cell.config import CellConfig
     from vpdrake.mesh.workpieces import load_workpiece
     from vpdrake.planning.pipeline import plan_inspection
     from vpdrake.cell.sensor import load_sensor_spec
 
+    watch = _PeakWatch()
     with tempfile.TemporaryDirectory() as cache:
-        old = os.environ.get("VPDRAKE_CACHE")
-        os.environ["VPDRAKE_CACHE"] = cache
-        try:
-            t0 = time.perf_counter()
-            plan = plan_inspection(CellConfig(), load_workpiece(None), load_sensor_spec())
-            seconds = time.perf_counter() - t0
-        finally:
-            if old is None:
-                os.environ.pop("VPDRAKE_CACHE", None)
-            else:
-                os.environ["VPDRAKE_CACHE"] = old
+        os.environ["VPDRAKE_CACHE"] = cache  # this process is the case's own: no need to restore it
+        t0 = time.perf_counter()
+        plan = plan_inspection(CellConfig(), load_workpiece(part, pose=pose), load_sensor_spec(),
+                               time_limit=PLAN_TIME_LIMIT_S)
+        seconds = time.perf_counter() - t0
+    cover = plan.cover
     # The program's cycle by the controller's movej profile at the cell's speed and acceleration (#15).
-    return {"plan_seconds_default": seconds, "plan_views_default": len(plan.views),
-            "plan_coverage_default": plan.coverage, "cycle_seconds_default": plan.path.timeline.cycle["total_s"],
-            "cycle_default": plan.path.timeline.cycle}
+    return {"seconds": seconds, "peak_rss_mb": watch.stop(), "views": len(plan.views), "bound": cover.bound,
+            "gap": cover.gap, "bound_method": cover.bound_method, "coverage": plan.coverage,
+            "reachable_share": plan.prepared.basis.areas_m2()["reachable"] / plan.prepared.engine.samples.inspectable_area,
+            "timings_s": plan.timings, "cycle": plan.path.timeline.cycle}
+
+
+def _run_plan_case(part: str | None, pose: tuple | None) -> dict:
+    """_plan_case in a fresh process, so that its cold start and its peak memory are its own."""
+    args = [sys.executable, "-m", "vpdrake.bench.suite", "--plan-case", part or "", *map(str, pose or ())]
+    r = subprocess.run(args, capture_output=True, text=True, timeout=7200)
+    if r.returncode != 0:
+        raise RuntimeError(f"plan case {part or 'default'} failed: {r.stderr.strip().splitlines()[-1:]}")
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def plan_figure(large: bool = True) -> dict:
+    """`vpdrake plan` with an empty cache on the default part and (where present, `large`) the seed's
+    abc_mesh_1_scale_4 at its pose: seconds, peak memory, views and their proven bound."""
+    from vpdrake.util.folders import SEED_MESHES_DIR
+
+    d = _run_plan_case(None, None)
+    out = {"plan_seconds_default": d["seconds"], "plan_peak_rss_mb_default": d["peak_rss_mb"],
+           "plan_views_default": d["views"], "plan_bound_default": d["bound"],
+           "plan_coverage_default": d["coverage"], "cycle_seconds_default": d["cycle"]["total_s"],
+           "cycle_default": d["cycle"], "plan_default": d}
+    mesh = SEED_MESHES_DIR / f"{LARGE_PART[0]}.STL"
+    if large and mesh.is_file():
+        g = _run_plan_case(str(mesh), LARGE_PART[1])
+        out.update({"plan_seconds_large": g["seconds"], "plan_peak_rss_mb_large": g["peak_rss_mb"],
+                    "plan_views_large": g["views"], "plan_bound_large": g["bound"],
+                    "plan_large": g})
+    return out
 
 
 def quality_figures(parts: list[tuple[str, tuple | None]], ks: tuple[int, ...], time_limit: float) -> dict:
@@ -136,8 +166,12 @@ def quality_figures(parts: list[tuple[str, tuple | None]], ks: tuple[int, ...], 
             row[f"views_for_{int(target * 100)}_inspectable"] = (
                 len(plan_views(A, w, target_fraction=t / coverable, planner="ilp", time_limit=time_limit).views)
                 if t <= coverable else None)
-            row[f"views_for_{int(target * 100)}_reachable"] = len(
-                plan_views(A, w, target_fraction=target, planner="ilp", time_limit=time_limit).views)
+            cover = plan_views(A, w, target_fraction=target, planner="ilp", time_limit=time_limit)
+            row[f"views_for_{int(target * 100)}_reachable"] = len(cover.views)
+            # The proven lower bound on that count, its gap and how it was proven (#16).
+            row[f"cover_{int(target * 100)}_reachable"] = {"views": len(cover.views), "bound": cover.bound,
+                                                           "gap": cover.gap, "bound_method": cover.bound_method,
+                                                           "seconds": cover.seconds}
         out[Path(str(name)).stem] = row
     return out
 
@@ -344,8 +378,8 @@ def run(quick: bool = False, progress: Callable[[str], None] | None = None, mode
         say("visibility matrix")
         res.update(visibility_figures(60 if quick else 600))
     if "plan" in only:
-        say("plan, default part, cold cache")
-        res.update(plan_figure())
+        say("plan, default part and the large seed mesh, cold cache")
+        res.update(plan_figure(large=not quick))
     if "quality" in only:
         say("plan quality")
         res["quality"] = quality_figures(_parts(quick), (3, 5) if quick else (3, 5, 10, 20, 30),
@@ -371,6 +405,9 @@ def run(quick: bool = False, progress: Callable[[str], None] | None = None, mode
 
 
 if __name__ == "__main__":
+    if len(sys.argv) >= 3 and sys.argv[1] == "--plan-case":
+        pose_arg = tuple(float(v) for v in sys.argv[3:]) or None
+        print(json.dumps(_plan_case(sys.argv[2] or None, pose_arg), default=float))
     if len(sys.argv) == 5 and sys.argv[1] in ("--case", "--ray-case"):
         case = _ray_scaling_case if sys.argv[1] == "--ray-case" else _scaling_case
         print(json.dumps(case(int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]))))

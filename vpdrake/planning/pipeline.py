@@ -25,7 +25,7 @@ from vpdrake.planning.movej import MotionParams
 from vpdrake.planning.sequencing import Sequence
 from vpdrake.planning.cover_plan import CoverPlan, InfeasibleTargetError, coverable_area
 from vpdrake.planning.selection import plan_views
-from vpdrake.views.roll_search import search_rolls
+from vpdrake.views.roll_search import complete_branches, search_rolls
 from vpdrake.views.reachability import Reach, ReachabilityChecker, count_reasons
 from vpdrake.robot.ur_kinematics import Q_HOME, UR10E, fk
 from vpdrake.cell.sensor import SensorSpec
@@ -69,6 +69,7 @@ class Prepared:
     pool_reach: list[Reach]
     pool_matrix: object             # csc (samples x pool views), robot rendered
     timings: dict[str, float] = field(default_factory=dict)
+    pool_pending: tuple = ()        # per pool view, IK branches the roll search left unchecked (may be empty)
 
 
 def prepare(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, candidates: str | CandidateSet = "surface",
@@ -94,11 +95,12 @@ def prepare(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, candidat
     report = progress or (lambda stage, done, total: None)
     if roll_search:
         report("roll search", 0, len(surface))
-        found = search_rolls(checker, surface, progress=lambda d, n: report("roll search", d, n))
-        surface, surf_reach = found.candidates, found.reaches
+        found = search_rolls(checker, surface, progress=lambda d, n: report("roll search", d, n),
+                             all_branches=False)  # the chosen views' other branches: checked when ordered
+        surface, surf_reach, surf_pending = found.candidates, found.reaches, found.pending
     else:
         report("reachability", 0, len(surface))
-        surf_reach = checker.check_many(surface.poses)
+        surf_reach, surf_pending = checker.check_many(surface.poses), ()
         report("reachability", len(surface), len(surface))
     if isinstance(candidates, CandidateSet):
         cand = candidates
@@ -136,9 +138,10 @@ def prepare(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, candidat
     measurable = (seen(V[:, :starts[1]]) | reachable) & insp
     basis = AreaBasis(engine.samples, measurable, reachable)
     pool = V[:, starts[2]:starts[3]] if cand is surface else V[:, starts[3]:]
+    pending = tuple(surf_pending[i] for i in pool_index) if cand is surface and surf_pending else ()
     return Prepared(engine, checker, basis, cand, count_reasons(cand_reach), pool_index,
                     [cand_reach[i] for i in pool_index], pool.tocsc(),
-                    {"reachability_s": t1 - t0, "visibility_s": t2 - t1})
+                    {"reachability_s": t1 - t0, "visibility_s": t2 - t1}, pending)
 
 
 @dataclass(frozen=True)
@@ -249,7 +252,8 @@ def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, 
     t2 = time.perf_counter()
     report("planner", 1, 1)
     chosen = [int(j) for j in cover.views]
-    branches = [prep.pool_reach[j].branches for j in chosen]
+    branches = [(complete_branches(prep.checker, prep.pool_reach[j], prep.pool_pending[j]) if prep.pool_pending
+                 else prep.pool_reach[j]).branches for j in chosen]
     motion = MotionParams.from_cell(config)
     renders = lambda d, n: report("verification", d, n)  # noqa: E731
     report("ordering", 0, 1)

@@ -37,6 +37,9 @@ class RollSearch:
     rolls_deg: np.ndarray       # (n,) roll kept relative to the nominal pose
     clearance_m: np.ndarray     # (n,) clearance to the cell of the kept configuration (inf: beyond the influence)
     poses_tried: int
+    # all_branches=False: per candidate, the kept roll's IK branches after the first free one, not yet
+    # collision checked (complete_branches adds the free ones); empty otherwise.
+    pending: tuple[np.ndarray, ...] = ()
 
 
 def preference(offset_deg: float) -> float:
@@ -46,37 +49,55 @@ def preference(offset_deg: float) -> float:
 
 def search_rolls(checker: ReachabilityChecker, cand: CandidateSet,
                  offsets_deg: tuple[float, ...] = ROLL_OFFSETS_DEG,
-                 progress: Callable[[int, int], None] | None = None) -> RollSearch:
+                 progress: Callable[[int, int], None] | None = None, all_branches: bool = True) -> RollSearch:
     """For every pose of `cand`, the reachable roll in `offsets_deg` whose arm keeps the most clearance to the
-    cell (saturating at CLEARANCE_INFLUENCE_M; ties go to the roll nearest the nominal baseline direction)."""
+    cell (saturating at CLEARANCE_INFLUENCE_M; ties go to the roll nearest the nominal baseline direction).
+
+    all_branches=False leaves each kept roll's other IK branches unchecked (RollSearch.pending): a plan
+    orders a few views of thousands, and checking every branch of every view was most of the search.
+    """
     order = sorted(offsets_deg, key=preference)   # nominal first: the tie-break and the fallback
-    poses, reaches, rolls, clear = [], [], [], []
+    poses, reaches, rolls, clear, pending = [], [], [], [], []
     tried = 0
     # Every rolled pose's IK in one batched solve: cheap next to the collision checks, unlike pose by pose.
     rolled = np.array([[rotate_about_optical_axis(X, np.radians(off)) for off in order] for X in cand.poses])
     solutions = ik_solutions(flange_target(rolled.reshape(-1, 4, 4), checker.X_WB, checker.X_FS), UR10E,
                              q_ref=Q_HOME) if len(rolled) else []
     for i, X in enumerate(cand.poses):
-        best = None                               # (clearance, offset, pose, free branches)
+        best = None                               # (clearance, offset, pose, branches, index of the first free)
         for r, off in enumerate(order):
             Xr = rolled[i, r]
             tried += 1
             branches = solutions[i * len(order) + r]
-            free = branches[[checker.is_free(q) for q in branches]] if len(branches) else branches
-            if len(free) == 0:
+            # Ranked by the branch the checker would pick (the free one closest to home); the other branches
+            # are collision checked only for the roll kept, the costly part of the search.
+            first = next((b for b, q in enumerate(branches) if checker.is_free(q)), None)
+            if first is None:
                 continue
-            # Ranked by the branch the checker would pick (the free one closest to home).
-            c = checker.environment_clearance(free[0], CLEARANCE_INFLUENCE_M)
+            c = checker.environment_clearance(branches[first], CLEARANCE_INFLUENCE_M)
             if best is None or c > best[0] + CLEARANCE_TIE_M:
-                best = (c, off, Xr, free)
+                best = (c, off, Xr, branches, first)
             if np.isinf(c):
                 break
         if best is None:
             poses.append(X), reaches.append(checker.check(X)), rolls.append(order[0]), clear.append(np.nan)
+            pending.append(np.zeros((0, 6)))
         else:
-            poses.append(best[2]), reaches.append(Reach("ok", best[3][0], best[3]))
-            rolls.append(best[1]), clear.append(best[0])
+            c, off, Xr, branches, first = best
+            reach = Reach("ok", branches[first], branches[first:first + 1])
+            rest = np.asarray(branches[first + 1:]).reshape(-1, 6)
+            if all_branches:
+                reach, rest = complete_branches(checker, reach, rest), rest[:0]
+            poses.append(Xr), reaches.append(reach), rolls.append(off), clear.append(c), pending.append(rest)
         if progress and (i % 200 == 0 or i == len(cand) - 1):
             progress(i + 1, len(cand))
     return RollSearch(CandidateSet(cand.name, np.array(poses).reshape(-1, 4, 4), cand.labels), reaches,
-                      np.array(rolls), np.array(clear), tried)
+                      np.array(rolls), np.array(clear), tried, () if all_branches else tuple(pending))
+
+
+def complete_branches(checker: ReachabilityChecker, reach: Reach, pending: np.ndarray) -> Reach:
+    """`reach` with the collision-free ones of its `pending` IK branches added after its own (home-closest first)."""
+    if len(pending) == 0:
+        return reach
+    free = pending[[checker.is_free(q) for q in pending]]
+    return Reach(reach.reason, reach.q, np.concatenate([reach.branches, free]))
