@@ -107,7 +107,7 @@ def test_rollout_on_a_held_out_part(tiny_run):
     collision free, and coverage equal to an independent re-measurement of the views."""
     from vpdrake.coverage.engine import CoverageEngine
     from vpdrake.mesh.workpieces import load_workpiece
-    from vpdrake.rl.generalist.planning import action_directions, load_model, prepare_actions, roll_out
+    from vpdrake.rl.generalist.planning import action_directions, load_model, prepare_actions, prepare_lazy, roll_out
     from vpdrake.robot.ur_kinematics import fk
     from vpdrake.views.reachability import ReachabilityChecker
 
@@ -133,6 +133,15 @@ def test_rollout_on_a_held_out_part(tiny_run):
     s = engine.samples
     expected = float((s.areas * s.inspectable)[covered].sum() / s.inspectable_area)
     assert 0 < run.coverage == pytest.approx(expected, abs=1e-12)
+    # Lazy reachability (what `plan --planner generalist` uses): only picked views are checked, and each gets
+    # the pose and joints the full roll search gives it.
+    lazy = prepare_lazy(config, wp, spec, action_directions(policy))
+    assert lazy.mask.sum() >= prepared.mask.sum() and not lazy.checked.any()
+    lazy_run = roll_out(policy, lazy, 4)
+    assert len(set(lazy_run.actions)) == 4 and lazy.checked.sum() >= 4
+    for a in lazy_run.actions:
+        assert prepared.mask[a] and np.allclose(lazy.poses[a], prepared.poses[a])
+        assert np.allclose(lazy.joints[a], prepared.joints[a])
 
 
 def test_cli_refuses_a_generalist_evaluate_without_budget():
@@ -140,3 +149,20 @@ def test_cli_refuses_a_generalist_evaluate_without_budget():
     r = subprocess.run([sys.executable, "-m", "vpdrake.cli.main", "evaluate", "generalist", "--workpiece", "flange"],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "--views K" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_per_action_head_scores_each_action_from_its_own_entries():
+    """Changing the unmeasured area facing direction i moves only the logits of its two stand-offs' actions."""
+    import torch
+
+    from vpdrake.rl.generalist.features import PerActionHead
+
+    torch.manual_seed(0)
+    n_dir, ctx = 8, 5
+    head = PerActionHead(ctx, torch.as_tensor(hemisphere_directions(n_dir), dtype=torch.float32), 2)
+    latent = torch.rand(3, ctx + 2 * n_dir + n_dir + 9)
+    base = head(latent)
+    changed = latent.clone()
+    changed[:, ctx + 2 * n_dir + 3] += 1.0  # the facing entry of direction 3
+    moved = (head(changed) - base).abs().amax(dim=0) > 0
+    assert base.shape == (3, 2 * n_dir) and moved.nonzero().flatten().tolist() == [3, 3 + n_dir]

@@ -172,7 +172,7 @@ def train_generalist(cfg: GeneralistConfig, out: Path, steps: int | None = None,
             for done, inf in zip(self.locals["dones"], self.locals["infos"]):
                 if done:
                     finals.append(float(inf["coverage"]))
-            if progress:
+            if progress and self.num_timesteps <= total:  # the last rollout may run past the total
                 progress(self.num_timesteps, total)
             if self.n_calls % every == 0:
                 write_json_atomic(out / "train.json", {**info, "steps_done": self.num_timesteps,
