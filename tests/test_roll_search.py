@@ -91,3 +91,32 @@ def test_search_is_close_to_an_exhaustive_one_degree_sweep(setup):
         shortfall.append(max(sweep.values()) - min(found.clearance_m[j], CLEARANCE_INFLUENCE_M))
     assert misses == 0
     assert len(shortfall) >= 3 and max(shortfall) <= 0.005
+
+
+def test_lazy_branches_complete_to_the_full_search_with_fewer_collision_checks(setup):
+    from vpdrake.views.roll_search import complete_branches
+
+    checker, cand = setup
+    calls = []
+    free = checker.is_free
+
+    def counted(q):
+        calls.append(1)
+        return free(q)
+
+    checker.is_free = counted
+    try:
+        full = search_rolls(checker, cand)
+        n_full = len(calls)
+        calls.clear()
+        lazy = search_rolls(checker, cand, all_branches=False)
+        n_lazy = len(calls)
+        completed = [complete_branches(checker, r, p) for r, p in zip(lazy.reaches, lazy.pending)]
+    finally:
+        checker.is_free = free
+    assert np.array_equal(full.candidates.poses, lazy.candidates.poses)
+    for a, b in zip(full.reaches, completed):
+        assert a.reason == b.reason
+        if a.reachable:
+            assert np.array_equal(a.q, b.q) and np.array_equal(a.branches, b.branches)
+    assert n_lazy < 0.9 * n_full  # the other branches of every kept roll were most of the checks
