@@ -92,7 +92,7 @@ def test_lagrangian_descent_reaches_the_lp_bound_and_never_passes_the_optimum(se
     greedy = greedy_max_coverage(A, w, k=k)
     covered = union_mask(M, greedy.views)
     values = list(max_coverage_dual(CoverageDual(M, wm), covered, k, float(wm[covered].sum())))
-    assert len(values) > 50  # it really iterates: the bound does not meet the optimum at once
+    assert len(values) > 20  # it really iterates: the bound does not meet the optimum at once
     assert np.all(np.diff(values) <= 0)  # best-so-far
     # Every iterate is a bound on the optimum, and (a Lagrangian of this relaxation) at least the LP value.
     assert min(values) >= best * (1 - 1e-12) and min(values) >= lp * (1 - 1e-9)
