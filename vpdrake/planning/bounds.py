@@ -120,8 +120,9 @@ class CoverageDual:
                 # on the flange the bound reaches in 200 steps what plain steps had not after 1,300.
                 dot = float(g @ d)
                 if dot < 0.0:
-                    g = g - _DEFLECTION * dot / float(d @ d) * d
-                    g[((u <= 0.0) & (g > 0.0)) | ((u >= self.w) & (g < 0.0))] = 0.0
+                    gd = g - _DEFLECTION * dot / float(d @ d) * d
+                    gd[((u <= 0.0) & (gd > 0.0)) | ((u >= self.w) & (gd < 0.0))] = 0.0
+                    g = gd if gd @ gd > 0.0 else g  # deflected onto the box's faces: the plain step instead
             d = g
             nn = float(g @ g)
             if nn == 0.0:
