@@ -254,3 +254,20 @@ def test_greedy_runs_once_per_plan_views_call(monkeypatch):
             full_runs.clear()
             plan_views(A, w, planner=planner, **kwargs)
             assert len(full_runs) == 1, (kwargs, planner, full_runs)
+
+
+def test_large_model_route_respects_time_limit(monkeypatch):
+    # The route for models too large for HiGHS whole (the Lagrangian, then the core MIP), on a model that
+    # would otherwise take the whole-model route: the limit holds and the plan is a cover with a bound.
+    A, w = spatial_instance(seed=2)
+    monkeypatch.setattr(selection, "MIP_MAX_NNZ", 0)
+    greedy = plan_views(A, w, planner="greedy", target_fraction=0.95)
+    limit = 4.0
+    t0 = time.perf_counter()
+    plan = plan_views(A, w, time_limit=limit, target_fraction=0.95)
+    wall = time.perf_counter() - t0
+    assert wall <= limit + 1.0, f"{wall:.2f} s for a {limit} s limit"
+    assert len(plan.views) <= len(greedy.views) and greedy.bound <= plan.bound <= len(plan.views)
+    assert plan.bound_method in ("counting", "lagrangian", "core", "core mip")
+    assert plan.covered_area >= 0.95 * coverable_area(A, w) * (1 - 1e-9)
+    assert plan.covered_area == pytest.approx(union_area(A, w, plan.views), rel=1e-9)

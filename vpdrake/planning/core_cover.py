@@ -12,14 +12,14 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.sparse as sp
 
 from vpdrake.planning.bounds import CoverageDual, core_views, set_cover_dual
 from vpdrake.planning.cover_plan import merge_identical_rows
-from vpdrake.planning.mip import MIP_MAX_NNZ, MipResult, MipTask, solve_mip
+from vpdrake.planning.mip import MIP_MAX_NNZ, MipResult, MipTask, cpu_threads, solve_in_subprocess
 
 # Share of the time left that the Lagrangian gets before the core MIP takes the rest.
 LAGRANGIAN_SHARE = 0.5
@@ -110,7 +110,9 @@ def _core_mip(t: int, core: np.ndarray, Mc: sp.csc_matrix, wc: np.ndarray, targe
     Mc.sort_indices()
     task = MipTask(kind="set_cover", indptr=Mc.indptr, indices=Mc.indices, shape=Mc.shape, weights=wc / scale,
                    rhs=target / scale, start=np.zeros(0, dtype=np.int64), deadline=deadline, max_views=t)
-    res = solve_mip(task, iter(()))
+    # Always in a worker process killed at the deadline: even a small core's root can outrun HiGHS's own
+    # limit by seconds, and the worker's ~0.3 s start is small next to the Lagrangian before it.
+    res = solve_in_subprocess(replace(task, threads=cpu_threads()), iter(()))
     lifted = MipResult(views=None if res.views is None else core[res.views], dual_bound=res.dual_bound,
                        optimal=res.optimal, infeasible=res.infeasible)
     if res.infeasible:  # no t views of the core, hence none at all, reach the target

@@ -236,12 +236,20 @@ def solve_in_subprocess(task: MipTask, side: Iterator, done: Callable[[], bool] 
 
     reader = threading.Thread(target=read, daemon=True)
     reader.start()
-    try:
+    payload = pickle.dumps(task, protocol=pickle.HIGHEST_PROTOCOL)
+
+    def write() -> None:
         try:
-            proc.stdin.write(pickle.dumps(task, protocol=pickle.HIGHEST_PROTOCOL))
+            proc.stdin.write(payload)
             proc.stdin.close()
-        except BrokenPipeError:
-            pass  # the worker died at start-up; its exit code tells below
+        except (BrokenPipeError, OSError, ValueError):
+            pass  # the worker died at start-up (its exit code tells below) or was killed at the deadline
+
+    # The pipe takes the task only as fast as the worker reads it, after its imports (a second or more on a
+    # loaded machine): written from a thread, so that the deadline below holds even then.
+    writer = threading.Thread(target=write, daemon=True)
+    writer.start()
+    try:
         finished = False
         for _ in side:  # this process would only wait: bound meanwhile
             finished = done()
@@ -257,6 +265,7 @@ def solve_in_subprocess(task: MipTask, side: Iterator, done: Callable[[], bool] 
             proc.kill()
             proc.wait()
     reader.join(timeout=5.0)
+    writer.join(timeout=5.0)
     proc.stdout.close()
     if state["done"] is not None:
         return state["done"]
