@@ -78,9 +78,16 @@ def test_the_wheel_plans_from_any_folder(installed, tmp_path):
         assert (data / "models" / rel).read_bytes() == (SOURCE / "models" / rel).read_bytes()
     for f in (SOURCE / "workpieces").iterdir():
         assert (data / "workpieces" / f.name).read_bytes() == f.read_bytes()
+    # Every config file ships; the experiment loader lists all but the generalist's (their own schema).
+    shipped = SOURCE / "vpdrake" / "rl" / "configs"
+    for f in shipped.glob("*.yaml"):
+        assert (site / "vpdrake" / "rl" / "configs" / f.name).read_bytes() == f.read_bytes()
     configs = _run([python, "-c", "from vpdrake.rl.experiments import bundled_configs; print(*bundled_configs())"],
                    cwd=work, env=env).split()
-    assert configs == sorted(p.stem for p in (SOURCE / "vpdrake" / "rl" / "configs").glob("*.yaml")) and configs
+    assert configs == sorted(p.stem for p in shipped.glob("*.yaml") if not p.stem.startswith("generalist-")) \
+        and configs
+    model = SOURCE / "vpdrake" / "rl" / "models" / "generalist.zip"   # the shipped learned planner
+    assert (site / "vpdrake" / "rl" / "models" / "generalist.zip").read_bytes() == model.read_bytes()
 
     listing = _run([str(installed / "bin" / "vpdrake"), "workpieces"], cwd=work, env=env)
     assert [line.split()[0] for line in listing.splitlines()[1:-1]] == bundled_names()
