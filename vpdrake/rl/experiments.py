@@ -7,6 +7,7 @@ A run folder holds the resolved config, the model and periodic checkpoints (`che
 
 from __future__ import annotations
 
+import json
 import re
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields
@@ -198,3 +199,12 @@ def latest_checkpoint(out: Path) -> tuple[Path, int] | None:
         return None
     steps, path = found[-1]
     return path, steps
+
+
+def earlier_seconds(out: Path) -> float:
+    """Seconds of training before this run resumed: its train.json's, and those before them."""
+    try:
+        prev = json.loads((out / "train.json").read_text())
+        return float(prev.get("seconds", 0.0)) + float(prev.get("earlier_seconds", 0.0))
+    except (OSError, ValueError, TypeError, AttributeError):
+        return 0.0

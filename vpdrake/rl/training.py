@@ -6,7 +6,6 @@ evaluation in vpdrake.rl.evaluation.
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 from collections.abc import Callable
@@ -17,8 +16,8 @@ import numpy as np
 import yaml
 
 from vpdrake.rl.evaluation import best_checkpoint
-from vpdrake.rl.experiments import (OFF_POLICY, ExperimentConfig, ExperimentSetup, latest_checkpoint,
-                                    load_experiment)
+from vpdrake.rl.experiments import (OFF_POLICY, ExperimentConfig, ExperimentSetup, earlier_seconds,
+                                    latest_checkpoint, load_experiment)
 from vpdrake.util.atomic import atomic_path, write_json_atomic, write_text_atomic
 from vpdrake.util.errors import VpdrakeError
 
@@ -60,7 +59,7 @@ def train(setup: ExperimentSetup, out: Path, steps: int | None = None,
             raise VpdrakeError(f"--resume: no checkpoint in {out / 'checkpoints'}; train without --resume")
     write_text_atomic(out / "config.yaml", yaml.safe_dump(asdict(cfg), sort_keys=False))
     # A resumed run's train time counts the seconds its earlier part took (as its train.json says).
-    earlier = _earlier_seconds(out) if start else 0.0
+    earlier = earlier_seconds(out) if start else 0.0
     t0 = time.perf_counter()
     discrete = cfg.env == "discrete"
     env = setup.env
@@ -83,15 +82,6 @@ def train(setup: ExperimentSetup, out: Path, steps: int | None = None,
                 best_checkpoint=best)
     write_json_atomic(out / "train.json", info)
     return info
-
-
-def _earlier_seconds(out: Path) -> float:
-    """Seconds of training before this run resumed: its train.json's, and those before them."""
-    try:
-        prev = json.loads((out / "train.json").read_text())
-        return float(prev.get("seconds", 0.0)) + float(prev.get("earlier_seconds", 0.0))
-    except (OSError, ValueError, TypeError, AttributeError):
-        return 0.0
 
 
 def _interrupted(out: Path, done: int, total: int) -> VpdrakeError:

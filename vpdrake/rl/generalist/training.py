@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from vpdrake.rl.experiments import earlier_seconds
 from vpdrake.util.atomic import atomic_path, write_json_atomic, write_text_atomic
 from vpdrake.util.errors import VpdrakeError
 from vpdrake.util.folders import package_folder
@@ -161,7 +162,7 @@ def train_generalist(cfg: GeneralistConfig, out: Path, steps: int | None = None,
     env = make_env(cfg, parts, n_envs)
     model = MaskablePPO.load(start[0], env=env, device="cpu") if start else new_model(cfg, env)
     info = {"config": cfg.name, "steps": total, "parts": len(parts), "n_envs": n_envs, "command": " ".join(sys.argv),
-            "resumed_from": start[1] if start else 0, "earlier_seconds": _earlier_seconds(out) if start else 0.0}
+            "resumed_from": start[1] if start else 0, "earlier_seconds": earlier_seconds(out) if start else 0.0}
     t0 = time.perf_counter()
     every = max(1, cfg.checkpoint_every // n_envs)
 
@@ -204,13 +205,3 @@ def _plain(value):
     if isinstance(value, (list, tuple)):
         return [_plain(v) for v in value]
     return value
-
-
-def _earlier_seconds(out: Path) -> float:
-    import json
-
-    try:
-        prev = json.loads((out / "train.json").read_text())
-        return float(prev.get("seconds", 0.0)) + float(prev.get("earlier_seconds", 0.0))
-    except (OSError, ValueError, TypeError, AttributeError):
-        return 0.0
