@@ -41,14 +41,23 @@ def spec():
     return load_sensor_spec()
 
 
+def _measure(engine, X, method: str):
+    """What the engine measures from X, occlusion by rendered depth images or by rays (vpdrake.coverage.raycast)."""
+    return engine.measure(X) if method == "render" else engine.measure_rays(X)
+
+
+METHODS = pytest.mark.parametrize("method", ["render", "rays"])
+
+
+@METHODS
 @pytest.mark.parametrize("camera", ["single", "stereo"])
-def test_flat_plate_footprint_is_analytic(tmp_path, spec, camera):
+def test_flat_plate_footprint_is_analytic(tmp_path, spec, camera, method):
     plate = trimesh.creation.box((1.0, 0.8, 0.01))
     wp = _part(tmp_path, plate, "plate")
     engine = CoverageEngine(CellConfig(noise=False), wp, spec, spacing=0.003, camera_model=camera)
     d = 0.39
     top = TABLE_Z + 0.01
-    m = engine.measure(_down(top + d))
+    m = _measure(engine, _down(top + d), method)
     w, h = spec.width * d / spec.fx, spec.height * d / spec.fy
     if camera == "stereo":
         w -= spec.baseline  # both cameras: the overlap of two footprints shifted by the baseline
@@ -59,12 +68,13 @@ def test_flat_plate_footprint_is_analytic(tmp_path, spec, camera):
     assert s.areas[m].sum() / s.inspectable_area == pytest.approx(footprint / (1.0 * 0.8 + 2 * 0.01 * 1.8), rel=0.02)
 
 
-def test_cube_from_above_sees_its_top_only_and_a_block_casts_the_predicted_shadow(tmp_path, spec):
+@METHODS
+def test_cube_from_above_sees_its_top_only_and_a_block_casts_the_predicted_shadow(tmp_path, spec, method):
     cube = trimesh.creation.box((0.2, 0.2, 0.2))
     wp = _part(tmp_path, cube, "cube")
     engine = CoverageEngine(CellConfig(noise=False), wp, spec, spacing=0.004, camera_model="single")
     top = TABLE_Z + 0.2
-    m = engine.measure(_down(top + 0.39))
+    m = _measure(engine, _down(top + 0.39), method)
     s = engine.samples
     assert np.all(s.normals[m][:, 2] > 0.99)
     assert _top_area(engine, m, top) == pytest.approx(0.04, rel=0.02)
@@ -78,7 +88,7 @@ def test_cube_from_above_sees_its_top_only_and_a_block_casts_the_predicted_shado
     wp2 = _part(tmp_path, trimesh.util.concatenate([plate, block]), "plate_block")
     engine2 = CoverageEngine(CellConfig(noise=False), wp2, spec, spacing=0.003, camera_model="single")
     plate_top = TABLE_Z + 0.01
-    m2 = engine2.measure(_down(plate_top + H))
+    m2 = _measure(engine2, _down(plate_top + H), method)
     foot = (spec.width * H / spec.fx) * (spec.height * H / spec.fy)
     shadow = (a * H / (H - h)) ** 2
     assert _top_area(engine2, m2, plate_top) == pytest.approx(foot - shadow, rel=0.02)
@@ -86,8 +96,9 @@ def test_cube_from_above_sees_its_top_only_and_a_block_casts_the_predicted_shado
     assert _top_area(engine2, unoccluded, plate_top) == pytest.approx(foot, rel=0.02)
 
 
+@METHODS
 @pytest.mark.parametrize("h", [0.09, 0.12])
-def test_stereo_shadow_band_at_a_step_has_the_predicted_width(tmp_path, spec, h):
+def test_stereo_shadow_band_at_a_step_has_the_predicted_width(tmp_path, spec, h, method):
     # A plate with a block of height h on its -x half; the step's vertical face at x = CENTRE[0] faces +x.
     step = trimesh.util.concatenate([trimesh.creation.box((0.5, 0.4, 0.01)),
                                      trimesh.creation.box((0.25, 0.4, h)).apply_translation([-0.125, 0, 0.005 + h / 2])])
@@ -96,7 +107,7 @@ def test_stereo_shadow_band_at_a_step_has_the_predicted_width(tmp_path, spec, h)
     X = _down(TABLE_Z + 0.01 + H, xy=CENTRE)
     single = CoverageEngine(CellConfig(noise=False), wp, spec, spacing=0.003, camera_model="single")
     stereo = CoverageEngine(CellConfig(noise=False), wp, spec, samples=single.samples, camera_model="stereo")
-    ms, mt = single.measure(X), stereo.measure(X)
+    ms, mt = _measure(single, X, method), _measure(stereo, X, method)
     a, p = single.samples.areas, single.samples.points
     assert a[mt].sum() < a[ms].sum()
     # The camera b/2 over the block sees past the step's edge (height h) onto the plate only beyond
@@ -114,14 +125,15 @@ def test_stereo_shadow_band_at_a_step_has_the_predicted_width(tmp_path, spec, h)
     assert a[band].sum() == pytest.approx(w * depth_seen, rel=0.05)
 
 
+@METHODS
 @pytest.mark.parametrize("tilt_deg, seen", [(60.0, True), (75.0, False)])
-def test_incidence_beyond_the_maximum_is_not_measured(tmp_path, spec, tilt_deg, seen):
+def test_incidence_beyond_the_maximum_is_not_measured(tmp_path, spec, tilt_deg, seen, method):
     plate = trimesh.creation.box((0.3, 0.3, 0.004))
     plate.apply_transform(trimesh.transformations.rotation_matrix(np.radians(tilt_deg), [1, 0, 0]))
     wp = _part(tmp_path, plate, f"tilted{tilt_deg:g}")
     engine = CoverageEngine(CellConfig(noise=False), wp, spec, spacing=0.003, camera_model="single")
     centre = wp.mesh_in_world().bounds.mean(axis=0)
-    m = engine.measure(_down(centre[2] + 0.39, xy=centre[:2]))
+    m = _measure(engine, _down(centre[2] + 0.39, xy=centre[:2]), method)
     s = engine.samples
     # The plate's upper face: its normal is tilted by tilt_deg from +z.
     upper = s.normals[:, 2] > np.cos(np.radians(tilt_deg)) - 0.01
@@ -173,3 +185,28 @@ def test_geometric_mask_matches_projecting_each_point(spec):
         (v >= -0.5) & (v < spec.height - 0.5) & (incidence <= spec.max_incidence_deg)
     got = geometric_mask(points, normals, X, spec)
     assert 100 < expected.sum() < 3900 and np.array_equal(got, expected)
+
+
+def test_rays_and_rendered_images_agree_with_the_robot_in_view(spec):
+    """Two occlusion methods, one definition: on the default part, views reached by the robot, < 1 % apart."""
+    from vpdrake.views.candidates import surface_views
+
+    config, wp = CellConfig(noise=False), load_workpiece("bracket")
+    engine = CoverageEngine(config, wp, spec)
+    cands = surface_views(engine.samples, (spec.depth_min, spec.depth_max))
+    reaches = ReachabilityChecker(config, wp, spec).check_many(cands.poses[::41])
+    ok = [i for i, r in enumerate(reaches) if r.reachable]
+    assert len(ok) >= 20
+    poses, qs = cands.poses[::41][ok], np.array([reaches[i].q for i in ok])
+    cols = engine.ray_measurer().measure_many(poses, qs)
+    differ = total = 0
+    for X, q, col in zip(poses, qs, cols):
+        rendered = np.flatnonzero(engine.measure(X, q))
+        differ += len(np.setxor1d(rendered, col))
+        total += len(rendered)
+        assert len(np.setxor1d(rendered, col)) <= 0.02 * max(1, len(rendered))
+    assert total > 20 * 1000 and differ <= 0.01 * total
+    # The batch is the views one by one (threads and chunks change nothing).
+    for j in (0, len(ok) - 1):
+        assert np.array_equal(np.flatnonzero(engine.measure_rays(poses[j], qs[j])), cols[j])
+

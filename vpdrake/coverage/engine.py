@@ -37,6 +37,7 @@ class CoverageEngine:
         # A wide depth range: the occlusion image must show occluders closer than the sensor's range too.
         self.occlusion_spec = replace(occ, depth_min=occ.clipping_near * 1.05, depth_max=occ.clipping_far * 0.95)
         self._cells: dict[str, tuple] = {}
+        self._rays = None
 
     def _cell(self, mode: str):
         """The occlusion cell for a mode ("robot" / "sensor"), built once."""
@@ -67,6 +68,23 @@ class CoverageEngine:
         depths, X_WS = self.occlusion_images(np.asarray(X_WS, dtype=float), q)
         X_WCs = camera_poses(X_WS, self.camera_offsets())
         return measured_mask(self.samples, X_WCs, depths, self.spec, self.occlusion_spec)
+
+    def ray_measurer(self):
+        """The ray-casting measurer of this engine's samples and sensor (vpdrake.coverage.raycast), built once."""
+        if self._rays is None:
+            from vpdrake.coverage.raycast import RayMeasurer
+
+            self._rays = RayMeasurer(self.config, self.workpiece, self.samples, self.spec, self.occlusion_spec,
+                                     self.camera_offsets())
+        return self._rays
+
+    def measure_rays(self, X_WS: np.ndarray, q: np.ndarray | None = None) -> np.ndarray:
+        """Like `measure`, occlusion by rays from each camera to each sample instead of rendered images."""
+        cols = self.ray_measurer().measure_many(np.asarray(X_WS, dtype=float)[None],
+                                                None if q is None else np.asarray(q, dtype=float)[None])
+        mask = np.zeros(len(self.samples), dtype=bool)
+        mask[cols[0]] = True
+        return mask
 
     def measure_without_occlusion(self, X_WS: np.ndarray) -> np.ndarray:
         """Mask (n,) from frustum, range and incidence alone: an upper bound, and a cheap pre-filter."""

@@ -28,11 +28,16 @@ ProgressFn = Callable[[int, int], None]
 
 # The code whose change changes a matrix: rendering the cell, testing samples, assembling columns.
 VISIBILITY_MODULES = ("vpdrake.coverage.matrix", "vpdrake.coverage.engine", "vpdrake.coverage.visibility",
-                      "vpdrake.coverage.measurement", "vpdrake.cell.diagram", "vpdrake.cell.sensor",
-                      "vpdrake.mesh.loading")
+                      "vpdrake.coverage.measurement", "vpdrake.coverage.raycast", "vpdrake.cell.diagram",
+                      "vpdrake.cell.sensor", "vpdrake.mesh.loading")
 
 _WORKER: dict = {}
 BACKENDS = ("local", "ray")
+# How occlusion is decided: "render" (Drake's VTK depth images, as the cell's RgbdSensors see) or "rays"
+# (a ray from each camera to each sample, vpdrake.coverage.raycast: ~5x faster, one process).
+METHODS = ("render", "rays")
+# Views per progress report (and per interrupt check) of an in-process ray build.
+RAY_CHUNK = 64
 
 
 @dataclass(frozen=True)
@@ -107,8 +112,8 @@ def estimate_build(triangles: int, views: int, workers: int | None = None) -> Bu
     return BuildEstimate(seconds, processes * per_process + _BYTES_PER_VIEW * views, w)
 
 
-def cache_key(engine, poses: np.ndarray, qs: np.ndarray | None) -> str:
-    """Hash of everything the matrix depends on: mesh, pose, sensor, camera model, samples, views, joints, code."""
+def cache_key(engine, poses: np.ndarray, qs: np.ndarray | None, method: str = "render") -> str:
+    """Hash of everything the matrix depends on: mesh, pose, sensor, camera model, samples, views, joints, method, code."""
     h = hashlib.sha256()
     wp = engine.workpiece
     h.update(np.ascontiguousarray(wp.mesh.vertices, dtype=np.float64).tobytes())
@@ -117,6 +122,8 @@ def cache_key(engine, poses: np.ndarray, qs: np.ndarray | None) -> str:
     meta = {"sensor": engine.spec.to_dict(), "camera": engine.camera_model,
             "occlusion_width": engine.occlusion_spec.width, "cell": engine.config.to_dict(),
             "spacing": engine.samples.spacing, "version": __version__, "code": code_version()}
+    if method != "render":
+        meta["method"] = method  # render entries keep the keys they had
     for k in ("workpiece", "workpiece_pose", "noise", "noise_seed", "sensor_file"):
         meta["cell"].pop(k, None)  # geometry above, and the occlusion images are noise-free
     # Where the sensor file lies is no property of the sensor (a program folder keeps a copy of it).
@@ -211,8 +218,11 @@ def _joints(qs: np.ndarray | None, i: int) -> np.ndarray | None:
     return qs[i]
 
 
-def _measure_chunk(start: int, poses: np.ndarray, qs: np.ndarray | None) -> tuple[int, list[np.ndarray]]:
+def _measure_chunk(start: int, poses: np.ndarray, qs: np.ndarray | None,
+                   method: str = "render") -> tuple[int, list[np.ndarray]]:
     engine = _WORKER["engine"]
+    if method == "rays":
+        return start, engine.ray_measurer().measure_many(poses, qs)
     cols = [np.flatnonzero(engine.measure(X, _joints(qs, i))).astype(np.int32)
             for i, X in enumerate(poses)]
     return start, cols
@@ -229,16 +239,20 @@ def _to_csc(cols: list[np.ndarray], n_samples: int) -> sp.csc_matrix:
 def build_visibility_matrix(engine, poses: np.ndarray, qs: np.ndarray | None = None, *,
                             workers: int | None = None, use_cache: bool = True,
                             progress: ProgressFn | None = None, chunk: int = 24,
-                            backend: str = "local") -> VisibilityMatrix:
+                            backend: str = "local", method: str = "render") -> VisibilityMatrix:
     """Measure every view into a sparse matrix: the robot at qs[j], or the sensor alone where qs is None / row j NaN.
 
     `backend`: "local" (this process, or a process pool over `workers` cores) or "ray" (actors on the
     connected Ray cluster, vpdrake.coverage.ray_build); the matrix and its cache key are the same.
+    `method` (METHODS): "rays" builds locally in this one process (Embree threads the casts), so its
+    memory does not grow with workers; `workers` then applies to a Ray backend only.
     """
     if backend not in BACKENDS:
         raise ValueError(f"backend {backend!r} is not one of {BACKENDS}")
+    if method not in METHODS:
+        raise ValueError(f"method {method!r} is not one of {METHODS}")
     poses = np.asarray(poses, dtype=float).reshape(-1, 4, 4)
-    key = cache_key(engine, poses, qs)
+    key = cache_key(engine, poses, qs, method)
     path = cache_dir() / "visibility" / f"{key}.npz"
     cached = read_cached_matrix(path, key, (len(engine.samples), len(poses))) if use_cache else None
     if cached is not None:
@@ -256,9 +270,17 @@ def build_visibility_matrix(engine, poses: np.ndarray, qs: np.ndarray | None = N
         from vpdrake.coverage.ray_build import measure_columns
 
         cols, report = measure_columns(poses, qs, init=_init_worker, init_args=worker_args(engine),
-                                       measure_chunk=_measure_chunk, chunk=chunk, workers=workers_given,
+                                       measure_chunk=functools.partial(_measure_chunk, method=method),
+                                       chunk=chunk if method == "render" else RAY_CHUNK, workers=workers_given,
                                        progress=progress, code_version=code_version)
         log.info("visibility on Ray: %d views, %d actors, %.1f s", n, report.actors, report.wall_s)
+    elif method == "rays":
+        rays = engine.ray_measurer()
+        for s in range(0, n, RAY_CHUNK):
+            cols[s:s + RAY_CHUNK] = rays.measure_many(poses[s:s + RAY_CHUNK], None if qs is None else qs[s:s + RAY_CHUNK])
+            done = min(n, s + RAY_CHUNK)
+            if progress:
+                progress(done, n)
     elif workers == 1:
         for j in range(n):
             cols[j] = np.flatnonzero(engine.measure(poses[j], _joints(qs, j))).astype(np.int32)

@@ -15,25 +15,31 @@ from vpdrake.coverage.measurement import visible_in_depth
 from vpdrake.cell.sensor import SensorSpec
 
 
+def _in_image(x: np.ndarray, y: np.ndarray, z: np.ndarray, spec: SensorSpec, margin_px: float = 0.0) -> np.ndarray:
+    """Camera-frame points inside the image and the depth range."""
+    # The image bounds as u = fx x / z + cx in [lo, hi), multiplied out by z > 0: no division.
+    lo, hi_u, hi_v = -0.5 + margin_px, spec.width - 0.5 - margin_px, spec.height - 0.5 - margin_px
+    fx_x, fy_y = spec.fx * x, spec.fy * y
+    return (z >= spec.depth_min) & (z <= spec.depth_max) & \
+        (fx_x >= (lo - spec.cx) * z) & (fx_x < (hi_u - spec.cx) * z) & \
+        (fy_y >= (lo - spec.cy) * z) & (fy_y < (hi_v - spec.cy) * z)
+
+
+def _facing(normals: np.ndarray, to_cam: np.ndarray, spec: SensorSpec) -> np.ndarray:
+    """Points whose normal is within the maximum incidence of the ray to the camera (to_cam = camera - p)."""
+    cos_inc = np.einsum("ij,ij->i", normals, to_cam) / np.sqrt(np.einsum("ij,ij->i", to_cam, to_cam))
+    return cos_inc >= np.cos(np.radians(spec.max_incidence_deg))
+
+
 def geometric_mask(points: np.ndarray, normals: np.ndarray, X_WC: np.ndarray, spec: SensorSpec,
                    margin_px: float = 0.0) -> np.ndarray:
     """Samples (n,) inside camera C's image and depth range and seen below the maximum incidence."""
     R, t = X_WC[:3, :3], X_WC[:3, 3]
     x, y, z = (points @ R - t @ R).T
-    # The image bounds as u = fx x / z + cx in [lo, hi), multiplied out by z > 0: no division, and on
-    # a part larger than the view the incidence below is computed only for the few samples inside.
-    lo, hi_u, hi_v = -0.5 + margin_px, spec.width - 0.5 - margin_px, spec.height - 0.5 - margin_px
-    fx_x, fy_y = spec.fx * x, spec.fy * y
-    inside = (z >= spec.depth_min) & (z <= spec.depth_max) & \
-             (fx_x >= (lo - spec.cx) * z) & (fx_x < (hi_u - spec.cx) * z) & \
-             (fy_y >= (lo - spec.cy) * z) & (fy_y < (hi_v - spec.cy) * z)
-    idx = np.flatnonzero(inside)
-    # cos(incidence) = n . (camera - p) / |camera - p|
-    to_cam = t - np.take(points, idx, axis=0)
-    cos_inc = np.einsum("ij,ij->i", np.take(normals, idx, axis=0), to_cam) / \
-        np.sqrt(np.einsum("ij,ij->i", to_cam, to_cam))
+    # On a part larger than the view the incidence is computed only for the few samples inside.
+    idx = np.flatnonzero(_in_image(x, y, z, spec, margin_px))
     out = np.zeros(len(points), dtype=bool)
-    out[idx[cos_inc >= np.cos(np.radians(spec.max_incidence_deg))]] = True
+    out[idx[_facing(np.take(normals, idx, axis=0), t - np.take(points, idx, axis=0), spec)]] = True
     return out
 
 

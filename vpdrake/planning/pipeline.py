@@ -74,12 +74,14 @@ class Prepared:
 
 def prepare(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, candidates: str | CandidateSet = "surface",
             progress: Progress | None = None, roll_search: bool = True, visibility_backend: str = "local",
-            visibility_workers: int | None = None) -> Prepared:
+            visibility_workers: int | None = None, occlusion: str = "rays") -> Prepared:
     """Samples, candidates (a set's name or the views themselves), reachability, one visibility build, the area basis.
 
     `roll_search`: each surface candidate takes its reachable roll about the optical axis with the best
     clearance (vpdrake.views.roll_search) instead of its nominal roll. `visibility_backend` /
     `visibility_workers`: where the visibility matrix is built (vpdrake.coverage.matrix: "local" or "ray").
+    `occlusion`: how the matrix decides occlusion ("rays" or "render", vpdrake.coverage.matrix.METHODS);
+    the plan's verification renders its views either way.
 
     The basis is the same whatever candidate set plans: measurable = the reference views with the
     sensor alone; reachable = the reachable reference and surface-candidate views with the robot.
@@ -129,7 +131,7 @@ def prepare(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, candidat
     cb = (lambda d, n: progress("visibility", d, n)) if progress else None
     V = build_visibility_matrix(engine, np.concatenate([b[0] for b in blocks]),
                                 np.concatenate([b[1] for b in blocks]), progress=cb, backend=visibility_backend,
-                                workers=visibility_workers).matrix
+                                workers=visibility_workers, method=occlusion).matrix
     t2 = time.perf_counter()
     starts = np.cumsum([0] + [len(b[0]) for b in blocks])
     seen = lambda M: np.asarray(M.sum(axis=1)).ravel() > 0  # noqa: E731
@@ -207,7 +209,7 @@ def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, 
                     coverage: float | None = 0.95, planner: str = "ilp", candidates: str | CandidateSet = "surface",
                     time_limit: float = 15.0, progress: Progress | None = None,
                     roll_search: bool = True, visibility_backend: str = "local",
-                    visibility_workers: int | None = None) -> InspectionPlan:
+                    visibility_workers: int | None = None, occlusion: str = "rays") -> InspectionPlan:
     """Plan, order, connect and verify the views for a workpiece (K views, or coverage C of the reachable area).
 
     planner "given": `candidates` are the views to take (a policy's); the reachable ones that add coverage
@@ -215,7 +217,7 @@ def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, 
     """
     t0 = time.perf_counter()
     prep = prepare(config, workpiece, spec, candidates, progress, roll_search=roll_search,
-                   visibility_backend=visibility_backend, visibility_workers=visibility_workers)
+                   visibility_backend=visibility_backend, visibility_workers=visibility_workers, occlusion=occlusion)
     basis, s = prep.basis, prep.engine.samples
     areas = basis.areas_m2()
     if areas["reachable"] <= MIN_REACHABLE_SHARE * areas["inspectable"] or len(prep.pool_index) == 0:

@@ -1,0 +1,266 @@
+"""Occlusion by ray casting: the cell's visual geometry in Embree (Open3D), one ray from each camera to each sample.
+
+The renderer (vpdrake.coverage.engine) rasterises one depth image per camera at 320 px and compares
+each sample's depth with its pixel. For the visibility matrix this casts the ray from the camera to the
+sample instead: no pixel grid, only the rays that matter, and one process whatever the part's size
+(Embree threads the casts), so memory does not grow with workers. The test is the renderer's: a sample
+is hidden when geometry lies between the near clipping plane and `depth_tolerance` in front of it.
+
+The scene is the Drake plant's own perception geometry (`populate_plant`): the world's (table, part,
+the welded robot base) in one Embree scene, every moving body's in its own scene in its body frame,
+which a view's rays enter transformed by that body's pose (rigid, so the ray parameter is unchanged).
+"""
+
+from __future__ import annotations
+
+import collections
+import os
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+
+from vpdrake.cell.config import CellConfig
+from vpdrake.cell.sensor import SensorSpec
+from vpdrake.coverage.measurement import depth_tolerance
+from vpdrake.coverage.visibility import camera_poses, geometric_mask
+from vpdrake.mesh.workpieces import Workpiece
+
+# Facets of a cylinder's tessellation: the chord deviates 0.12 % of the radius (under 0.1 mm on the arm).
+CYLINDER_SECTIONS = 64
+
+
+@dataclass(frozen=True)
+class _Body:
+    """A moving body's geometry: its Embree scene and bounding box, both in the body frame."""
+
+    index: object            # Drake BodyIndex
+    scene: object            # open3d.t.geometry.RaycastingScene
+    corners: np.ndarray      # (8, 3) of the geometry's bounding box, body frame
+
+
+def _shape_mesh(shape, drake_mesh_types) -> trimesh.Trimesh:
+    """A Drake shape as a triangle mesh in its geometry frame."""
+    from pydrake.geometry import Box, Capsule, Cylinder, Ellipsoid, Sphere
+
+    if isinstance(shape, Box):
+        return trimesh.creation.box(extents=[shape.width(), shape.depth(), shape.height()])
+    if isinstance(shape, Cylinder):
+        return trimesh.creation.cylinder(radius=shape.radius(), height=shape.length(), sections=CYLINDER_SECTIONS)
+    if isinstance(shape, Sphere):
+        return trimesh.creation.icosphere(subdivisions=3, radius=shape.radius())
+    if isinstance(shape, Capsule):
+        return trimesh.creation.capsule(height=shape.length(), radius=shape.radius(), count=[32, 32])
+    if isinstance(shape, Ellipsoid):
+        m = trimesh.creation.icosphere(subdivisions=3)
+        m.apply_scale([shape.a(), shape.b(), shape.c()])
+        return m
+    if isinstance(shape, drake_mesh_types):
+        m = trimesh.load(str(shape.source().path()), force="mesh", process=False)
+        m.apply_scale(shape.scale3())
+        return m
+    raise TypeError(f"ray casting does not know Drake shape {type(shape).__name__}")
+
+
+def _scene(vertices: np.ndarray, faces: np.ndarray):
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(np.ascontiguousarray(vertices, dtype=np.float32)),
+                        o3d.core.Tensor(np.ascontiguousarray(faces, dtype=np.uint32)))
+    return scene
+
+
+def _occluded(scene, rays: np.ndarray) -> np.ndarray:
+    """Rays (n, 6) [origin, segment] that hit the scene before the segment's end (t < 1)."""
+    import open3d as o3d
+
+    if not len(rays):
+        return np.zeros(0, dtype=bool)
+    return scene.test_occlusions(o3d.core.Tensor(np.ascontiguousarray(rays, dtype=np.float32)),
+                                 tnear=0.0, tfar=1.0).numpy()
+
+
+class CellRayScene:
+    """The cell's perception geometry for occlusion rays, posed by joint positions (robot) or a sensor pose (alone)."""
+
+    def __init__(self, config: CellConfig, workpiece: Workpiece, spec: SensorSpec, mode: str = "robot") -> None:
+        from pydrake.geometry import Convex, Mesh, Role, SceneGraph
+        from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+        from pydrake.systems.framework import DiagramBuilder
+
+        from vpdrake.cell.diagram import populate_plant
+
+        self.mode = mode
+        builder = DiagramBuilder()
+        plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+        populate_plant(plant, config, workpiece, spec, mode)
+        plant.Finalize()
+        self.plant, self._context = plant, plant.CreateDefaultContext()
+        self._sensor = plant.GetBodyByName("n35_sensor")
+        inspector = scene_graph.model_inspector()
+        static = {plant.world_body().index(), *(b.index() for b in plant.GetBodiesWeldedTo(plant.world_body()))}
+        world_parts: list[trimesh.Trimesh] = []
+        by_body: dict = {}
+        for gid in inspector.GetAllGeometryIds(Role.kPerception):
+            body = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
+            m = _shape_mesh(inspector.GetShape(gid), (Mesh, Convex))
+            m.apply_transform(inspector.GetPoseInFrame(gid).GetAsMatrix4())
+            if body.index() in static:
+                m.apply_transform(plant.EvalBodyPoseInWorld(self._context, body).GetAsMatrix4())
+                world_parts.append(m)
+            else:
+                by_body.setdefault(body.index(), []).append(m)
+        if not world_parts:
+            raise ValueError("the cell has no perception geometry to cast rays at")
+        world = trimesh.util.concatenate(world_parts)
+        self.world = _scene(world.vertices, world.faces)
+        self.bodies: list[_Body] = []
+        for index, parts in by_body.items():
+            m = trimesh.util.concatenate(parts)
+            corners = trimesh.bounds.corners(m.bounds)
+            self.bodies.append(_Body(index, _scene(m.vertices, m.faces), corners))
+
+    def pose(self, q: np.ndarray | None = None, X_WS: np.ndarray | None = None) -> tuple[np.ndarray, list[np.ndarray]]:
+        """Set the robot's joints q (mode robot) or the sensor pose X_WS (alone): the sensor pose and each body's pose."""
+        from vpdrake.cell.diagram import sensor_pose_positions
+
+        self.plant.SetPositions(self._context, np.asarray(q, dtype=float) if q is not None
+                                else sensor_pose_positions(np.asarray(X_WS, dtype=float)))
+        poses = [self.plant.EvalBodyPoseInWorld(self._context, self.plant.get_body(b.index)).GetAsMatrix4()
+                 for b in self.bodies]
+        return self.plant.EvalBodyPoseInWorld(self._context, self._sensor).GetAsMatrix4(), poses
+
+
+def segment_rays(X_WC: np.ndarray, points: np.ndarray, occ: SensorSpec) -> np.ndarray:
+    """Rays (n, 6) from camera C's near clipping plane to `depth_tolerance` in front of each point (t in [0, 1]).
+
+    Along the ray from the camera centre the depth grows linearly with the ray parameter, so the near
+    plane lies at the fraction near / z of the way and the tolerance ends it at 1 - tol(z) / z.
+    """
+    o = X_WC[:3, 3]
+    d = points - o
+    z = d @ X_WC[:3, 2]
+    start = o + d * (occ.clipping_near / z)[:, None]
+    end = o + d * (1.0 - depth_tolerance(z, occ) / z)[:, None]
+    return np.hstack([start, end - start])
+
+
+def _image_planes(spec: SensorSpec) -> np.ndarray:
+    """Inward normals (4, 3), camera frame, of the planes through the camera centre that bound the image."""
+    lo, hi_u, hi_v = -0.5, spec.width - 0.5, spec.height - 0.5
+    a_lo, a_hi = (lo - spec.cx) / spec.fx, (hi_u - spec.cx) / spec.fx
+    b_lo, b_hi = (lo - spec.cy) / spec.fy, (hi_v - spec.cy) / spec.fy
+    return np.array([[1.0, 0.0, -a_lo], [-1.0, 0.0, a_hi], [0.0, 1.0, -b_lo], [0.0, -1.0, b_hi]])
+
+
+class SampleBuckets:
+    """Samples grouped by cube and normal direction, so a view tests only the groups that can face it inside its frustum.
+
+    Each group keeps a bounding sphere and a normal cone (mean normal, half-angle): a group is skipped
+    when its sphere misses the frustum or depth range, or when every normal of the cone is turned
+    further than the maximum incidence from every direction the sphere can be seen from.
+    """
+
+    def __init__(self, points: np.ndarray, normals: np.ndarray, size: float = 0.04) -> None:
+        # 26 normal bins: the sign pattern of the normal's components beyond +-cos(67.5 deg) of each axis.
+        nbin = np.clip(np.round(normals * 1.3), -1, 1).astype(np.int64)
+        keys = np.hstack([np.floor(points / size).astype(np.int64), nbin])
+        self.order = np.lexsort(keys.T[::-1])
+        _, self.starts, self.counts = np.unique(keys[self.order], axis=0, return_index=True, return_counts=True)
+        p, n = points[self.order], normals[self.order]
+        self.centres = np.add.reduceat(p, self.starts, axis=0) / self.counts[:, None]
+        self.radii = np.maximum.reduceat(np.linalg.norm(p - np.repeat(self.centres, self.counts, axis=0), axis=1),
+                                         self.starts)
+        mean = np.add.reduceat(n, self.starts, axis=0)
+        self.axes = mean / np.maximum(np.linalg.norm(mean, axis=1, keepdims=True), 1e-12)
+        cos = np.einsum("ij,ij->i", n, np.repeat(self.axes, self.counts, axis=0))
+        self.cone = np.arccos(np.clip(np.minimum.reduceat(cos, self.starts), -1.0, 1.0))
+
+    def candidates(self, X_WCs: list[np.ndarray], spec: SensorSpec, planes: np.ndarray) -> np.ndarray:
+        """Sorted sample indices of the groups that every camera could measure (a superset of what it does)."""
+        ok = np.ones(len(self.centres), dtype=bool)
+        r = self.radii
+        for X_WC in X_WCs:
+            to_cam = X_WC[:3, 3] - self.centres
+            c = -to_cam @ X_WC[:3, :3]
+            ok &= (c[:, 2] >= spec.depth_min - r) & (c[:, 2] <= spec.depth_max + r)
+            ok &= np.all(c @ planes.T >= -r[:, None], axis=1)
+            dist = np.linalg.norm(to_cam, axis=1)
+            seen_from = np.arcsin(np.clip(r / np.maximum(dist, 1e-12), 0.0, 1.0))
+            angle = np.arccos(np.clip(np.einsum("ij,ij->i", to_cam, self.axes) / np.maximum(dist, 1e-12), -1.0, 1.0))
+            ok &= angle <= np.radians(spec.max_incidence_deg) + self.cone + seen_from
+        return np.sort(self.order[np.repeat(ok, self.counts)])
+
+
+class RayMeasurer:
+    """What each view measures, occlusion by ray casting: frustum, range and incidence as the renderer's path, then rays."""
+
+    def __init__(self, config: CellConfig, workpiece: Workpiece, samples, spec: SensorSpec, occlusion_spec: SensorSpec,
+                 camera_offsets: list[np.ndarray], threads: int | None = None) -> None:
+        self.config, self.workpiece, self.samples = config, workpiece, samples
+        self.spec, self.occ, self.offsets = spec, occlusion_spec, camera_offsets
+        self.buckets = SampleBuckets(samples.points, samples.normals)
+        planes = _image_planes(spec)
+        self.planes = planes
+        self.unit_planes = planes / np.linalg.norm(planes, axis=1, keepdims=True)
+        self.threads = threads or os.cpu_count() or 1
+        self._scenes: dict[str, CellRayScene] = {}
+        self._corners: dict[str, np.ndarray] = {}
+
+    def scene(self, mode: str) -> CellRayScene:
+        """The ray scene for "robot" (joints) or "sensor" (the sensor alone), built once."""
+        if mode not in self._scenes:
+            sc = CellRayScene(self.config, self.workpiece, self.occ, mode)
+            self._scenes[mode] = sc
+            self._corners[mode] = np.array([b.corners for b in sc.bodies]).reshape(-1, 8, 3)
+        return self._scenes[mode]
+
+    def _bodies_in_view(self, mode: str, X_WC: np.ndarray, X_WB: np.ndarray) -> np.ndarray:
+        """Mask (bodies,) of moving bodies whose bounding box is not wholly outside camera C's rays."""
+        c_W = np.einsum("bij,bkj->bki", X_WB[:, :3, :3], self._corners[mode]) + X_WB[:, None, :3, 3]
+        c_C = (c_W - X_WC[:3, 3]) @ X_WC[:3, :3]
+        z = c_C[..., 2]
+        out = np.all(z < self.occ.clipping_near, axis=1) | np.all(z > self.spec.depth_max, axis=1)
+        out |= np.any(np.all(c_C @ self.planes.T < 0, axis=1), axis=1)
+        return ~out
+
+    def measure(self, mode: str, X_WCs: list[np.ndarray], X_WB: np.ndarray) -> np.ndarray:
+        """Sorted indices of the samples measured by cameras X_WCs with the moving bodies at X_WB (B, 4, 4)."""
+        s = self.samples
+        cand = self.buckets.candidates(X_WCs, self.spec, self.unit_planes)
+        for X_WC in X_WCs:
+            cand = cand[geometric_mask(np.take(s.points, cand, axis=0), np.take(s.normals, cand, axis=0), X_WC, self.spec)]
+        sc = self._scenes[mode]
+        for X_WC in X_WCs:
+            if not len(cand):
+                break
+            rays = segment_rays(X_WC, np.take(s.points, cand, axis=0), self.occ)
+            hit = _occluded(sc.world, rays)
+            if len(sc.bodies):
+                for b in np.flatnonzero(self._bodies_in_view(mode, X_WC, X_WB)):
+                    free = np.flatnonzero(~hit)
+                    R, t = X_WB[b, :3, :3], X_WB[b, :3, 3]
+                    # Into the body frame: origins p -> R^T (p - t), directions d -> R^T d (row vectors: x @ R).
+                    hit[free] |= _occluded(sc.bodies[b].scene, np.hstack([(rays[free, :3] - t) @ R, rays[free, 3:] @ R]))
+            cand = cand[~hit]
+        return cand.astype(np.int32)
+
+    def measure_many(self, poses: np.ndarray, qs: np.ndarray | None, chunk: int = 16) -> list[np.ndarray]:
+        """Per view, the sorted indices of the samples it measures (robot at qs[j]; sensor alone where qs is None / NaN)."""
+        from concurrent.futures import ThreadPoolExecutor
+
+        poses = np.asarray(poses, dtype=float).reshape(-1, 4, 4)
+        views = []   # (mode, cameras, body poses): posed here, since the plant context is not shared between threads
+        for j, X in enumerate(poses):
+            q = None if qs is None or not np.all(np.isfinite(qs[j])) else np.asarray(qs[j], dtype=float)
+            mode = "robot" if q is not None else "sensor"
+            X_WS, body_poses = self.scene(mode).pose(q=q) if q is not None else self.scene(mode).pose(X_WS=X)
+            views.append((mode, camera_poses(X_WS, self.offsets), np.array(body_poses).reshape(-1, 4, 4)))
+
+        def run(start: int) -> list[np.ndarray]:
+            return [self.measure(*v) for v in views[start:start + chunk]]
+
+        # numpy and Embree release the GIL: threads share one copy of the samples and scenes.
+        with ThreadPoolExecutor(max(1, min(self.threads, -(-len(views) // chunk)))) as pool:
+            return [col for cols in pool.map(run, range(0, len(views), chunk)) for col in cols]
