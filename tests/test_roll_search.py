@@ -47,9 +47,13 @@ def _brute(checker, X, offsets) -> dict[float, float]:
 def test_search_keeps_every_nominal_reachable_view_and_adds_others(setup):
     checker, cand = setup
     found = search_rolls(checker, cand)
-    nominal = np.array([checker.check(X).reachable for X in cand.poses])
+    checked = [checker.check(X) for X in cand.poses]
+    nominal = np.array([r.reachable for r in checked])
     searched = np.array([r.reachable for r in found.reaches])
     assert np.all(searched[nominal])              # reach never drops
+    # A candidate no roll reaches keeps its nominal pose's reason, as checking that pose alone gives it.
+    lost = [(r.reason, c.reason) for r, c in zip(found.reaches, checked) if not r.reachable]
+    assert lost and all(a == b for a, b in lost) and len({a for a, _ in lost}) >= 2
     assert searched.sum() >= 1.3 * nominal.sum()  # and the roll is worth searching on this part
     # Each kept pose is the candidate rolled about its own optical axis: same position, same axis.
     assert np.allclose(found.candidates.poses[:, :3, 3], cand.poses[:, :3, 3])

@@ -110,9 +110,9 @@ def _point(p: np.ndarray) -> Any:
     return fm.Point3(x=float(p[0]), y=float(p[1]), z=float(p[2]))
 
 
-def _transform(ns: int, parent: str, child: str, X_PC: np.ndarray) -> Any:
-    """FrameTransform parent -> child at absolute time ns."""
-    qx, qy, qz, qw = Rotation.from_matrix(X_PC[:3, :3]).as_quat(canonical=True)
+def _transform(ns: int, parent: str, child: str, X_PC: np.ndarray, quat: np.ndarray | None = None) -> Any:
+    """FrameTransform parent -> child at absolute time ns (`quat`: X_PC's rotation as x, y, z, w, if known)."""
+    qx, qy, qz, qw = Rotation.from_matrix(X_PC[:3, :3]).as_quat(canonical=True) if quat is None else quat
     p = X_PC[:3, 3]
     return fm.FrameTransform(timestamp=_stamp(ns), parent_frame_id=parent, child_frame_id=child,
                              translation=fm.Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
@@ -202,10 +202,13 @@ def _robot_update(ns: int, tree: UrdfTree, sensor: SensorSpec) -> Any:
 
 
 def _tf_message(ns: int, joint_X: dict[str, np.ndarray], j: int, tree: UrdfTree, motion: RobotMotion,
-                camera_offsets: Sequence[np.ndarray]) -> Any:
-    """FrameTransforms of the whole tree at sample j: world -> base -> ... -> tool0 -> sensor -> cameras."""
+                camera_offsets: Sequence[np.ndarray], joint_quat: dict[str, np.ndarray] | None = None) -> Any:
+    """FrameTransforms of the whole tree at sample j: world -> base -> ... -> tool0 -> sensor -> cameras.
+
+    `joint_quat`: each joint's rotations as quaternions (x, y, z, w) per sample, converted once for all samples."""
     tfs = [_transform(ns, WORLD_FRAME, tree.root, motion.X_WB)]
-    tfs += [_transform(ns, jt.parent, jt.child, joint_X[jt.child][j]) for jt in tree.joints]
+    tfs += [_transform(ns, jt.parent, jt.child, joint_X[jt.child][j],
+                       None if joint_quat is None else joint_quat[jt.child][j]) for jt in tree.joints]
     tfs.append(_transform(ns, "tool0", SENSOR_FRAME, motion.X_FS))
     for i, p in enumerate(camera_offsets):
         X = np.eye(4)
@@ -306,6 +309,8 @@ def write_mcap_log(path: str | Path, *, workpiece_mesh_W: trimesh.Trimesh,
     _check(views_X_WS, view_points, sample_points, sample_first_view, motion, capture_times, len(tree.movable))
     k = len(views_X_WS)
     joint_X = tree.joint_transforms(motion.joints)
+    # One conversion per joint for all samples: scipy's per-matrix call was most of the log's time.
+    joint_quat = {c: Rotation.from_matrix(np.asarray(X)[:, :3, :3]).as_quat(canonical=True) for c, X in joint_X.items()}
     frusta_W = [frustum_lines_W(sensor, camera_offsets, X) for X in views_X_WS]
 
     # Each event: (time ns, order within a time, topic, message factory); logged in time order so the
@@ -317,7 +322,8 @@ def write_mcap_log(path: str | Path, *, workpiece_mesh_W: trimesh.Trimesh,
     ]
     for j, t in enumerate(motion.times):
         ns = _ns(t, start_ns)
-        events.append((ns, 1, TOPIC_TF, lambda ns=ns, j=j: _tf_message(ns, joint_X, j, tree, motion, camera_offsets)))
+        events.append((ns, 1, TOPIC_TF, lambda ns=ns, j=j: _tf_message(ns, joint_X, j, tree, motion, camera_offsets,
+                                                                   joint_quat)))
         events.append((ns, 2, TOPIC_JOINTS, lambda ns=ns, j=j: _joint_states(ns, tree.movable, motion.joints[j])))
     for i in range(k):
         ns = _ns(capture_times[i], start_ns)

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vpdrake.robot.ur_kinematics import Q_HOME, UR10E, ik_solutions
+from vpdrake.robot.ur_kinematics import Q_HOME, UR10E, ik_solutions, ik_status_batch
 from vpdrake.views.candidates import CandidateSet
 from vpdrake.views.reachability import Reach, ReachabilityChecker, flange_target, rotate_about_optical_axis
 
@@ -80,7 +80,14 @@ def search_rolls(checker: ReachabilityChecker, cand: CandidateSet,
             if np.isinf(c):
                 break
         if best is None:
-            poses.append(X), reaches.append(checker.check(X)), rolls.append(order[0]), clear.append(np.nan)
+            # Every branch of every roll collided or there was none: the nominal roll's outcome, as
+            # checker.check(X) would find it, without checking its branches again.
+            nominal = solutions[i * len(order)]
+            if order[0] != 0.0:
+                reaches.append(checker.check(X))
+            else:
+                reaches.append(Reach("collision", None, np.zeros((0, 6))) if len(nominal) else None)
+            poses.append(X), rolls.append(order[0]), clear.append(np.nan)
             pending.append(np.zeros((0, 6)))
         else:
             c, off, Xr, branches, first = best
@@ -91,6 +98,12 @@ def search_rolls(checker: ReachabilityChecker, cand: CandidateSet,
             poses.append(Xr), reaches.append(reach), rolls.append(off), clear.append(c), pending.append(rest)
         if progress and (i % 200 == 0 or i == len(cand) - 1):
             progress(i + 1, len(cand))
+    unsolved = [i for i, r in enumerate(reaches) if r is None]
+    if unsolved:
+        X_BF = flange_target(cand.poses[unsolved], checker.X_WB, checker.X_FS)
+        for i, status in zip(unsolved, ik_status_batch(X_BF, UR10E)):
+            reason = "out_of_reach" if status == "out_of_reach" else "joint_limits"
+            reaches[i] = Reach(reason, None, np.zeros((0, 6)))
     return RollSearch(CandidateSet(cand.name, np.array(poses).reshape(-1, 4, 4), cand.labels), reaches,
                       np.array(rolls), np.array(clear), tried, () if all_branches else tuple(pending))
 
