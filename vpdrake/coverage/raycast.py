@@ -179,18 +179,27 @@ class SampleBuckets:
 
     def candidates(self, X_WCs: list[np.ndarray], spec: SensorSpec, planes: np.ndarray) -> np.ndarray:
         """Sorted sample indices of the groups that every camera could measure (a superset of what it does)."""
-        ok = np.ones(len(self.centres), dtype=bool)
         r = self.radii
+        if not hasattr(self, "_cos_max") or self._cos_max[0] != spec:
+            # Seen from at least depth_min - r away, a sphere of radius r spans at most asin(r / (depth_min - r)):
+            # a normal turned further than max incidence + cone + that from every camera faces none of them.
+            span = np.arcsin(np.clip(r / np.maximum(spec.depth_min - r, 1e-9), 0.0, 1.0))
+            span[r >= spec.depth_min] = np.pi
+            self._cos_max = (spec, np.cos(np.minimum(np.pi, np.radians(spec.max_incidence_deg) + self.cone + span)))
+        idx = np.arange(len(self.centres))
         for X_WC in X_WCs:
-            to_cam = X_WC[:3, 3] - self.centres
+            to_cam = X_WC[:3, 3] - self.centres[idx]
             c = -to_cam @ X_WC[:3, :3]
-            ok &= (c[:, 2] >= spec.depth_min - r) & (c[:, 2] <= spec.depth_max + r)
-            ok &= np.all(c @ planes.T >= -r[:, None], axis=1)
-            dist = np.linalg.norm(to_cam, axis=1)
-            seen_from = np.arcsin(np.clip(r / np.maximum(dist, 1e-12), 0.0, 1.0))
-            angle = np.arccos(np.clip(np.einsum("ij,ij->i", to_cam, self.axes) / np.maximum(dist, 1e-12), -1.0, 1.0))
-            ok &= angle <= np.radians(spec.max_incidence_deg) + self.cone + seen_from
-        return np.sort(self.order[np.repeat(ok, self.counts)])
+            rr = r[idx]
+            ok = (c[:, 2] >= spec.depth_min - rr) & (c[:, 2] <= spec.depth_max + rr)
+            ok &= np.all(c @ planes.T >= -rr[:, None], axis=1)
+            idx, to_cam = idx[ok], to_cam[ok]
+            facing = np.einsum("ij,ij->i", to_cam, self.axes[idx]) >= self._cos_max[1][idx] * np.linalg.norm(to_cam, axis=1)
+            idx = idx[facing]
+        # The kept groups' runs of `order`, gathered without touching the others.
+        counts = self.counts[idx]
+        run_start = np.repeat(self.starts[idx] - np.cumsum(counts) + counts, counts)
+        return np.sort(self.order[run_start + np.arange(int(counts.sum()))])
 
 
 class RayMeasurer:

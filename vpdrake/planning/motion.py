@@ -252,6 +252,10 @@ def _blend_vias(checker, waypoints: list[Waypoint], params: MotionParams) -> tup
 
 
 _NO_PATH_S = 1e4  # s: the cost of a move no path was found for, so the ordering avoids it
+# The re-orderings after the first share this many times its time limit, each taking half of what is
+# left (at least _MIN_REORDER_S): with a dozen rounds at the full limit a 27-view plan ordered for 58 s.
+_REORDER_BUDGET = 1.0
+_MIN_REORDER_S = 0.2
 
 
 def order_and_connect(checker, q_home: np.ndarray, branches: list[np.ndarray], params: MotionParams, *,
@@ -270,8 +274,11 @@ def order_and_connect(checker, q_home: np.ndarray, branches: list[np.ndarray], p
     branches = [turn_variants(b, lo, hi) for b in branches]
     detours: dict[tuple[int, int, int, int], float] = {}
     cache: dict = {}
-    for _ in range(max_rounds):
-        seq = order_views(q_home, branches, params, time_limit=time_limit, seed=seed, detours=detours)
+    left = _REORDER_BUDGET * time_limit
+    for r in range(max_rounds):
+        limit = time_limit if r == 0 else max(_MIN_REORDER_S, left / 2)
+        left -= 0.0 if r == 0 else limit
+        seq = order_views(q_home, branches, params, time_limit=limit, seed=seed, detours=detours)
         nodes = [(-1, -1)] + [(int(v), int(b)) for v, b in zip(seq.order, seq.branches)] + [(-1, -1)]
         qs = [q_home, *seq.joints, q_home]
         priced = True
