@@ -29,6 +29,12 @@ _CORE_SLACK_RTOL = 1e-9
 _STEP_FLOOR_RTOL = 1e-12
 
 
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    """a . b without BLAS: OpenBLAS threads a 1-D dot, and on a loaded 2-core machine its spinning threads
+    cost ~5 ms a call and slow the sparse products around it 2.5x (ribbed housing: 50 -> 12 ms a step)."""
+    return float(np.einsum("i,i->", a, b))
+
+
 def online_bound(A: sp.csc_matrix, w: np.ndarray, k: int, covered: np.ndarray, area: float,
                  coverable_m2: float) -> float:
     """Upper bound (m^2) on any k-view coverage from one solution: area + its k largest marginal gains."""
@@ -118,13 +124,13 @@ class CoverageDual:
                 # Deflection (Camerini, Fratta and Maffioli): where the new subgradient turns back against the
                 # last direction, keep part of that direction. It damps the zig-zag of plain subgradient steps:
                 # on the flange the bound reaches in 200 steps what plain steps had not after 1,300.
-                dot = float(g @ d)
+                dot = _dot(g, d)
                 if dot < 0.0:
-                    gd = g - _DEFLECTION * dot / float(d @ d) * d
+                    gd = g - _DEFLECTION * dot / _dot(d, d) * d
                     gd[((u <= 0.0) & (gd > 0.0)) | ((u >= self.w) & (gd < 0.0))] = 0.0
-                    g = gd if gd @ gd > 0.0 else g  # deflected onto the box's faces: the plain step instead
+                    g = gd if _dot(gd, gd) > 0.0 else g  # deflected onto the box's faces: the plain step instead
             d = g
-            nn = float(g @ g)
+            nn = _dot(g, g)
             if nn == 0.0:
                 return
             u = np.clip(u - step * max(val - target, _STEP_FLOOR_RTOL * val) / nn * g, 0.0, self.w)
@@ -143,17 +149,21 @@ def refuted_counts(values: np.ndarray, target: float) -> int:
 
 
 def set_cover_dual(dual: CoverageDual, M: sp.csc_matrix, order: np.ndarray, target: float,
-                   lb: int) -> Iterator[tuple[int, np.ndarray]]:
+                   lb: int, u0: np.ndarray | None = None) -> Iterator[tuple[int, np.ndarray]]:
     """(lower bound on #views, the multiplier u behind the latest) per step; bounds non-decreasing from lb.
 
     t is refuted once some u bounds every t-view coverage below target, and one u bounds every t at
     once. `order` is a cover in greedy order. The descent aims straight at len(order) - 1 views
     (refuting it proves the cover optimal) and, where that does not go below the target, at one view
-    fewer, warm.
+    fewer, warm. `u0`: multipliers to start from (a descent resumed for a better cover), else the rows
+    the cover's first len(order) - 1 views leave uncovered.
     """
     best = lb
     aim = len(order) - 1
-    u = np.where(union_mask(M, order[:aim]), 0.0, dual.w) if aim > 0 else dual.w.copy()
+    if u0 is not None:
+        u = np.clip(u0, 0.0, dual.w)
+    else:
+        u = np.where(union_mask(M, order[:aim]), 0.0, dual.w) if aim > 0 else dual.w.copy()
     while aim >= best:
         seen = None
         # Polyak steps aim a little below the target: the bound must fall under it, not onto it.

@@ -1,11 +1,12 @@
 """Proving a cover's view count on a model too large for HiGHS whole: the Lagrangian bound first, then the
-exact MIP over the views that reduced costs leave (the core).
+exact MIP over the views that reduced costs leave (the core); better covers found on the way.
 
 The Lagrangian refutes counts up to about the LP bound. Past it, with a cover of n views in hand, only
 selections of n - 1 views matter, and at the Lagrangian's multipliers most views cannot be part of one
 (forcing them in drives the bound below the target, bounds.core_views). Over the few views left, with
 the rows merged again, HiGHS decides exactly whether n - 1 views reach the target: infeasible proves the
-cover optimal; a cover found there is a better plan.
+cover optimal; a cover found there is a better plan. Meanwhile the multipliers also suggest covers (their
+top-scoring views, completed greedily and shrunk): a cover of fewer views shrinks the gap from above.
 """
 
 from __future__ import annotations
@@ -18,7 +19,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from vpdrake.planning.bounds import CoverageDual, core_views, set_cover_dual
-from vpdrake.planning.cover_plan import merge_identical_rows
+from vpdrake.planning.cover_plan import merge_identical_rows, union_mask
+from vpdrake.planning.greedy import lazy_greedy, shrink_cover
 from vpdrake.planning.mip import MIP_MAX_NNZ, MipResult, MipTask, cpu_threads, solve_in_subprocess
 
 # Share of the time left that the Lagrangian gets before the core MIP takes the rest.
@@ -28,66 +30,119 @@ LAGRANGIAN_SHARE = 0.5
 _MERGE_FACTOR = 4
 # HiGHS's dual bound is a float within its tolerances of an integer count: round up only past this slack.
 _VIEW_BOUND_SLACK = 1e-6
+# Lagrangian steps between two tries of the multipliers' cover (a greedy completion and a shrink, ~20 ms on
+# the flange): one in 20 costs a few % of the steps, and found the flange's 8-view cover after 820 steps.
+_HEURISTIC_EVERY = 20
 
 
 @dataclass(frozen=True)
 class CoverProof:
-    """What the bounding found: a lower bound on #views and how, and the core MIP's result (views lifted)."""
+    """What the bounding found: a lower bound on #views and how, and the fewest-view cover seen."""
 
     bound: int
-    method: str      # "counting" (from the caller), "lagrangian", "core" (reduced costs alone), "core mip"
-    mip: MipResult   # views in the matrix's own column indices; views None when it found no cover
-    core_views: int  # views in the core the MIP ran on (0: none ran)
+    method: str         # "counting" (from the caller), "lagrangian", "core" (reduced costs alone), "core mip"
+    cover: np.ndarray   # the start, or a cover of fewer views (the matrix's own column indices)
+    core_views: int     # views in the last core the MIP ran on (0: none ran)
 
 
 class _Descent:
-    """The set-cover Lagrangian, resumable: run it for a while, look at its multipliers, run it on."""
+    """The set-cover Lagrangian, resumable, with the incumbent cover it aims below and the proven bound."""
 
     def __init__(self, dual: CoverageDual, M: sp.csc_matrix, start: np.ndarray, target: float, lb: int,
                  lb_method: str) -> None:
-        self.n = len(start)
+        self.dual, self.M, self.target = dual, M, target
+        self.cover = np.asarray(start, dtype=np.int64)
         self.bound, self.method, self.u = lb, lb_method, None
-        self._steps = set_cover_dual(dual, M, start, target, lb)
+        self._R = M.tocsr()  # rows of M, for the shrinks of candidate covers
+        self._steps = set_cover_dual(dual, M, self.cover, target, lb)
         self.running = True
 
+    @property
+    def n(self) -> int:
+        """Views in the incumbent cover."""
+        return len(self.cover)
+
     def run(self, until: float) -> None:
-        """Step until `until` (time.time()), the start is proven optimal or the descent ends."""
-        for b, u in self._steps:
-            self.u = u
-            if b > self.bound:
-                self.bound, self.method = b, "lagrangian"
-            if self.bound >= self.n or time.time() >= until:
+        """Step until `until` (time.time()), the incumbent is proven optimal or the descent ends."""
+        steps, tried = 0, None
+        while self.bound < self.n and time.time() < until:
+            try:
+                b, self.u = next(self._steps)
+            except StopIteration:
+                self.running = False
                 return
-        self.running = False
+            self.raise_bound(b, "lagrangian", restart=False)
+            steps += 1
+            if steps % _HEURISTIC_EVERY == 0 and self.u is not tried and self.bound < self.n - 1:
+                tried = self.u
+                self.offer(self._multiplier_cover(self.u, until))
+
+    def raise_bound(self, b: int, method: str, restart: bool = True) -> None:
+        """Take a proven bound b where it is tighter; `restart`: aim the descent at the counts still open."""
+        if b > self.bound:
+            self.bound, self.method = b, method
+            if restart and self.u is not None:
+                self._restart()
+
+    def offer(self, views: np.ndarray | None) -> None:
+        """Take `views` as the incumbent where it is a cover of fewer views; the descent then aims below it."""
+        if views is None or len(views) >= self.n:
+            return
+        if float(self.dual.w[union_mask(self.M, views)].sum()) < self.target:
+            return
+        self.cover = np.asarray(views, dtype=np.int64)
+        self._restart()
+
+    def _restart(self) -> None:
+        """A descent from the latest multipliers, aimed at one view fewer than the incumbent."""
+        self._steps = set_cover_dual(self.dual, self.M, self.cover, self.target, self.bound, u0=self.u)
+        self.running = True
+
+    def _multiplier_cover(self, u: np.ndarray, until: float) -> np.ndarray:
+        """The n - 1 views of highest multiplier score, completed greedily to the target, then shrunk."""
+        s = self.dual._scores(u)
+        t = self.n - 1
+        top = np.argpartition(-s, t - 1)[:t] if t < len(s) else np.arange(len(s))
+        extra, _, _ = lazy_greedy(self.M, self.dual.w, target=self.target, initial=top)
+        views = np.concatenate([top, np.asarray(extra, dtype=np.int64)])
+        if len(views) > self.n:  # too far off to shrink below the incumbent: skip the polish
+            return views
+        return shrink_cover(self.M, self.dual.w, views, self.target, until, self._R)
 
 
 def prove_cover(dual: CoverageDual, M: sp.csc_matrix, start: np.ndarray, target: float, lb: int, lb_method: str,
                 deadline: float) -> CoverProof:
     """Lower-bound the fewest views of merged matrix M (weights dual.w) reaching `target` (m^2), given a cover
-    `start` (greedy order) and a proven bound lb; stops by `deadline` (time.time()).
+    `start` (greedy order) and a proven bound lb, and look for a cover of fewer views; stops by `deadline`.
 
-    The Lagrangian runs for LAGRANGIAN_SHARE of the time left, then the core MIP takes the rest once a
-    core is small enough for HiGHS; until then the Lagrangian goes on (its cores shrink as it converges).
+    The Lagrangian runs for LAGRANGIAN_SHARE of the time left, then a core MIP wherever a core is small
+    enough for HiGHS, the Lagrangian again, and so on until the cover is proven optimal or time runs out
+    (its cores shrink as it converges, and each proven count narrows the next core).
     """
-    nothing = MipResult(views=None, dual_bound=math.nan, optimal=False)
     lag = _Descent(dual, M, start, target, lb, lb_method)
+    core_size = 0
     lag.run(time.time() + (deadline - time.time()) * LAGRANGIAN_SHARE)
     while lag.bound < lag.n and lag.u is not None and time.time() < deadline:
         picked = _fitting_core(dual, M, lag.u, lag.n, lag.bound, target, deadline)
-        if isinstance(picked, CoverProof):  # a core alone refuted its count: a better bound, and on
-            lag.bound, lag.method = picked.bound, picked.method
-        elif picked is not None:
-            return _core_mip(*picked, target, deadline, lag)
-        if not lag.running:
+        if picked is not None:
+            t, core, Mc, wc = picked
+            if Mc is None:  # even all of the core together falls short: t views cannot reach the target
+                lag.raise_bound(t + 1, "core")
+            else:
+                core_size = len(core)
+                if not _core_mip(t, core, Mc, wc, target, deadline, lag):
+                    break  # HiGHS ran out of time on it
+        elif not lag.running:
             break
-        lag.run(time.time() + (deadline - time.time()) * LAGRANGIAN_SHARE)
-    return CoverProof(lag.bound, lag.method, nothing, 0)
+        if lag.bound < lag.n:
+            lag.run(time.time() + (deadline - time.time()) * LAGRANGIAN_SHARE)
+    return CoverProof(lag.bound, lag.method, lag.cover, core_size)
 
 
 def _fitting_core(dual: CoverageDual, M: sp.csc_matrix, u: np.ndarray, n: int, bound: int, target: float,
                   deadline: float):
-    """The largest count t in [bound, n) whose core HiGHS can take, as (t, core, merged matrix, weights); a
-    CoverProof where a core alone refutes its count; None where no core fits."""
+    """The largest count t in [bound, n) whose core HiGHS can take, as (t, core, merged matrix, weights), with
+    matrix None where the core alone refutes t; None where no core fits."""
     size = np.diff(M.indptr)
     for t in range(n - 1, bound - 1, -1):  # fewer views, smaller core
         if time.time() >= deadline:
@@ -96,16 +151,17 @@ def _fitting_core(dual: CoverageDual, M: sp.csc_matrix, u: np.ndarray, n: int, b
         if size[core].sum() > _MERGE_FACTOR * MIP_MAX_NNZ:
             continue  # far too large even once its rows merge: skip the merge
         Mc, wc = merge_identical_rows(M[:, core], dual.w)
-        if wc.sum() < target:  # even all of the core together falls short: t views cannot reach the target
-            return CoverProof(t + 1, "core", MipResult(views=None, dual_bound=math.nan, optimal=False), len(core))
+        if wc.sum() < target:
+            return t, core, None, None
         if len(Mc.indices) <= MIP_MAX_NNZ:
             return t, core, Mc, wc
     return None
 
 
 def _core_mip(t: int, core: np.ndarray, Mc: sp.csc_matrix, wc: np.ndarray, target: float, deadline: float,
-              lag: _Descent) -> CoverProof:
-    """HiGHS on the core: can t of its views reach the target? Infeasible refutes t for every view set."""
+              lag: _Descent) -> bool:
+    """HiGHS on the core: can t of its views reach the target? Its answer goes into `lag` (infeasible refutes t
+    for every view set; a cover found is a better incumbent). False where it proved and found nothing."""
     scale = float(wc.mean())
     Mc.sort_indices()
     task = MipTask(kind="set_cover", indptr=Mc.indptr, indices=Mc.indices, shape=Mc.shape, weights=wc / scale,
@@ -113,14 +169,22 @@ def _core_mip(t: int, core: np.ndarray, Mc: sp.csc_matrix, wc: np.ndarray, targe
     # Always in a worker process killed at the deadline: even a small core's root can outrun HiGHS's own
     # limit by seconds, and the worker's ~0.3 s start is small next to the Lagrangian before it.
     res = solve_in_subprocess(replace(task, threads=cpu_threads()), iter(()))
-    lifted = MipResult(views=None if res.views is None else core[res.views], dual_bound=res.dual_bound,
-                       optimal=res.optimal, infeasible=res.infeasible)
     if res.infeasible:  # no t views of the core, hence none at all, reach the target
-        return CoverProof(t + 1, "core mip", lifted, len(core))
-    bound, method = lag.bound, lag.method
+        lag.raise_bound(t + 1, "core mip")
+        return True
+    before = (lag.bound, lag.n)
     if not math.isnan(res.dual_bound):
-        # A cover of fewer views than the core's bound would lie in the core (it has at most t views).
-        b = min(math.ceil(res.dual_bound - _VIEW_BOUND_SLACK), t + 1)
-        if b > bound:
-            bound, method = b, "core mip"
-    return CoverProof(bound, method, lifted, len(core))
+        # A cover of at most t views lies in the core (with t - k more views it is a t-view selection reaching
+        # the target, and those use core views only): the core's bound holds for it, t + 1 for the others.
+        lag.raise_bound(min(math.ceil(res.dual_bound - _VIEW_BOUND_SLACK), t + 1), "core mip")
+    if res.views is not None:
+        lag.offer(_topped_up(lag.M, lag.dual.w, core[res.views], target))
+    return (lag.bound, lag.n) != before
+
+
+def _topped_up(M: sp.csc_matrix, w: np.ndarray, views: np.ndarray, target: float) -> np.ndarray:
+    """`views`, topped up greedily where HiGHS's feasibility tolerance let them fall short of the target by a hair."""
+    if float(w[union_mask(M, views)].sum()) >= target:
+        return views
+    extra, _, _ = lazy_greedy(M, w, target=target, initial=views)
+    return np.concatenate([views, np.asarray(extra, dtype=np.int64)])

@@ -86,7 +86,9 @@ def union_mask(A: sp.csc_matrix, views: np.ndarray) -> np.ndarray:
 
 def coverable(A: sp.csc_matrix, w: np.ndarray) -> float:
     """Area (m^2) of the rows some view measures, for a canonical A and validated w."""
-    return float(w[np.unique(A.indices)].sum())
+    seen = np.zeros(A.shape[0], dtype=bool)
+    seen[A.indices] = True  # a mask, not np.unique: that sorts all entries (0.3 s on the largest parts)
+    return float(w[seen].sum())
 
 
 def coverable_area(A, weights) -> float:

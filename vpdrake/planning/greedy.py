@@ -39,7 +39,11 @@ def lazy_greedy(A: sp.csc_matrix, w: np.ndarray, *, k: int | None = None, target
         covered |= union_mask(A, initial)
     area = float(w[covered].sum())
     cand = np.arange(A.shape[1]) if candidates is None else np.unique(np.asarray(candidates, dtype=np.int64))
-    gains0 = A[:, cand].T @ np.where(covered, 0.0, w) if len(cand) else np.zeros(0)
+    uncovered = np.where(covered, 0.0, w)
+    if candidates is None:  # every view: no column copy of A (22 M entries on the largest part)
+        gains0 = A.T @ uncovered
+    else:
+        gains0 = A[:, cand].T @ uncovered if len(cand) else np.zeros(0)
     heap = [(-float(g), int(j)) for g, j in zip(gains0, cand) if g > 0]
     heapq.heapify(heap)
     views: list[int] = []
@@ -61,43 +65,59 @@ def lazy_greedy(A: sp.csc_matrix, w: np.ndarray, *, k: int | None = None, target
     return views, gains, covered
 
 
-def swap_search(M: sp.csc_matrix, w: np.ndarray, views: np.ndarray, deadline: float) -> np.ndarray:
+def _column_sums(R: sp.csr_matrix, rows: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """(n_views,) area of `rows` each view measures (R: the matrix in CSR), in time linear in those rows' entries."""
+    sub = R[rows]
+    return np.bincount(sub.indices, weights=np.repeat(w[rows], np.diff(sub.indptr)), minlength=R.shape[1])
+
+
+def swap_search(M: sp.csc_matrix, w: np.ndarray, views: np.ndarray, deadline: float,
+                R: sp.csr_matrix | None = None) -> np.ndarray:
     """1-swap local search: replace a view by the best outside one while that adds area; same count.
 
     A cheap polish of the greedy start (typically +1-3 % area) that a large MIP may not reach in time.
+    `R` is M in CSR, where the caller has it. A view's replacement gains are the uncovered rows' sums plus
+    those of the rows only it covers, summed over those rows alone rather than by a product with the whole
+    matrix per view (workpiece_1: 26 ms a product, 45 views a pass).
     """
     sel = [int(j) for j in views]
+    R = M.tocsr() if R is None else R
     count = np.zeros(M.shape[0], dtype=np.int64)  # how many selected views see each row
     for j in sel:
         count[column_rows(M, j)] += 1
-    Mt = M.T.tocsr().astype(np.float64)
     improved = True
     while improved and time.time() < deadline:
         improved = False
+        base = _column_sums(R, np.flatnonzero(count == 0), w)  # what each view would add as things stand
         for pos in range(len(sel)):
             if time.time() >= deadline:
                 break
             j = sel[pos]
             rows = column_rows(M, j)
-            loss = float(w[rows[count[rows] == 1]].sum())
-            count[rows] -= 1
-            gains = Mt @ np.where(count > 0, 0.0, w)
+            lost = rows[count[rows] == 1]
+            loss = float(w[lost].sum())
+            gains = base + _column_sums(R, lost, w)
             gains[sel] = -1.0
             best = int(np.argmax(gains))
             if gains[best] > loss * (1.0 + _SWAP_GAIN_RTOL):
+                count[rows] -= 1
                 sel[pos] = best
                 count[column_rows(M, best)] += 1
+                base = _column_sums(R, np.flatnonzero(count == 0), w)
                 improved = True
-            else:
-                count[rows] += 1
     return np.asarray(sel, dtype=np.int64)
 
 
-def shrink_cover(M: sp.csc_matrix, w: np.ndarray, views: np.ndarray, target: float, deadline: float) -> np.ndarray:
-    """Drop one view at a time while a swap-polished prefix of the cover (greedy order) still reaches target."""
+def shrink_cover(M: sp.csc_matrix, w: np.ndarray, views: np.ndarray, target: float, deadline: float,
+                 R: sp.csr_matrix | None = None) -> np.ndarray:
+    """Drop one view at a time while a swap-polished prefix of the cover (greedy order) still reaches target.
+
+    `R` is M in CSR, where the caller has it.
+    """
     best = np.asarray(lazy_greedy(M, w, candidates=views)[0], dtype=np.int64)
+    R = M.tocsr() if R is None else R
     while len(best) > 1 and time.time() < deadline:
-        trial = swap_search(M, w, best[:-1], deadline)
+        trial = swap_search(M, w, best[:-1], deadline, R)
         if w[union_mask(M, trial)].sum() < target:
             break
         best = np.asarray(lazy_greedy(M, w, candidates=trial)[0], dtype=np.int64)

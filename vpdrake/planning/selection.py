@@ -121,8 +121,9 @@ def _improve_by_mip(A: sp.csc_matrix, w: np.ndarray, greedy: CoverPlan, coverabl
         start = shrink_cover(M, wm, greedy.views, target, polish_deadline)
         if len(M.indices) > MIP_MAX_NNZ:  # too large for HiGHS whole: the Lagrangian, then the core MIP
             proof = prove_cover(dual, M, start, target, int(greedy.bound), greedy.bound_method, deadline)
-            chosen = _better_cover(A, w, target, start, proof.mip)
-            views, gains, covered = lazy_greedy(A, w, candidates=chosen)
+            views, gains, covered = lazy_greedy(A, w, candidates=proof.cover)
+            if len(views) >= len(start) or float(w[covered].sum()) < target:  # never worse than the start
+                views, gains, covered = lazy_greedy(A, w, candidates=start)
             return finish_plan(w, views, gains, covered, objective="set_cover", bound=proof.bound, optimal=False,
                                solver="highs", t0=t0, method=proof.method)
         side = (b for b, _ in set_cover_dual(dual, M, start, target, int(greedy.bound)))  # start: greedy order
