@@ -18,6 +18,7 @@ from pydrake.geometry import (
     ClippingRange,
     CollisionFilterDeclaration,
     ColorRenderCamera,
+    Convex,
     DepthRange,
     DepthRenderCamera,
     GeometrySet,
@@ -73,8 +74,10 @@ class CellHandles:
 
 
 def populate_plant(plant: MultibodyPlant, config: CellConfig, workpiece: Workpiece,
-                   spec: SensorSpec, mode: str = "robot") -> CellHandles:
-    """Add table, workpiece, sensor housing and (mode "robot") the UR10e to an unfinalized plant."""
+                   spec: SensorSpec, mode: str = "robot", workpiece_visual: bool = True) -> CellHandles:
+    """Add table, workpiece, sensor housing and (mode "robot") the UR10e to an unfinalized plant.
+
+    workpiece_visual=False leaves out the part's visual mesh (a plant that never renders or draws it)."""
     world = plant.world_body()
     friction = CoulombFriction(0.8, 0.6)
     t = config.table
@@ -84,10 +87,11 @@ def populate_plant(plant: MultibodyPlant, config: CellConfig, workpiece: Workpie
                   plant.RegisterCollisionGeometry(world, X_WTable, table_box, "table_collision", friction)]
 
     X_WP = RigidTransform(workpiece.X_WP())
-    mesh = Mesh(str(workpiece.obj_path()))
-    # Proximity queries see a Mesh as its convex hull: conservative for robot/sensor clearance.
-    wp_geom = [plant.RegisterVisualGeometry(world, X_WP, mesh, "workpiece_visual", np.array(WORKPIECE_RGBA)),
-               plant.RegisterCollisionGeometry(world, X_WP, mesh, "workpiece_collision", friction)]
+    # Proximity queries see a mesh as its convex hull (conservative for robot/sensor clearance): give them the hull.
+    hull = Convex(str(workpiece.hull_path()))
+    wp_geom = [plant.RegisterVisualGeometry(world, X_WP, Mesh(str(workpiece.obj_path())), "workpiece_visual",
+                                            np.array(WORKPIECE_RGBA)) if workpiece_visual else None,
+               plant.RegisterCollisionGeometry(world, X_WP, hull, "workpiece_collision", friction)]
 
     X_WB = xyzrpy_to_transform(config.robot_base_xyzrpy)
     X_FS = RigidTransform(spec.X_FS)

@@ -88,7 +88,7 @@ def robot_contacts(config: CellConfig, workpiece: Workpiece, spec: SensorSpec,
 
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-    handles = populate_plant(plant, config, workpiece, spec, mode="robot")
+    handles = populate_plant(plant, config, workpiece, spec, mode="robot", workpiece_visual=False)
     plant.Finalize()
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()

@@ -72,16 +72,18 @@ def unit_fraction(text: str) -> float:
     return value
 
 
-def with_build_estimate(progress: Callable[[str, int, int], None],
-                        triangles: int) -> Callable[[str, int, int], None]:
-    """progress, which first prints the visibility build's expected time and memory when that build starts."""
+def with_build_estimate(progress: Callable[[str, int, int], None], triangles: int,
+                        method: str = "render") -> Callable[[str, int, int], None]:
+    """progress, which first prints the visibility build's expected time and memory when that build starts.
+
+    `method`: how the build decides occlusion (vpdrake.coverage.matrix.METHODS)."""
     from tqdm import tqdm
 
     from vpdrake.coverage.matrix import estimate_build
 
     def update(stage: str, done: int, total: int) -> None:
         if stage == "visibility" and done == 0:
-            est = estimate_build(triangles, total)
+            est = estimate_build(triangles, total, method=method)
             tqdm.write(f"vpdrake: visibility: {total:,} views x {triangles:,} triangles: {est.describe()}",
                        file=sys.stderr)
         progress(stage, done, total)

@@ -14,6 +14,7 @@ GENERALIST_VIEWS = 10  # --planner generalist without --views
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from vpdrake.coverage.matrix import METHODS
     from vpdrake.planning.pipeline import CANDIDATE_SETS
 
     p = sub.add_parser("plan", help="plan, order and verify the views; write URScript, plan.json, poses.csv, MCAP, report")
@@ -30,6 +31,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--time-limit", type=positive_seconds, default=10.0, metavar="S", help="planner time limit (s)")
     p.add_argument("--out", default=None, metavar="DIR", help="output folder (default programs/<workpiece>)")
     p.add_argument("--meshcat", action="store_true", help="show the planned views in Meshcat")
+    p.add_argument("--occlusion", choices=METHODS, default="rays",
+                   help="how the visibility matrix decides occlusion: rays from each camera to each sample "
+                        "(default), or Drake's rendered depth images (slower); the views are verified by rendering")
     p.add_argument("--ray", action="store_true",
                    help="build the visibility matrix on Ray (the cluster at RAY_ADDRESS, else a local instance)")
     p.set_defaults(func=run)
@@ -68,13 +72,13 @@ def run(args: argparse.Namespace) -> int:
         planner_info = {"model": str(found.model), "model_sha256": found.sha256, "rollout_seconds": found.seconds}
     out = check_output_folder(Path(args.out) if args.out else PROGRAMS_DIR / sanitize_name(workpiece.name))
     progress, close = stage_progress()
-    progress = with_build_estimate(progress, len(workpiece.mesh.faces))
+    progress = with_build_estimate(progress, len(workpiece.mesh.faces), args.occlusion)
     try:
         with backend_for(args.ray) as backend:
             plan = plan_inspection(config, workpiece, spec, views=args.views, coverage=coverage,
                                    planner="given" if policy else args.planner,
                                    candidates=policy or args.candidates, time_limit=args.time_limit,
-                                   progress=progress, visibility_backend=backend)
+                                   progress=progress, visibility_backend=backend, occlusion=args.occlusion)
         if policy:
             dropped = len(policy) - len(plan.views)
             print(f"policy {printable(args.planner)}: {len(policy)} views; {len(plan.views)} reachable and adding "

@@ -79,6 +79,14 @@ _S_PER_VIEW_TRIANGLE = 0.21e-6
 _PROCESS_BYTES = 300e6
 _BYTES_PER_TRIANGLE = 1.42e3
 _BYTES_PER_VIEW = 10e3
+# The ray build (one process), fitted the same way to `vpdrake plan` runs (README): the Embree scenes'
+# build per triangle, ~2.7 ms per view whatever the triangles (the casts grow with their logarithm), and
+# the process's Drake/Open3D plus the mesh's copies (trimesh, the ray scene, the verification's renderer).
+_RAY_S_START = 1.0
+_RAY_S_PER_TRIANGLE = 2e-6
+_RAY_S_PER_VIEW = 0.0027
+_RAY_PROCESS_BYTES = 400e6
+_RAY_BYTES_PER_TRIANGLE = 1.0e3
 
 
 def worker_count(views: int, workers: int | None = None, chunk: int = 24) -> int:
@@ -103,8 +111,11 @@ class BuildEstimate:
         return f"about {t}, peak memory about {self.peak_bytes / 1e9:.1f} GB ({procs})"
 
 
-def estimate_build(triangles: int, views: int, workers: int | None = None) -> BuildEstimate:
-    """The expected cost of rendering `views` views of a `triangles`-triangle part (see the fit above)."""
+def estimate_build(triangles: int, views: int, workers: int | None = None, method: str = "render") -> BuildEstimate:
+    """The expected cost of measuring `views` views of a `triangles`-triangle part (see the fits above)."""
+    if method == "rays":
+        seconds = _RAY_S_START + _RAY_S_PER_TRIANGLE * triangles + _RAY_S_PER_VIEW * views
+        return BuildEstimate(seconds, _RAY_PROCESS_BYTES + _RAY_BYTES_PER_TRIANGLE * triangles + _BYTES_PER_VIEW * views, 1)
     w = worker_count(views, workers)
     seconds = _S_START + views * (_S_PER_VIEW + _S_PER_VIEW_TRIANGLE * triangles) / w
     per_process = _PROCESS_BYTES + _BYTES_PER_TRIANGLE * triangles

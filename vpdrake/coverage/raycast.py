@@ -81,10 +81,21 @@ def _occluded(scene, rays: np.ndarray) -> np.ndarray:
                                  tnear=0.0, tfar=1.0).numpy()
 
 
-class CellRayScene:
-    """The cell's perception geometry for occlusion rays, posed by joint positions (robot) or a sensor pose (alone)."""
+def part_scene(workpiece: Workpiece):
+    """The part's triangles in the world, as an Embree scene (one for every mode: the part never moves)."""
+    m = workpiece.mesh_in_world()
+    return _scene(m.vertices, m.faces)
 
-    def __init__(self, config: CellConfig, workpiece: Workpiece, spec: SensorSpec, mode: str = "robot") -> None:
+
+class CellRayScene:
+    """The cell's perception geometry for occlusion rays, posed by joint positions (robot) or a sensor pose (alone).
+
+    The part comes from its mesh in memory (`part`: a scene of `part_scene`, shared between modes), not
+    from the plant, which would parse the mesh file once more.
+    """
+
+    def __init__(self, config: CellConfig, workpiece: Workpiece, spec: SensorSpec, mode: str = "robot",
+                 part=None) -> None:
         from pydrake.geometry import Convex, Mesh, Role, SceneGraph
         from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
         from pydrake.systems.framework import DiagramBuilder
@@ -94,7 +105,7 @@ class CellRayScene:
         self.mode = mode
         builder = DiagramBuilder()
         plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-        populate_plant(plant, config, workpiece, spec, mode)
+        populate_plant(plant, config, workpiece, spec, mode, workpiece_visual=False)
         plant.Finalize()
         self.plant, self._context = plant, plant.CreateDefaultContext()
         self._sensor = plant.GetBodyByName("n35_sensor")
@@ -111,10 +122,8 @@ class CellRayScene:
                 world_parts.append(m)
             else:
                 by_body.setdefault(body.index(), []).append(m)
-        if not world_parts:
-            raise ValueError("the cell has no perception geometry to cast rays at")
         world = trimesh.util.concatenate(world_parts)
-        self.world = _scene(world.vertices, world.faces)
+        self.world = [part if part is not None else part_scene(workpiece), _scene(world.vertices, world.faces)]
         self.bodies: list[_Body] = []
         for index, parts in by_body.items():
             m = trimesh.util.concatenate(parts)
@@ -220,7 +229,8 @@ class RayMeasurer:
     def scene(self, mode: str) -> CellRayScene:
         """The ray scene for "robot" (joints) or "sensor" (the sensor alone), built once."""
         if mode not in self._scenes:
-            sc = CellRayScene(self.config, self.workpiece, self.occ, mode)
+            part = next(iter(self._scenes.values())).world[0] if self._scenes else None
+            sc = CellRayScene(self.config, self.workpiece, self.occ, mode, part)
             self._scenes[mode] = sc
             self._corners[mode] = np.array([b.corners for b in sc.bodies]).reshape(-1, 8, 3)
         return self._scenes[mode]
@@ -245,7 +255,9 @@ class RayMeasurer:
             if not len(cand):
                 break
             rays = segment_rays(X_WC, np.take(s.points, cand, axis=0), self.occ)
-            hit = _occluded(sc.world, rays)
+            hit = _occluded(sc.world[0], rays)
+            free = np.flatnonzero(~hit)
+            hit[free] = _occluded(sc.world[1], rays[free])
             if len(sc.bodies):
                 for b in np.flatnonzero(self._bodies_in_view(mode, X_WC, X_WB)):
                     free = np.flatnonzero(~hit)

@@ -64,6 +64,8 @@ def plan_document(plan, workpiece, spec, config, candidates: str, planner: str, 
         "cell": {**config.to_dict(), "workpiece": part, "sensor_file": SENSOR_FILE},
         "candidates": {"set": candidates, "count": len(plan.prepared.candidates),
                        "reachability": plan.prepared.candidate_reasons},
+        # How the planning matrix decided occlusion; the coverage figures below come from rendering the views.
+        "visibility": {"occlusion": plan.prepared.occlusion, "verification": "render"},
         "planner": {"name": planner, "objective": cover.objective, "solver": cover.solver,
                     "optimal": bool(cover.optimal), "gap": float(cover.gap), "bound": float(cover.bound),
                     "method": cover.bound_method, "seconds": float(cover.seconds), **(planner_info or {})},

@@ -79,6 +79,16 @@ class Workpiece:
         path = cache_dir() / "meshes" / f"{stem}.obj"
         return cached_obj(self.mesh, path, header=f"vpdrake conversion of {self.source.name} ({self.units})")
 
+    def hull_path(self) -> Path:
+        """OBJ of the mesh's convex hull, cached by content hash: what Drake's proximity queries see of the part.
+
+        Drake takes a Mesh's convex hull for collision anyway; handing it the hull spares every plant
+        parsing the whole mesh (20 s and ~1 GB each at 1.4 M triangles).
+        """
+        stem = self.sha256 if self.units == "m" else f"{self.sha256}-{self.units}"
+        return cached_obj(self.mesh.convex_hull, cache_dir() / "meshes" / f"{stem}-hull.obj",
+                          header=f"vpdrake convex hull of {self.source.name} ({self.units})")
+
 
 def _fail_catalog(problem: str) -> VpdrakeError:
     """Error for a broken bundled catalog: rebuilt in a checkout, shipped by the wheel otherwise."""

@@ -70,6 +70,7 @@ class Prepared:
     pool_matrix: object             # csc (samples x pool views), robot rendered
     timings: dict[str, float] = field(default_factory=dict)
     pool_pending: tuple = ()        # per pool view, IK branches the roll search left unchecked (may be empty)
+    occlusion: str = "rays"         # how the matrix decided occlusion (vpdrake.coverage.matrix.METHODS)
 
 
 def prepare(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, candidates: str | CandidateSet = "surface",
@@ -143,7 +144,7 @@ def prepare(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, candidat
     pending = tuple(surf_pending[i] for i in pool_index) if cand is surface and surf_pending else ()
     return Prepared(engine, checker, basis, cand, count_reasons(cand_reach), pool_index,
                     [cand_reach[i] for i in pool_index], pool.tocsc(),
-                    {"reachability_s": t1 - t0, "visibility_s": t2 - t1}, pending)
+                    {"reachability_s": t1 - t0, "visibility_s": t2 - t1}, pending, occlusion)
 
 
 @dataclass(frozen=True)

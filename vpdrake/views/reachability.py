@@ -43,7 +43,7 @@ class ReachabilityChecker:
         from vpdrake.cell.diagram import populate_plant
 
         builder = RobotDiagramBuilder(time_step=0.0)
-        handles = populate_plant(builder.plant(), config, workpiece, spec, mode="robot")
+        handles = populate_plant(builder.plant(), config, workpiece, spec, mode="robot", workpiece_visual=False)
         builder.plant().Finalize()
         self.robot_diagram = builder.Build()
         plant = self.robot_diagram.plant()
