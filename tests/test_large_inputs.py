@@ -23,6 +23,18 @@ def test_the_estimate_is_near_the_measured_builds(triangles, views, workers, sec
     assert 0.6 * peak_mb < est.peak_bytes / 1e6 < 1.6 * peak_mb
 
 
+# Cold `vpdrake plan` runs (rays, one process): triangles, views, visibility seconds, the plan's peak MB.
+MEASURED_RAYS = [(1_362, 5_523, 14.7, 722), (1_394_688, 5_505, 19.9, 2_566)]
+
+
+@pytest.mark.parametrize("triangles, views, seconds, peak_mb", MEASURED_RAYS)
+def test_the_ray_estimate_is_near_the_measured_plans(triangles, views, seconds, peak_mb):
+    est = estimate_build(triangles, views, workers=8, method="rays")
+    assert est.workers == 1  # one process whatever the cores: memory does not grow with them
+    assert 0.6 * seconds < est.seconds < 1.6 * seconds
+    assert 0.6 * peak_mb < est.peak_bytes / 1e6 < 1.6 * peak_mb
+
+
 def test_the_estimate_grows_with_views_and_triangles():
     a, b = estimate_build(10_000, 1_000, workers=2), estimate_build(10_000, 2_000, workers=2)
     assert b.seconds - a.seconds == pytest.approx(a.seconds - estimate_build(10_000, 0, workers=2).seconds)

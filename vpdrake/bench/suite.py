@@ -82,6 +82,7 @@ def visibility_figures(n_views: int) -> dict:
 
 PLAN_TIME_LIMIT_S = 10.0  # `vpdrake plan`'s default --time-limit
 LARGE_PART = ("abc_mesh_1_scale_4", (1.3, -1.1, 1.13, 0.0, 0.0, 0.0))  # the seed's mesh at its pose (#16)
+HUGE_TRIANGLES = 1_300_000  # the size of #17's case: the default part subdivided to 1.39 M triangles
 
 
 def _plan_case(part: str | None, pose: tuple | None) -> dict:
@@ -101,7 +102,8 @@ def _plan_case(part: str | None, pose: tuple | None) -> dict:
         seconds = time.perf_counter() - t0
     cover = plan.cover
     # The program's cycle by the controller's movej profile at the cell's speed and acceleration (#15).
-    return {"seconds": seconds, "peak_rss_mb": watch.stop(), "views": len(plan.views), "bound": cover.bound,
+    return {"seconds": seconds, "peak_rss_mb": watch.stop(), "triangles": len(plan.prepared.engine.workpiece.mesh.faces),
+            "views": len(plan.views), "bound": cover.bound,
             "gap": cover.gap, "bound_method": cover.bound_method, "coverage": plan.coverage,
             "reachable_share": plan.prepared.basis.areas_m2()["reachable"] / plan.prepared.engine.samples.inspectable_area,
             "timings_s": plan.timings, "cycle": plan.path.timeline.cycle}
@@ -132,7 +134,34 @@ def plan_figure(large: bool = True) -> dict:
         out.update({"plan_seconds_large": g["seconds"], "plan_peak_rss_mb_large": g["peak_rss_mb"],
                     "plan_views_large": g["views"], "plan_bound_large": g["bound"],
                     "plan_large": g})
+    if large:
+        # The size limit's case (#17): the default part subdivided to 1.39 M triangles (the same surface).
+        with tempfile.TemporaryDirectory() as tmp:
+            path = _subdivided_default(HUGE_TRIANGLES, Path(tmp))
+            h = _run_plan_case(str(path), _default_pose())
+        out.update({"plan_seconds_huge": h["seconds"], "plan_peak_rss_mb_huge": h["peak_rss_mb"],
+                    "plan_triangles_huge": h.get("triangles"), "plan_huge": h})
     return out
+
+
+def _default_pose() -> tuple:
+    from vpdrake.mesh.workpieces import load_workpiece
+
+    return tuple(load_workpiece(None).pose_xyzrpy)
+
+
+def _subdivided_default(triangles: int, folder: Path) -> Path:
+    """The default part's mesh subdivided (4 triangles per triangle, the same surface) to ~`triangles`, as an OBJ."""
+    import trimesh
+
+    from vpdrake.mesh.workpieces import load_workpiece
+
+    mesh = load_workpiece(None).mesh
+    while len(mesh.faces) * 4 <= triangles * 1.5:
+        mesh = mesh.subdivide()
+    path = folder / "part.obj"
+    trimesh.Trimesh(mesh.vertices, mesh.faces).export(path)
+    return path
 
 
 def quality_figures(parts: list[tuple[str, tuple | None]], ks: tuple[int, ...], time_limit: float) -> dict:
@@ -261,11 +290,8 @@ def _scaling_setup(triangles: int, candidates: int):
     from vpdrake.planning.pipeline import make_candidates
 
     wp = load_workpiece(None)
-    mesh = wp.mesh
-    while len(mesh.faces) * 4 <= triangles * 1.5:
-        mesh = mesh.subdivide()
-    tmp = Path(tempfile.mkdtemp()) / "part.obj"
-    trimesh.Trimesh(mesh.vertices, mesh.faces).export(tmp)
+    tmp = _subdivided_default(triangles, Path(tempfile.mkdtemp()))
+    mesh = trimesh.load(tmp, force="mesh")
     big = load_workpiece(tmp, pose=wp.pose_xyzrpy)
     engine = CoverageEngine(CellConfig(noise=False), big, load_sensor_spec())
     poses = make_candidates("surface", engine).poses

@@ -79,14 +79,15 @@ _S_PER_VIEW_TRIANGLE = 0.21e-6
 _PROCESS_BYTES = 300e6
 _BYTES_PER_TRIANGLE = 1.42e3
 _BYTES_PER_VIEW = 10e3
-# The ray build (one process), fitted the same way to `vpdrake plan` runs (README): the Embree scenes'
-# build per triangle, ~2.7 ms per view whatever the triangles (the casts grow with their logarithm), and
-# the process's Drake/Open3D plus the mesh's copies (trimesh, the ray scene, the verification's renderer).
-_RAY_S_START = 1.0
-_RAY_S_PER_TRIANGLE = 2e-6
-_RAY_S_PER_VIEW = 0.0027
-_RAY_PROCESS_BYTES = 400e6
-_RAY_BYTES_PER_TRIANGLE = 1.0e3
+# The ray build (one process), fitted to cold `vpdrake plan` runs on the 2-core machine (docs/reliability.md):
+# 2.65 ms per view (the casts grow only with the log of the triangles), 3.7 us per triangle (the Embree
+# scene's build, slower casts), and the plan process's peak: 700 MB of Drake/VTK/Open3D plus 1.33 kB per
+# triangle (trimesh, the ray scene, the renderers that verify), 10 kB per view as above.
+_RAY_S_START = 0.0
+_RAY_S_PER_TRIANGLE = 3.7e-6
+_RAY_S_PER_VIEW = 0.00265
+_RAY_PROCESS_BYTES = 700e6
+_RAY_BYTES_PER_TRIANGLE = 1.33e3
 
 
 def worker_count(views: int, workers: int | None = None, chunk: int = 24) -> int:
