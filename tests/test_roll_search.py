@@ -124,3 +124,29 @@ def test_lazy_branches_complete_to_the_full_search_with_fewer_collision_checks(s
         if a.reachable:
             assert np.array_equal(a.q, b.q) and np.array_equal(a.branches, b.branches)
     assert n_lazy < 0.9 * n_full  # the other branches of every kept roll were most of the checks
+
+
+def test_a_sensor_in_collision_rules_out_every_branch(setup):
+    """The sensor-alone query against Drake's full check: where it reports the sensor in the cell, no branch is free."""
+    from vpdrake.robot.ur_kinematics import Q_HOME, UR10E, ik_solutions
+    from vpdrake.views.reachability import flange_target
+
+    checker, cand = setup
+    rng = np.random.default_rng(5)
+    # The candidates pushed towards the part along their optical axes: the sensor enters it more and more often.
+    poses = []
+    for X in cand.poses[:120]:
+        Y = X.copy()
+        Y[:3, 3] += X[:3, 2] * rng.uniform(0.0, 0.4)
+        poses.append(Y)
+    sols = ik_solutions(flange_target(np.array(poses), checker.X_WB, checker.X_FS), UR10E, q_ref=Q_HOME)
+    hit = free = 0
+    for X, branches in zip(poses, sols):
+        if not len(branches):
+            continue
+        if checker.sensor_collides(X):
+            hit += 1
+            assert not any(checker.is_free(q) for q in branches)
+        elif any(checker.is_free(q) for q in branches):
+            free += 1
+    assert hit >= 10 and free >= 10

@@ -74,10 +74,12 @@ class CellHandles:
 
 
 def populate_plant(plant: MultibodyPlant, config: CellConfig, workpiece: Workpiece,
-                   spec: SensorSpec, mode: str = "robot", workpiece_visual: bool = True) -> CellHandles:
+                   spec: SensorSpec, mode: str = "robot", workpiece_visual: bool = True,
+                   bracket: bool | None = None) -> CellHandles:
     """Add table, workpiece, sensor housing and (mode "robot") the UR10e to an unfinalized plant.
 
-    workpiece_visual=False leaves out the part's visual mesh (a plant that never renders or draws it)."""
+    workpiece_visual=False leaves out the part's visual mesh (a plant that never renders or draws it);
+    `bracket`: the sensor's mounting bracket too (default: on the robot only)."""
     world = plant.world_body()
     friction = CoulombFriction(0.8, 0.6)
     t = config.table
@@ -98,7 +100,7 @@ def populate_plant(plant: MultibodyPlant, config: CellConfig, workpiece: Workpie
     sensor_instance = plant.AddModelInstance("n35")
     sensor_body = plant.AddRigidBody("n35_sensor", sensor_instance,
                                      SpatialInertia(0.5, np.zeros(3), UnitInertia.SolidBox(*spec.housing_size)))
-    _add_housing_geometry(plant, sensor_body, spec, with_bracket=(mode == "robot"))
+    _add_housing_geometry(plant, sensor_body, spec, with_bracket=(mode == "robot") if bracket is None else bracket)
 
     robot = None
     if mode == "robot":

@@ -110,16 +110,20 @@ def seed_grid(bounds_W: np.ndarray, params: SeedGridParams = SeedGridParams(), t
 
 def look_at_rotation(direction: np.ndarray, roll: float = 0.0) -> np.ndarray:
     """R_WS (3x3) with +z along `direction`, +x as horizontal as possible, then rolled about +z."""
-    z = np.asarray(direction, dtype=float)
-    z = z / np.linalg.norm(z)
-    ref = np.array([0.0, 0.0, -1.0]) if abs(z[2]) < 0.99 else np.array([0.0, 1.0, 0.0])
+    return look_at_rotations(np.asarray(direction, dtype=float)[None], np.array([roll], dtype=float))[0]
+
+
+def look_at_rotations(directions: np.ndarray, rolls: np.ndarray) -> np.ndarray:
+    """`look_at_rotation` for many (direction, roll) pairs at once: (n, 3, 3)."""
+    z = directions / np.linalg.norm(directions, axis=1, keepdims=True)
+    ref = np.where((np.abs(z[:, 2]) < 0.99)[:, None], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0])
     # Image "down" (+y) points as much as possible towards world -z (or +y when looking vertically).
-    y = ref - z * (ref @ z)
-    y /= np.linalg.norm(y)
+    y = ref - z * np.einsum("ij,ij->i", ref, z)[:, None]
+    y /= np.linalg.norm(y, axis=1, keepdims=True)
     x = np.cross(y, z)
-    R = np.column_stack([x, y, z])
-    c, s = np.cos(roll), np.sin(roll)
-    return R @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    c, s = np.cos(rolls)[:, None], np.sin(rolls)[:, None]
+    # R = [x y z] @ Rz(roll): the rolled image axes are c x + s y and -s x + c y.
+    return np.stack([c * x + s * y, -s * x + c * y, z], axis=2)
 
 
 def seed_random(bounds_W: np.ndarray, n: int = 70, params: SeedGridParams = SeedGridParams(),
@@ -185,7 +189,7 @@ def surface_views(samples: SurfaceSamples, depth_range: tuple[float, float],
                   params: SurfaceCandidateParams = SurfaceCandidateParams()) -> CandidateSet:
     """Views that look at anchor samples along their normals, tilted, and from above for side faces."""
     standoff = params.standoff if params.standoff is not None else 0.5 * (depth_range[0] + depth_range[1])
-    poses, labels = [], []
+    points, directions, rolls, labels = [], [], [], []
     up = np.array([0.0, 0.0, 1.0])
     for i in _anchors(samples, params.anchor_spacing):
         p, n = samples.points[i], samples.normals[i]
@@ -208,9 +212,12 @@ def surface_views(samples: SurfaceSamples, depth_range: tuple[float, float],
             if d[2] > 0.2:  # the sensor cannot look up from below the table
                 continue
             for roll in np.radians(params.rolls_deg):
-                X = np.eye(4)
-                X[:3, :3] = look_at_rotation(d, roll)
-                X[:3, 3] = p - d * standoff
-                poses.append(X)
+                points.append(p - d * standoff)
+                directions.append(d)
+                rolls.append(roll)
                 labels.append(f"surface sample {i}")
-    return CandidateSet("surface", np.array(poses).reshape(-1, 4, 4), tuple(labels))
+    poses = np.tile(np.eye(4), (len(points), 1, 1))
+    if points:
+        poses[:, :3, :3] = look_at_rotations(np.array(directions), np.array(rolls))
+        poses[:, :3, 3] = points
+    return CandidateSet("surface", poses, tuple(labels))

@@ -58,6 +58,35 @@ class ReachabilityChecker:
         self.X_WB = handles.X_WB.GetAsMatrix4()
         self.X_FS = handles.X_FS.GetAsMatrix4()
         self.margin = margin
+        self._setup = (config, workpiece, spec)
+        self._sensor_alone = None
+
+    def sensor_collides(self, X_WS: np.ndarray) -> bool:
+        """The sensor (housing and bracket) at X_WS comes within the margin of the part or table, whatever the arm does.
+
+        Where it does, every IK branch of the pose collides: one query instead of one check per branch.
+        """
+        if self._sensor_alone is None:
+            from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+            from pydrake.systems.framework import DiagramBuilder
+
+            from vpdrake.cell.diagram import populate_plant
+
+            builder = DiagramBuilder()
+            plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+            populate_plant(plant, *self._setup, mode="sensor", workpiece_visual=False, bracket=True)
+            plant.Finalize()
+            diagram = builder.Build()
+            context = diagram.CreateDefaultContext()
+            # The plant filters world-vs-world pairs: every pair left is the sensor against the cell.
+            self._sensor_alone = (plant, scene_graph, context, plant.GetMyMutableContextFromRoot(context),
+                                  scene_graph.GetMyContextFromRoot(context))
+        from vpdrake.cell.diagram import sensor_pose_positions
+
+        plant, scene_graph, _, plant_context, sg_context = self._sensor_alone
+        plant.SetPositions(plant_context, sensor_pose_positions(np.asarray(X_WS, dtype=float)))
+        query = scene_graph.get_query_output_port().Eval(sg_context)
+        return any(p.distance < self.margin for p in query.ComputeSignedDistancePairwiseClosestPoints(self.margin))
 
     def is_free(self, q: np.ndarray) -> bool:
         """Configuration q (6,) is collision free with the cell's margin."""
@@ -105,7 +134,11 @@ class ReachabilityChecker:
                 reason = "out_of_reach" if status[i] == "out_of_reach" else "joint_limits"
                 out.append(Reach(reason, None, np.zeros((0, 6))))
                 continue
-            free = np.array([self.is_free(q) for q in branches], dtype=bool)
+            free = np.zeros(len(branches), dtype=bool)
+            free[0] = self.is_free(branches[0])
+            # A sensor that itself hits the cell leaves no branch free: one query instead of the other checks.
+            if len(branches) > 1 and (free[0] or not self.sensor_collides(poses[i])):
+                free[1:] = [self.is_free(q) for q in branches[1:]]
             ok = branches[free]
             out.append(Reach("ok", ok[0], ok) if len(ok) else Reach("collision", None, np.zeros((0, 6))))
         return out

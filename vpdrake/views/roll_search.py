@@ -71,7 +71,7 @@ def search_rolls(checker: ReachabilityChecker, cand: CandidateSet,
             branches = solutions[i * len(order) + r]
             # Ranked by the branch the checker would pick (the free one closest to home); the other branches
             # are collision checked only for the roll kept, the costly part of the search.
-            first = next((b for b, q in enumerate(branches) if checker.is_free(q)), None)
+            first = _first_free(checker, Xr, branches)
             if first is None:
                 continue
             c = checker.environment_clearance(branches[first], CLEARANCE_INFLUENCE_M)
@@ -106,6 +106,18 @@ def search_rolls(checker: ReachabilityChecker, cand: CandidateSet,
             reaches[i] = Reach(reason, None, np.zeros((0, 6)))
     return RollSearch(CandidateSet(cand.name, np.array(poses).reshape(-1, 4, 4), cand.labels), reaches,
                       np.array(rolls), np.array(clear), tried, () if all_branches else tuple(pending))
+
+
+def _first_free(checker: ReachabilityChecker, X_WS: np.ndarray, branches: np.ndarray) -> int | None:
+    """Index of the first collision-free branch, or None; a sensor in collision rules out every branch at once."""
+    for b, q in enumerate(branches):
+        if checker.is_free(q):
+            return b
+        # The first branch collided: where the sensor itself is the culprit, no branch can be free
+        # (a quarter of the rolls on the default part, with all their branches checked before).
+        if b == 0 and len(branches) > 1 and checker.sensor_collides(X_WS):
+            return None
+    return None
 
 
 def complete_branches(checker: ReachabilityChecker, reach: Reach, pending: np.ndarray) -> Reach:
