@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from vpdrake.bench.suite import _parts
+from vpdrake.bench.suite import bench_parts
 from vpdrake.cell.config import CellConfig
 from vpdrake.cell.sensor import load_sensor_spec
 from vpdrake.mesh.workpieces import load_workpiece
@@ -67,19 +67,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--parts", nargs="*", default=None, help="part names or mesh files (default: all six)")
     p.add_argument("--json", default=None, metavar="OUT")
     args = p.parse_args(argv)
-    parts = [(n, None) for n in args.parts] if args.parts else _parts(quick=False)
-    rows = [measure(n, pose) for n, pose in parts]
+    parts = [(n, None) for n in args.parts] if args.parts else bench_parts(quick=False)
     print(f"machine: {platform.machine()} {platform.processor() or ''}, {__import__('os').cpu_count()} cores")
     print("| part | candidates | reachable (nominal -> searched) | reachable share of inspectable | "
           f"views for {TARGET} of the nominal reachable area | views for {TARGET} of own reachable (gap) | "
           "reachability s |")
-    print("|---|---|---|---|---|---|---|")
-    for r in rows:
+    print("|---|---|---|---|---|---|---|", flush=True)
+    rows = []
+    for n, pose in parts:  # each row as soon as it is measured: a long run that is stopped keeps its rows
+        r = measure(n, pose)
+        rows.append(r)
         a, b = r["nominal"], r["searched"]
         print(f"| {r['part']} | {a['candidates']} | {a['reachable']} -> {b['reachable']} | "
               f"{a['reachable_share']:.1%} -> {b['reachable_share']:.1%} | {a['views_for_common']} -> "
               f"{b['views_for_common']} | {a['views_for_reachable']} ({a['gap']:.1%}) -> {b['views_for_reachable']} "
-              f"({b['gap']:.1%}) | {a['reachability_s']:.1f} -> {b['reachability_s']:.1f} |")
+              f"({b['gap']:.1%}) | {a['reachability_s']:.1f} -> {b['reachability_s']:.1f} |", flush=True)
     if args.json:
         from vpdrake.util.atomic import write_json_atomic
 

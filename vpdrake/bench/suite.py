@@ -367,7 +367,7 @@ def _growth(cases: list[dict]) -> dict:
     return {k: v for k, v in out.items() if v is not None}
 
 
-def _parts(quick: bool) -> list[tuple[str, tuple | None]]:
+def bench_parts(quick: bool) -> list[tuple[str, tuple | None]]:
     """The bundled parts, and the seed's two meshes at its poses where they are present."""
     from vpdrake.util.folders import SEED_MESHES_DIR
 
@@ -408,7 +408,7 @@ def run(quick: bool = False, progress: Callable[[str], None] | None = None, mode
         res.update(plan_figure(large=not quick))
     if "quality" in only:
         say("plan quality")
-        res["quality"] = quality_figures(_parts(quick), (3, 5) if quick else (3, 5, 10, 20, 30),
+        res["quality"] = quality_figures(bench_parts(quick), (3, 5) if quick else (3, 5, 10, 20, 30),
                                          2.0 if quick else 20.0)
     if models:
         say("trained models")
