@@ -75,9 +75,15 @@ def visibility_figures(n_views: int) -> dict:
     cands = make_candidates("surface", engine)
     reaches = checker.check_many(cands.poses[: 4 * n_views])
     ok = [i for i, r in enumerate(reaches) if r.reachable][:n_views]
-    t0 = time.perf_counter()
-    build_visibility_matrix(engine, cands.poses[ok], np.array([reaches[i].q for i in ok]), use_cache=False)
-    return {"visibility_views": len(ok), "visibility_views_per_s": len(ok) / (time.perf_counter() - t0)}
+    out: dict = {"visibility_views": len(ok)}
+    # Both occlusion methods on the same views, side by side: rendered depth images and rays.
+    for method, key in (("render", "visibility_views_per_s"), ("rays", "visibility_views_per_s_rays")):
+        t0 = time.perf_counter()
+        build_visibility_matrix(engine, cands.poses[ok], np.array([reaches[i].q for i in ok]), use_cache=False,
+                                method=method)
+        out[key] = len(ok) / (time.perf_counter() - t0)
+    out["visibility_rays_speedup"] = out["visibility_views_per_s_rays"] / out["visibility_views_per_s"]
+    return out
 
 
 PLAN_TIME_LIMIT_S = 10.0  # `vpdrake plan`'s default --time-limit
@@ -109,8 +115,8 @@ def _plan_case(part: str | None, pose: tuple | None) -> dict:
             "timings_s": plan.timings, "cycle": plan.path.timeline.cycle}
 
 
-def _run_plan_case(part: str | None, pose: tuple | None) -> dict:
-    """_plan_case in a fresh process, so that its cold start and its peak memory are its own."""
+def run_plan_case(part: str | None, pose: tuple | None) -> dict:
+    """A cold `vpdrake plan` of one part in a fresh process (its cold start and peak memory its own): _plan_case's figures."""
     args = [sys.executable, "-m", "vpdrake.bench.suite", "--plan-case", part or "", *map(str, pose or ())]
     r = subprocess.run(args, capture_output=True, text=True, timeout=7200)
     if r.returncode != 0:
@@ -123,14 +129,14 @@ def plan_figure(large: bool = True) -> dict:
     abc_mesh_1_scale_4 at its pose: seconds, peak memory, views and their proven bound."""
     from vpdrake.util.folders import SEED_MESHES_DIR
 
-    d = _run_plan_case(None, None)
+    d = run_plan_case(None, None)
     out = {"plan_seconds_default": d["seconds"], "plan_peak_rss_mb_default": d["peak_rss_mb"],
            "plan_views_default": d["views"], "plan_bound_default": d["bound"],
            "plan_coverage_default": d["coverage"], "cycle_seconds_default": d["cycle"]["total_s"],
            "cycle_default": d["cycle"], "plan_default": d}
     mesh = SEED_MESHES_DIR / f"{LARGE_PART[0]}.STL"
     if large and mesh.is_file():
-        g = _run_plan_case(str(mesh), LARGE_PART[1])
+        g = run_plan_case(str(mesh), LARGE_PART[1])
         out.update({"plan_seconds_large": g["seconds"], "plan_peak_rss_mb_large": g["peak_rss_mb"],
                     "plan_views_large": g["views"], "plan_bound_large": g["bound"],
                     "plan_large": g})
@@ -138,7 +144,7 @@ def plan_figure(large: bool = True) -> dict:
         # The size limit's case (#17): the default part subdivided to 1.39 M triangles (the same surface).
         with tempfile.TemporaryDirectory() as tmp:
             path = _subdivided_default(HUGE_TRIANGLES, Path(tmp))
-            h = _run_plan_case(str(path), _default_pose())
+            h = run_plan_case(str(path), _default_pose())
         out.update({"plan_seconds_huge": h["seconds"], "plan_peak_rss_mb_huge": h["peak_rss_mb"],
                     "plan_triangles_huge": h.get("triangles"), "plan_huge": h})
     return out

@@ -1,0 +1,77 @@
+"""The README's plan-quality table: `vpdrake plan` per part as a user runs it, cold, with what it proved and cost.
+
+Run: `python -m vpdrake.bench.plans [--parts NAME|FILE ...] [--json OUT]`. For each part (the bundled four and
+the seed's two meshes at its poses) it runs the `vpdrake` command in a fresh process with an empty cache
+and reads its plan.json: views for 0.95 of the reachable area, the proven lower bound, the gap and how
+it was proven, the reachable share of the inspectable surface, the wall time of the whole command
+(imports, exports and verification included), its peak memory and the program's cycle time. Each row is
+printed as soon as it is measured.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from vpdrake.bench.suite import bench_parts
+
+
+def plan_row(part: str, pose: tuple | None) -> dict:
+    """One cold `vpdrake plan` of `part`: plan.json's figures, the command's wall seconds and peak RSS (MB)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "out"
+        cmd = [sys.executable, "-m", "vpdrake.cli.main", "plan", part, "--out", str(out)]
+        if pose is not None:
+            cmd += ["--pose", *map(str, pose)]
+        env = {**os.environ, "VPDRAKE_CACHE": str(Path(tmp) / "cache")}
+        t0 = time.perf_counter()
+        proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        _, status, usage = os.wait4(proc.pid, 0)
+        seconds = time.perf_counter() - t0
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        err = proc.stderr.read() if proc.stderr else ""
+        if proc.returncode != 0:
+            raise RuntimeError(f"vpdrake plan {part} failed ({proc.returncode}): {err.strip().splitlines()[-1:]}")
+        doc = json.loads((out / "plan.json").read_text())
+    w = doc["workpiece"]
+    return {"part": w["name"], "views": len(doc["views"]), "bound": doc["planner"]["bound"],
+            "gap": doc["planner"]["gap"], "method": doc["planner"]["method"],
+            "reachable_share": w["reachable_area_m2"] / w["inspectable_area_m2"],
+            "coverage_of_reachable": doc["coverage"]["reachable"], "seconds": seconds,
+            "peak_rss_mb": usage.ru_maxrss / 1024, "cycle_s": doc["cycle"]["total_s"],
+            "candidates": doc["candidates"]["count"], "timings_s": doc["timings_s"]}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m vpdrake.bench.plans", description=__doc__.splitlines()[0])
+    p.add_argument("--parts", nargs="*", default=None, help="part names or mesh files (default: all six)")
+    p.add_argument("--json", default=None, metavar="OUT")
+    args = p.parse_args(argv)
+    parts = [(n, None) for n in args.parts] if args.parts else bench_parts(quick=False)
+    print(f"machine: {platform.machine()} {platform.processor() or ''}, {os.cpu_count()} cores")
+    print("| part | candidates | views (0.95 of reachable) | proven bound | gap | method | reachable share "
+          "| plan s (cold) | peak MB | cycle s |")
+    print("|---|---|---|---|---|---|---|---|---|---|", flush=True)
+    rows = []
+    for part, pose in parts:
+        r = plan_row(str(part), pose)
+        rows.append(r)
+        print(f"| {r['part']} | {r['candidates']:,} | {r['views']} | {r['bound']:g} | {r['gap']:.1%} | {r['method']} "
+              f"| {r['reachable_share']:.1%} | {r['seconds']:.0f} | {r['peak_rss_mb']:,.0f} | {r['cycle_s']:.1f} |",
+              flush=True)
+    if args.json:
+        from vpdrake.util.atomic import write_json_atomic
+
+        write_json_atomic(args.json, rows)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
