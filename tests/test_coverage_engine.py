@@ -210,3 +210,28 @@ def test_rays_and_rendered_images_agree_with_the_robot_in_view(spec):
     for j in (0, len(ok) - 1):
         assert np.array_equal(np.flatnonzero(engine.measure_rays(poses[j], qs[j])), cols[j])
 
+
+
+def test_skipping_unreachable_views_changes_no_column_and_no_plan(spec, tmp_path, monkeypatch):
+    """Visibility is measured for the reachable views only: measuring every candidate, then dropping the
+    unreachable ones, gives the same matrix and the same plan (no view's column depends on another's)."""
+    from vpdrake.planning.selection import plan_views
+    from vpdrake.views.candidates import surface_views
+
+    monkeypatch.setenv("VPDRAKE_CACHE", str(tmp_path / "cache"))
+    config, wp = CellConfig(noise=False), load_workpiece("flange")
+    engine = CoverageEngine(config, wp, spec)
+    cands = surface_views(engine.samples, (spec.depth_min, spec.depth_max))
+    poses = cands.poses[::9]
+    reaches = ReachabilityChecker(config, wp, spec).check_many(poses)
+    ok = np.array([r.reachable for r in reaches])
+    assert 0.2 < ok.mean() < 0.95
+    # Unreachable views get the sensor alone (NaN joints): they are measured, then dropped.
+    qs = np.array([r.q if r.reachable else np.full(6, np.nan) for r in reaches])
+    every = build_visibility_matrix(engine, poses, qs, method="rays", use_cache=False).matrix
+    only = build_visibility_matrix(engine, poses[ok], qs[ok], method="rays", use_cache=False).matrix
+    assert (every[:, np.flatnonzero(ok)] != only).nnz == 0
+    w = engine.samples.areas
+    a = plan_views(every[:, np.flatnonzero(ok)], w, target_fraction=0.9, planner="greedy")
+    b = plan_views(only, w, target_fraction=0.9, planner="greedy")
+    assert list(a.views) == list(b.views) and a.covered_area == b.covered_area
