@@ -25,6 +25,11 @@ _PROGRESS_RTOL = 1e-9
 _DEFLECTION = 1.5
 # Slack (relative to the target) keeping float rounding of the reduced costs from dropping a view.
 _CORE_SLACK_RTOL = 1e-9
+# Views a descent starts with active (_Active): this many times t, at least _ACTIVE_MIN; all views are
+# priced at least every _PRICE_EVERY steps.
+_ACTIVE_FACTOR = 3
+_ACTIVE_MIN = 50
+_PRICE_EVERY = 10
 # Floor of the Polyak numerator (relative to the bound) once the bound meets the target, so steps stay > 0.
 _STEP_FLOOR_RTOL = 1e-12
 
@@ -106,10 +111,21 @@ class CoverageDual:
         return g
 
     def descend(self, u: np.ndarray, t: int, target: float) -> Iterator[tuple[float, np.ndarray]]:
-        """Polyak steps towards `target` (a t-view coverage achieved): yields (best bound so far, its u)."""
+        """Polyak steps towards `target` (a t-view coverage achieved): yields (best bound so far, its u).
+
+        A step prices only the active views (`_Active`); all views are priced, making the value a bound,
+        wherever it could be a new best (the active value is never above the full one, so no step that
+        would improve the bound is missed) and every _PRICE_EVERY steps.
+        """
         step, stall, best, best_u, d = _STEP0, 0, math.inf, u, None
+        active = _Active(self._At, self._scores(u), t)
+        k = 0
         while step >= _STEP_MIN:
-            val, top = self.value(u, t)
+            val, top = active.value(self.w, u, t)
+            if k % _PRICE_EVERY == 0 or val < best * (1.0 - _PROGRESS_RTOL):
+                val, top = self.value(u, t)
+                active.extend(self._At, self._scores(u), t)
+            k += 1
             if val < best * (1.0 - _PROGRESS_RTOL):
                 best, best_u, stall = val, u, 0
             else:
@@ -134,6 +150,31 @@ class CoverageDual:
             if nn == 0.0:
                 return
             u = np.clip(u - step * max(val - target, _STEP_FLOOR_RTOL * val) / nn * g, 0.0, self.w)
+
+
+class _Active:
+    """The views a descent prices every step: those of highest score at its start, and any that entered the
+    top t when all were priced. Near the LP optimum a few hundred views take turns in the top t (the welded
+    frame: 217 of 2,390; workpiece_1: 154 of 10,870), so a step costs a fraction of a full product."""
+
+    def __init__(self, At: sp.csr_matrix, s: np.ndarray, t: int) -> None:
+        k = min(len(s), max(_ACTIVE_MIN, _ACTIVE_FACTOR * t))
+        self.cols = np.sort(np.argpartition(-s, k - 1)[:k]) if k < len(s) else np.arange(len(s))
+        self._At = At[self.cols]
+
+    def value(self, w: np.ndarray, u: np.ndarray, t: int) -> tuple[float, np.ndarray]:
+        """(The bound over the active views only, not a bound over all; the t active views attaining it)."""
+        s = self._At @ u
+        top = np.argpartition(-s, t - 1)[:t] if t < len(s) else np.arange(len(s))
+        return float((w - u).sum() + s[top].sum()), self.cols[top]
+
+    def extend(self, At: sp.csr_matrix, s: np.ndarray, t: int) -> None:
+        """Activate the views of the t highest full scores `s` that are not active yet."""
+        top = np.argpartition(-s, t - 1)[:t] if t < len(s) else np.arange(len(s))
+        new = np.setdiff1d(top, self.cols)
+        if len(new):
+            self.cols = np.union1d(self.cols, new)
+            self._At = At[self.cols]
 
 
 def max_coverage_dual(dual: CoverageDual, covered: np.ndarray, k: int, area: float) -> Iterator[float]:

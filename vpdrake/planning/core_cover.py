@@ -5,14 +5,15 @@ The Lagrangian refutes counts up to about the LP bound. Past it, with a cover of
 selections of n - 1 views matter, and at the Lagrangian's multipliers most views cannot be part of one
 (forcing them in drives the bound below the target, bounds.core_views). Over the few views left, with
 the rows merged again, HiGHS decides exactly whether n - 1 views reach the target: infeasible proves the
-cover optimal; a cover found there is a better plan. Meanwhile the multipliers also suggest covers (their
-top-scoring views, completed greedily and shrunk): a cover of fewer views shrinks the gap from above.
+cover optimal; a cover found there is a better plan. By turns with the Lagrangian, a local search looks for
+a cover of one view fewer (greedy.CoverSearch): a better cover shrinks the gap from above.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -20,7 +21,7 @@ import scipy.sparse as sp
 
 from vpdrake.planning.bounds import CoverageDual, core_views, set_cover_dual
 from vpdrake.planning.cover_plan import merge_identical_rows, union_mask
-from vpdrake.planning.greedy import lazy_greedy, shrink_cover
+from vpdrake.planning.greedy import CoverSearch, lazy_greedy, shrink_cover
 from vpdrake.planning.mip import MIP_MAX_NNZ, MipResult, MipTask, cpu_threads, solve_in_subprocess
 
 # Share of the time left that the Lagrangian gets before the core MIP takes the rest.
@@ -30,9 +31,10 @@ LAGRANGIAN_SHARE = 0.5
 _MERGE_FACTOR = 4
 # HiGHS's dual bound is a float within its tolerances of an integer count: round up only past this slack.
 _VIEW_BOUND_SLACK = 1e-6
-# Lagrangian steps between two tries of the multipliers' cover (a greedy completion and a shrink, ~20 ms on
-# the flange): one in 20 costs a few % of the steps, and found the flange's 8-view cover after 820 steps.
-_HEURISTIC_EVERY = 20
+# Seconds of one turn of the Lagrangian or the cover search (_alternate): a few hundred steps of either.
+_TURN_S = 0.5
+# Their turns while a core MIP runs in its worker: short, so the worker stops soon after they settle its question.
+_SIDE_TURN_S = 0.1
 
 
 @dataclass(frozen=True)
@@ -53,7 +55,7 @@ class _Descent:
         self.dual, self.M, self.target = dual, M, target
         self.cover = np.asarray(start, dtype=np.int64)
         self.bound, self.method, self.u = lb, lb_method, None
-        self._R = M.tocsr()  # rows of M, for the shrinks of candidate covers
+        self.R = M.tocsr()  # rows of M, for the cover search and its shrinks
         self._steps = set_cover_dual(dual, M, self.cover, target, lb)
         self.running = True
 
@@ -64,7 +66,6 @@ class _Descent:
 
     def run(self, until: float) -> None:
         """Step until `until` (time.time()), the incumbent is proven optimal or the descent ends."""
-        steps, tried = 0, None
         while self.bound < self.n and time.time() < until:
             try:
                 b, self.u = next(self._steps)
@@ -72,10 +73,6 @@ class _Descent:
                 self.running = False
                 return
             self.raise_bound(b, "lagrangian", restart=False)
-            steps += 1
-            if steps % _HEURISTIC_EVERY == 0 and self.u is not tried and self.bound < self.n - 1:
-                tried = self.u
-                self.offer(self._multiplier_cover(self.u, until))
 
     def raise_bound(self, b: int, method: str, restart: bool = True) -> None:
         """Take a proven bound b where it is tighter; `restart`: aim the descent at the counts still open."""
@@ -98,31 +95,24 @@ class _Descent:
         self._steps = set_cover_dual(self.dual, self.M, self.cover, self.target, self.bound, u0=self.u)
         self.running = True
 
-    def _multiplier_cover(self, u: np.ndarray, until: float) -> np.ndarray:
-        """The n - 1 views of highest multiplier score, completed greedily to the target, then shrunk."""
-        s = self.dual._scores(u)
-        t = self.n - 1
-        top = np.argpartition(-s, t - 1)[:t] if t < len(s) else np.arange(len(s))
-        extra, _, _ = lazy_greedy(self.M, self.dual.w, target=self.target, initial=top)
-        views = np.concatenate([top, np.asarray(extra, dtype=np.int64)])
-        if len(views) > self.n:  # too far off to shrink below the incumbent: skip the polish
-            return views
-        return shrink_cover(self.M, self.dual.w, views, self.target, until, self._R)
-
 
 def prove_cover(dual: CoverageDual, M: sp.csc_matrix, start: np.ndarray, target: float, lb: int, lb_method: str,
                 deadline: float) -> CoverProof:
     """Lower-bound the fewest views of merged matrix M (weights dual.w) reaching `target` (m^2), given a cover
     `start` (greedy order) and a proven bound lb, and look for a cover of fewer views; stops by `deadline`.
 
-    The Lagrangian runs for LAGRANGIAN_SHARE of the time left, then a core MIP wherever a core is small
-    enough for HiGHS, the Lagrangian again, and so on until the cover is proven optimal or time runs out
-    (its cores shrink as it converges, and each proven count narrows the next core).
+    The Lagrangian (by turns with the cover search) runs for LAGRANGIAN_SHARE of the time left or until it
+    ends, then a core MIP wherever a core is small enough for HiGHS, the Lagrangian again, and so on until
+    the cover is proven optimal or time runs out (its cores shrink as it converges, and each proven count
+    narrows the next core). Where the descent has ended and no core fits, the search has the time left.
     """
     lag = _Descent(dual, M, start, target, lb, lb_method)
+    search = CoverSearch(M, dual.w, target, lag.cover, lag.R)
     core_size = 0
-    lag.run(time.time() + (deadline - time.time()) * LAGRANGIAN_SHARE)
-    while lag.bound < lag.n and lag.u is not None and time.time() < deadline:
+    while lag.bound < lag.n and time.time() < deadline:
+        _alternate(lag, search, time.time() + (deadline - time.time()) * LAGRANGIAN_SHARE)
+        if lag.bound >= lag.n or lag.u is None:
+            continue
         picked = _fitting_core(dual, M, lag.u, lag.n, lag.bound, target, deadline)
         if picked is not None:
             t, core, Mc, wc = picked
@@ -130,13 +120,50 @@ def prove_cover(dual: CoverageDual, M: sp.csc_matrix, start: np.ndarray, target:
                 lag.raise_bound(t + 1, "core")
             else:
                 core_size = len(core)
-                if not _core_mip(t, core, Mc, wc, target, deadline, lag):
-                    break  # HiGHS ran out of time on it
-        elif not lag.running:
-            break
-        if lag.bound < lag.n:
-            lag.run(time.time() + (deadline - time.time()) * LAGRANGIAN_SHARE)
+                # Half the time left, not all: a core taken early (loose multipliers) can be far harder than
+                # the one a few more seconds of the Lagrangian leave (welded frame: 658 views for 41 at 5 s,
+                # HiGHS unfinished at 10 s; proven at once a second later, from the better multipliers).
+                _core_mip(t, core, Mc, wc, target, time.time() + (deadline - time.time()) * LAGRANGIAN_SHARE, lag,
+                          search)
+        elif not lag.running:  # the descent has ended and no core fits: only a better cover can help now
+            _alternate(lag, search, deadline)
+            if not lag.running:
+                break
     return CoverProof(lag.bound, lag.method, lag.cover, core_size)
+
+
+def _alternate(lag: _Descent, search: CoverSearch, until: float) -> None:
+    """The Lagrangian and the cover search by turns of _TURN_S until `until`, the incumbent is proven optimal, or
+    the descent ends or starts again (a core MIP may go on from there), whichever comes first.
+
+    One thread, two jobs that each need seconds on some part (the welded frame's bound 42 takes the
+    Lagrangian ~3 s, its 42-view cover the search ~8 s): turns give each its share without knowing which
+    will finish first. With the descent ended, the search has the turns to itself.
+    """
+    ended = not lag.running
+    for _ in _turns(lag, search, _TURN_S, until):
+        if lag.bound >= lag.n or time.time() >= until or lag.running == ended:
+            return
+
+
+def _turns(lag: _Descent, search: CoverSearch, turn: float, until: float = math.inf) -> Iterator[None]:
+    """Turns of `turn` s (to `until` at most), the Lagrangian's (while it runs) and the search's; one item each.
+
+    A cover the search finds goes to the Lagrangian (it aims below it, afresh) and back to the search.
+    """
+    while lag.bound < lag.n:
+        if lag.running:
+            lag.run(min(until, time.time() + turn))
+            yield
+            if lag.bound >= lag.n:
+                return
+        if search.n != lag.n:  # a core MIP found a smaller cover
+            search.aim_below(lag.cover)
+        found = search.run(min(until, time.time() + turn))
+        if found is not None:
+            lag.offer(shrink_cover(lag.M, lag.dual.w, found, lag.target, until, lag.R))
+            search.aim_below(lag.cover)
+        yield
 
 
 def _fitting_core(dual: CoverageDual, M: sp.csc_matrix, u: np.ndarray, n: int, bound: int, target: float,
@@ -159,16 +186,21 @@ def _fitting_core(dual: CoverageDual, M: sp.csc_matrix, u: np.ndarray, n: int, b
 
 
 def _core_mip(t: int, core: np.ndarray, Mc: sp.csc_matrix, wc: np.ndarray, target: float, deadline: float,
-              lag: _Descent) -> bool:
-    """HiGHS on the core: can t of its views reach the target? Its answer goes into `lag` (infeasible refutes t
-    for every view set; a cover found is a better incumbent). False where it proved and found nothing."""
+              lag: _Descent, search: CoverSearch) -> bool:
+    """HiGHS on the core until `deadline`: can t of its views reach the target? Its answer goes into `lag`
+    (infeasible refutes t for every view set; a cover found is a better incumbent). False where it proved
+    and found nothing."""
     scale = float(wc.mean())
     Mc.sort_indices()
     task = MipTask(kind="set_cover", indptr=Mc.indptr, indices=Mc.indices, shape=Mc.shape, weights=wc / scale,
                    rhs=target / scale, start=np.zeros(0, dtype=np.int64), deadline=deadline, max_views=t)
     # Always in a worker process killed at the deadline: even a small core's root can outrun HiGHS's own
-    # limit by seconds, and the worker's ~0.3 s start is small next to the Lagrangian before it.
-    res = solve_in_subprocess(replace(task, threads=cpu_threads()), iter(()))
+    # limit by seconds, and the worker's ~0.3 s start is small next to the Lagrangian before it. Meanwhile
+    # the Lagrangian and the search go on here, in short turns, on a core of their own (HiGHS's branching is
+    # mostly serial); the worker is stopped once they settle its question.
+    side = _turns(lag, search, _SIDE_TURN_S)
+    res = solve_in_subprocess(replace(task, threads=max(1, cpu_threads() - 1)), side,
+                              lambda: lag.bound > t or lag.n <= t)
     if res.infeasible:  # no t views of the core, hence none at all, reach the target
         lag.raise_bound(t + 1, "core mip")
         return True

@@ -23,6 +23,10 @@ from vpdrake.util.sparse import column_rows
 
 # A swap must add more than this share of the area it loses: equal-area swaps would cycle forever.
 _SWAP_GAIN_RTOL = 1e-9
+# CoverSearch: views dropped per round, and the share of area a round may lose and still be taken (sideways
+# moves let the search cross the wide plateaus of equal-area selections instead of stopping on them).
+_PERTURB_VIEWS = 2
+_ACCEPT_RTOL = 1e-4
 
 
 def lazy_greedy(A: sp.csc_matrix, w: np.ndarray, *, k: int | None = None, target: float | None = None,
@@ -122,6 +126,58 @@ def shrink_cover(M: sp.csc_matrix, w: np.ndarray, views: np.ndarray, target: flo
             break
         best = np.asarray(lazy_greedy(M, w, candidates=trial)[0], dtype=np.int64)
     return best
+
+
+class CoverSearch:
+    """Iterated local search for a cover of one view fewer than the incumbent: drop a few views at random, add
+    back as many greedily, swap-polish, and go on from the result unless it lost area (beyond a hair).
+
+    Resumable (`run` until a time, then again); seeded, so a run of the same length repeats itself. It finds
+    what shrinking alone misses: the ribbed housing's 11-view cover in 11 rounds (0.9 s), the welded
+    frame's 42 in 381 (8 s), where shrinking stops at 12 and 43.
+    """
+
+    def __init__(self, M: sp.csc_matrix, w: np.ndarray, target: float, cover: np.ndarray,
+                 R: sp.csr_matrix | None = None, seed: int = 0) -> None:
+        self.M, self.w, self.target = M, w, target
+        self.R = M.tocsr() if R is None else R
+        self.rng = np.random.default_rng(seed)
+        self.aim_below(cover)
+
+    def aim_below(self, cover: np.ndarray) -> None:
+        """Look for a cover of len(cover) - 1 views, from the cover without its last (least adding) view."""
+        self.n = len(cover)
+        self.current = np.asarray(cover[:-1], dtype=np.int64)
+        self.area = float(self.w[union_mask(self.M, self.current)].sum())
+
+    def run(self, until: float) -> np.ndarray | None:
+        """Search until `until` (time.time()); a cover of n - 1 views once found (then aim_below it), else None."""
+        aim = self.n - 1
+        while aim > 0 and time.time() < until:
+            drop = self.rng.choice(aim, min(_PERTURB_VIEWS, aim), replace=False)
+            trial = _greedy_add(self.M, self.R, self.w, np.delete(self.current, drop), aim)
+            trial = swap_search(self.M, self.w, trial, until, self.R)
+            area = float(self.w[union_mask(self.M, trial)].sum())
+            if area >= self.area * (1.0 - _ACCEPT_RTOL):  # a sideways move too: plateaus are wide here
+                self.current, self.area = trial, area
+            if self.area >= self.target:
+                return self.current
+        return None
+
+
+def _greedy_add(M: sp.csc_matrix, R: sp.csr_matrix, w: np.ndarray, views: np.ndarray, size: int) -> np.ndarray:
+    """`views` topped up to `size` views, each added the one that covers the most area still uncovered."""
+    sel = [int(j) for j in views]
+    count = np.zeros(M.shape[0], dtype=np.int64)
+    for j in sel:
+        count[column_rows(M, j)] += 1
+    while len(sel) < size:
+        gains = _column_sums(R, np.flatnonzero(count == 0), w)
+        gains[sel] = -1.0
+        j = int(np.argmax(gains))
+        sel.append(j)
+        count[column_rows(M, j)] += 1
+    return np.asarray(sel, dtype=np.int64)
 
 
 def greedy_plan(A: sp.csc_matrix, w: np.ndarray, coverable_m2: float, *, k: int | None = None,
