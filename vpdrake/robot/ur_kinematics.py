@@ -341,6 +341,13 @@ def ik_solutions(X_BT: np.ndarray, params: URParams = UR10E, q_ref: np.ndarray |
     q, exists, repeat = _ik_analytic(X, params, np.full(n, ref[5]))
     q, in_lim = _wrap_to_limits(q, np.broadcast_to(ref, q.shape), params.lower, params.upper)
     keep = exists & in_lim & ~repeat
+    if q_ref is not None:
+        # Every pose's branches sorted at once by distance to q_ref; a stable sort keeps the
+        # b = 4s + 2w + e order among equals, and the dropped branches (inf) go last.
+        d = np.where(keep, ((q - ref) ** 2).sum(axis=-1), np.inf)
+        order = np.argsort(d, axis=1, kind="stable")
+        q_sorted = np.take_along_axis(q, order[..., None], axis=1)
+        return [q_sorted[i, :c].copy() for i, c in enumerate(keep.sum(axis=1))]
     out = []
     for qk, kk in zip(q, keep):
         sols = qk[kk]

@@ -151,11 +151,11 @@ def count_reasons(reaches: Sequence[Reach]) -> dict[str, int]:
 
 
 def rotate_about_optical_axis(X_WS: np.ndarray, angle: float) -> np.ndarray:
-    """The same view rolled by `angle` (rad) about its own +z."""
+    """The same view (4, 4), or views (n, 4, 4), rolled by `angle` (rad) about its own +z."""
     c, s = np.cos(angle), np.sin(angle)
     R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    X = X_WS.copy()
-    X[:3, :3] = X_WS[:3, :3] @ R
+    X = np.array(X_WS, dtype=float)
+    X[..., :3, :3] = X[..., :3, :3] @ R
     return X
 
 

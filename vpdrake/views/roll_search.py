@@ -60,7 +60,8 @@ def search_rolls(checker: ReachabilityChecker, cand: CandidateSet,
     poses, reaches, rolls, clear, pending = [], [], [], [], []
     tried = 0
     # Every rolled pose's IK in one batched solve: cheap next to the collision checks, unlike pose by pose.
-    rolled = np.array([[rotate_about_optical_axis(X, np.radians(off)) for off in order] for X in cand.poses])
+    rolled = np.stack([rotate_about_optical_axis(cand.poses, np.radians(off)) for off in order], axis=1) \
+        if len(cand) else np.zeros((0, len(order), 4, 4))
     solutions = ik_solutions(flange_target(rolled.reshape(-1, 4, 4), checker.X_WB, checker.X_FS), UR10E,
                              q_ref=Q_HOME) if len(rolled) else []
     for i, X in enumerate(cand.poses):
