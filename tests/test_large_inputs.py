@@ -56,3 +56,31 @@ def test_score_prints_the_estimate_first_and_shows_progress(tmp_path, capfd, mon
     built = re.search(r"visibility: \d+ views in", err)
     assert built and err.index("views x 12 triangles") < built.start()
     assert "score: 2 poses in" in err
+
+
+def test_the_ray_build_starts_no_worker_processes(tmp_path, monkeypatch):
+    """The plan's build holds the mesh once: it runs in this process whatever the cores (no pool, no copies)."""
+    import numpy as np
+
+    from vpdrake.cell.config import CellConfig
+    from vpdrake.cell.sensor import load_sensor_spec
+    from vpdrake.coverage import matrix
+    from vpdrake.coverage.engine import CoverageEngine
+    from vpdrake.mesh.workpieces import load_workpiece
+    from vpdrake.planning.pipeline import make_candidates
+
+    monkeypatch.setenv("VPDRAKE_CACHE", str(tmp_path / "cache"))
+    engine = CoverageEngine(CellConfig(noise=False), load_workpiece("flange"), load_sensor_spec())
+    poses = make_candidates("surface", engine).poses[:200]
+
+    def no_pool(*args, **kwargs):
+        raise AssertionError("a worker pool was started")
+
+    monkeypatch.setattr(matrix, "ProcessPoolExecutor", no_pool)
+    M = matrix.build_visibility_matrix(engine, poses, None, workers=8, method="rays", use_cache=False).matrix
+    assert M.shape == (len(engine.samples), 200) and M.nnz > 0
+    with pytest.raises(AssertionError, match="pool"):  # the rendered build on 8 workers would start one
+        matrix.build_visibility_matrix(engine, poses, None, workers=8, method="render", use_cache=False)
+    # And the columns are the views one by one, in order.
+    for j in (0, 57, 199):
+        assert np.array_equal(M[:, j].nonzero()[0], np.flatnonzero(engine.measure_rays(poses[j])))
