@@ -1,18 +1,22 @@
 """The proven bounds of view selection, exercised directly: brute force on small random instances, the LP
 written out here (scipy's linprog), and closed forms. On these instances HiGHS would close the MIP at once
 and the Lagrangian would never run inside `select_views`, so it is called here by itself, and once through
-the driver with the MIP replaced by one that only lets the bound run."""
+the driver with the MIP replaced by one that only lets the bound run. On 150 views a descent prices only
+its active views most steps; the local searches are checked by brute force over every swap and against
+the fewest views."""
 
 from __future__ import annotations
 
 import itertools
 import math
+import time
 
 import numpy as np
 import pytest
 import scipy.sparse as sp
 from scipy.optimize import linprog
 
+from vpdrake.planning import bounds as bounds_module
 from vpdrake.planning import selection
 from vpdrake.planning.bounds import (
     CoverageDual,
@@ -24,7 +28,7 @@ from vpdrake.planning.bounds import (
     set_cover_lower_bound,
 )
 from vpdrake.planning.cover_plan import coverable_area, merge_identical_rows, union_mask
-from vpdrake.planning.greedy import greedy_max_coverage, lazy_greedy, shrink_cover
+from vpdrake.planning.greedy import CoverSearch, greedy_max_coverage, lazy_greedy, shrink_cover, swap_search
 from vpdrake.planning.mip import MipResult
 from vpdrake.planning.selection import select_views
 
@@ -205,3 +209,70 @@ def test_core_mip_proves_the_fewest_views_where_the_lagrangian_stops_one_short(m
     assert len(plan.views) == fewest == plan.bound and plan.optimal and plan.gap == 0.0
     assert plan.covered_area >= target * (1 - 1e-9)
     assert plan.bound_method == ("core mip" if lagrangian < fewest else "lagrangian")
+
+
+def lp_fewest(A: sp.csc_matrix, w: np.ndarray, target: float) -> float:
+    """The LP relaxation min sum x s.t. sum w.y >= target, y_i <= sum_j A_ij x_j, 0 <= x, y <= 1 (by linprog)."""
+    m, n = A.shape
+    D = A.toarray().astype(float)
+    cost = np.concatenate([np.ones(n), np.zeros(m)])
+    A_ub = np.vstack([np.hstack([-D, np.eye(m)]), np.concatenate([np.zeros(n), -w])[None, :]])
+    res = linprog(cost, A_ub=A_ub, b_ub=np.concatenate([np.zeros(m), [-target]]), bounds=(0.0, 1.0), method="highs")
+    assert res.status == 0
+    return res.fun
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_descent_pricing_only_its_active_views_still_bounds_and_reaches_the_lp(monkeypatch, seed):
+    # 150 views, of which a descent starts with ~50 active: the restricted steps really run here.
+    A, w = random_instance(seed, n_samples=80, n_views=150, density=0.04)
+    M, wm = merge_identical_rows(A, w)
+    active_sizes = []
+    init = bounds_module._Active.__init__
+
+    def spy(self, *args):
+        init(self, *args)
+        active_sizes.append(len(self.cols))
+
+    monkeypatch.setattr(bounds_module._Active, "__init__", spy)
+    k = 4
+    lp = lp_max_coverage(M, wm, k)
+    covered = union_mask(M, greedy_max_coverage(A, w, k=k).views)
+    values = list(max_coverage_dual(CoverageDual(M, wm), covered, k, float(wm[covered].sum())))
+    assert active_sizes and active_sizes[0] < M.shape[1]
+    assert min(values) >= lp * (1 - 1e-9) and values[-1] <= lp * (1 + 1e-4)
+    # Set cover: every bound is at most the LP's ceiling (so at most the fewest views), and within one of it.
+    target = 0.9 * coverable_area(A, w)
+    order = np.asarray(lazy_greedy(M, wm, target=target)[0])
+    found = [b for b, _ in set_cover_dual(CoverageDual(M, wm), M, order, target, 1)]
+    lp_ceiling = math.ceil(lp_fewest(M, wm, target) - 1e-9)
+    assert lp_ceiling - 1 <= max(found) <= lp_ceiling < len(order)
+    assert all(size < M.shape[1] for size in active_sizes)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_swap_search_leaves_no_swap_that_adds_area(seed):
+    A, w = random_instance(seed, n_samples=60, n_views=16, density=0.15)
+    M, wm = merge_identical_rows(A, w)
+    start = np.random.default_rng(seed).choice(M.shape[1], 4, replace=False)
+    out = swap_search(M, wm, start, math.inf)
+    area = float(wm[union_mask(M, out)].sum())
+    assert len(set(out.tolist())) == 4 and area >= float(wm[union_mask(M, start)].sum())
+    for pos, j in itertools.product(range(4), range(M.shape[1])):  # brute force over every single swap
+        if j not in out:
+            swapped = out.copy()
+            swapped[pos] = j
+            assert float(wm[union_mask(M, swapped)].sum()) <= area * (1 + 1e-9)
+
+
+@pytest.mark.parametrize("seed", [323, 425, 460, 544, 600])  # shrinking stops one view above the fewest
+def test_cover_search_finds_the_cover_of_one_view_fewer_that_shrinking_misses(seed):
+    A, w = random_instance(seed, n_samples=60, n_views=16, density=0.15)
+    target = 0.9 * coverable_area(A, w)
+    M, wm = merge_identical_rows(A, w)
+    order = shrink_cover(M, wm, np.asarray(lazy_greedy(M, wm, target=target)[0]), target, math.inf)
+    fewest = brute_fewest(A, w, target)
+    assert len(order) == fewest + 1
+    found = CoverSearch(M, wm, target, order, seed=0).run(time.time() + 30)
+    assert found is not None and len(set(found.tolist())) == len(found) == fewest
+    assert float(wm[union_mask(M, found)].sum()) >= target
