@@ -51,11 +51,11 @@ class _Descent:
     """The set-cover Lagrangian, resumable, with the incumbent cover it aims below and the proven bound."""
 
     def __init__(self, dual: CoverageDual, M: sp.csc_matrix, start: np.ndarray, target: float, lb: int,
-                 lb_method: str) -> None:
+                 lb_method: str, R: sp.csr_matrix | None = None) -> None:
         self.dual, self.M, self.target = dual, M, target
         self.cover = np.asarray(start, dtype=np.int64)
         self.bound, self.method, self.u = lb, lb_method, None
-        self.R = M.tocsr()  # rows of M, for the cover search and its shrinks
+        self.R = M.tocsr() if R is None else R  # rows of M, for the cover search and its shrinks
         self._steps = set_cover_dual(dual, M, self.cover, target, lb)
         self.running = True
 
@@ -97,16 +97,17 @@ class _Descent:
 
 
 def prove_cover(dual: CoverageDual, M: sp.csc_matrix, start: np.ndarray, target: float, lb: int, lb_method: str,
-                deadline: float) -> CoverProof:
+                deadline: float, R: sp.csr_matrix | None = None) -> CoverProof:
     """Lower-bound the fewest views of merged matrix M (weights dual.w) reaching `target` (m^2), given a cover
     `start` (greedy order) and a proven bound lb, and look for a cover of fewer views; stops by `deadline`.
+    `R` is M in CSR, where the caller has it.
 
     The Lagrangian (by turns with the cover search) runs for LAGRANGIAN_SHARE of the time left or until it
     ends, then a core MIP wherever a core is small enough for HiGHS, the Lagrangian again, and so on until
     the cover is proven optimal or time runs out (its cores shrink as it converges, and each proven count
     narrows the next core). Where the descent has ended and no core fits, the search has the time left.
     """
-    lag = _Descent(dual, M, start, target, lb, lb_method)
+    lag = _Descent(dual, M, start, target, lb, lb_method, R)
     search = CoverSearch(M, dual.w, target, lag.cover, lag.R)
     core_size = 0
     while lag.bound < lag.n and time.time() < deadline:
@@ -137,8 +138,8 @@ def _alternate(lag: _Descent, search: CoverSearch, until: float) -> None:
     the descent ends or starts again (a core MIP may go on from there), whichever comes first.
 
     One thread, two jobs that each need seconds on some part (the welded frame's bound 42 takes the
-    Lagrangian ~3 s, its 42-view cover the search ~8 s): turns give each its share without knowing which
-    will finish first. With the descent ended, the search has the turns to itself.
+    Lagrangian ~3 s, its 42-view cover the search ~2 s; workpiece_1's bound the Lagrangian all it gets):
+    turns give each its share without knowing which will finish first. With the descent ended, the search has the turns to itself.
     """
     ended = not lag.running
     for _ in _turns(lag, search, _TURN_S, until):

@@ -25,7 +25,7 @@ from vpdrake.util.sparse import column_rows
 _SWAP_GAIN_RTOL = 1e-9
 # CoverSearch: views dropped per round, and the share of area a round may lose and still be taken (sideways
 # moves let the search cross the wide plateaus of equal-area selections instead of stopping on them).
-_PERTURB_VIEWS = 2
+_PERTURB_VIEWS = 3
 _ACCEPT_RTOL = 1e-4
 
 
@@ -132,9 +132,10 @@ class CoverSearch:
     """Iterated local search for a cover of one view fewer than the incumbent: drop a few views at random, add
     back as many greedily, swap-polish, and go on from the result unless it lost area (beyond a hair).
 
-    Resumable (`run` until a time, then again); seeded, so a run of the same length repeats itself. It finds
-    what shrinking alone misses: the ribbed housing's 11-view cover in 11 rounds (0.9 s), the welded
-    frame's 42 in 381 (8 s), where shrinking stops at 12 and 43.
+    Resumable (`run` until a time, then again); seeded, so it repeats itself. It finds what shrinking alone
+    misses: the flange's 8-view cover in 3 rounds, the ribbed housing's 11 in 8 (0.8 s), the welded frame's
+    42 in 102 (1.8 s), where shrinking stops at 9, 12 and 43 (dropping 2 views a round: 10, 11 and 381
+    rounds; 1 view: none found).
     """
 
     def __init__(self, M: sp.csc_matrix, w: np.ndarray, target: float, cover: np.ndarray,

@@ -24,7 +24,7 @@ from vpdrake.planning.cover_plan import (
     check_target,
     coverable,
     finish_plan,
-    merge_identical_rows,
+    merged_rows,
     sample_weights,
     union_mask,
 )
@@ -106,21 +106,22 @@ def _record(values: Iterator, into: list) -> Iterator:
 def _improve_by_mip(A: sp.csc_matrix, w: np.ndarray, greedy: CoverPlan, coverable_m2: float, *, k: int | None,
                     target_area: float | None, deadline: float, t0: float) -> CoverPlan:
     """The HiGHS plan from greedy's polished start, never worse than the start, with the tightest proven bound."""
-    M, wm = merge_identical_rows(A, w)
+    R, wm = merged_rows(A, w)
+    M = R.tocsc()
     polish_deadline = time.time() + (deadline - time.time()) * _POLISH_SHARE
     scale = float(wm.mean())  # objective in "mean merged row" units suits HiGHS's tolerances
     dual = CoverageDual(M, wm)
     if k is not None:
-        start = swap_search(M, wm, greedy.views, polish_deadline)
+        start = swap_search(M, wm, greedy.views, polish_deadline, R)
         covered_m = union_mask(M, start)
         side = max_coverage_dual(dual, covered_m, k, float(wm[covered_m].sum()))
         latest: list = [math.inf]
         rhs = float(k)
     else:
         target = check_target(float(target_area), coverable_m2)
-        start = shrink_cover(M, wm, greedy.views, target, polish_deadline)
+        start = shrink_cover(M, wm, greedy.views, target, polish_deadline, R)
         if len(M.indices) > MIP_MAX_NNZ:  # too large for HiGHS whole: the Lagrangian, then the core MIP
-            proof = prove_cover(dual, M, start, target, int(greedy.bound), greedy.bound_method, deadline)
+            proof = prove_cover(dual, M, start, target, int(greedy.bound), greedy.bound_method, deadline, R)
             views, gains, covered = lazy_greedy(A, w, candidates=proof.cover)
             if len(views) >= len(start) or float(w[covered].sum()) < target:  # never worse than the start
                 views, gains, covered = lazy_greedy(A, w, candidates=start)
