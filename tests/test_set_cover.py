@@ -13,6 +13,7 @@ import scipy.sparse as sp
 from vpdrake.planning import mip, selection
 from vpdrake.planning.cover_plan import (
     InfeasibleTargetError,
+    column_sums,
     coverable_area,
     coverage_curve,
     covered_area,
@@ -271,3 +272,13 @@ def test_large_model_route_respects_time_limit(monkeypatch):
     assert plan.bound_method in ("counting", "lagrangian", "core", "core mip")
     assert plan.covered_area >= 0.95 * coverable_area(A, w) * (1 - 1e-9)
     assert plan.covered_area == pytest.approx(union_area(A, w, plan.views), rel=1e-9)
+
+
+def test_column_sums_match_the_dense_product_with_empty_columns_anywhere():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        D = rng.random((30, 12)) < 0.1
+        D[:, rng.integers(12, size=3)] = False  # empty columns, the first and last among them at times
+        v = rng.random(30)
+        assert np.allclose(column_sums(sp.csc_matrix(D), v), D.T.astype(float) @ v, rtol=1e-14, atol=0.0)
+    assert np.array_equal(column_sums(sp.csc_matrix((5, 4), dtype=bool), np.ones(5)), np.zeros(4))

@@ -12,7 +12,7 @@ from collections.abc import Iterator
 import numpy as np
 import scipy.sparse as sp
 
-from vpdrake.planning.cover_plan import AREA_RTOL, union_mask
+from vpdrake.planning.cover_plan import AREA_RTOL, column_sums, union_mask
 
 # Polyak step length factor to start from: 2 is the top of the range (0, 2] where the method converges.
 _STEP0 = 2.0
@@ -43,7 +43,7 @@ def _dot(a: np.ndarray, b: np.ndarray) -> float:
 def online_bound(A: sp.csc_matrix, w: np.ndarray, k: int, covered: np.ndarray, area: float,
                  coverable_m2: float) -> float:
     """Upper bound (m^2) on any k-view coverage from one solution: area + its k largest marginal gains."""
-    marginal = A.T @ np.where(covered, 0.0, w)
+    marginal = column_sums(A, np.where(covered, 0.0, w))
     return min(coverable_m2, area + float(np.sort(marginal)[::-1][:k].sum()))
 
 
@@ -66,7 +66,7 @@ def set_cover_lower_bound(A: sp.csc_matrix, w: np.ndarray, target: float) -> int
     """Fewest views whose individual areas could sum to `target` (a valid lower bound on any cover)."""
     if target <= 0:
         return 0
-    col_area = np.sort(A.T @ w)[::-1]
+    col_area = np.sort(column_sums(A, w))[::-1]
     return int(min(np.searchsorted(np.cumsum(col_area), target) + 1, len(col_area)))
 
 

@@ -14,6 +14,7 @@ from vpdrake.planning.cover_plan import (
     CoverPlan,
     canonical_matrix,
     check_target,
+    column_sums,
     coverable,
     finish_plan,
     sample_weights,
@@ -45,7 +46,7 @@ def lazy_greedy(A: sp.csc_matrix, w: np.ndarray, *, k: int | None = None, target
     cand = np.arange(A.shape[1]) if candidates is None else np.unique(np.asarray(candidates, dtype=np.int64))
     uncovered = np.where(covered, 0.0, w)
     if candidates is None:  # every view: no column copy of A (22 M entries on the largest part)
-        gains0 = A.T @ uncovered
+        gains0 = column_sums(A, uncovered)
     else:
         gains0 = A[:, cand].T @ uncovered if len(cand) else np.zeros(0)
     heap = [(-float(g), int(j)) for g, j in zip(gains0, cand) if g > 0]
