@@ -101,10 +101,10 @@ def block(tmp_path_factory) -> Path:
 
 
 @pytest.mark.parametrize("signum", SIGNALS, ids=lambda s: signal.Signals(s).name)
-def test_plan_stops_during_the_visibility_build(block, tmp_path, signum):
+def test_plan_stops_during_the_rendered_visibility_build(block, tmp_path, signum):
     cache = tmp_path / "cache"  # cold: the build must run
-    w = Watched([sys.executable, "-m", "vpdrake.cli.main", "plan", str(block), "--out", str(tmp_path / "out")],
-                tmp_path, {"VPDRAKE_CACHE": str(cache)})
+    w = Watched([sys.executable, "-m", "vpdrake.cli.main", "plan", str(block), "--out", str(tmp_path / "out"),
+                 "--occlusion", "render"], tmp_path, {"VPDRAKE_CACHE": str(cache)})
     w.wait_for("visibility")
     deadline = time.time() + 60
     while len(w.descendants()) < 2 and time.time() < deadline:  # the workers are up
@@ -114,6 +114,19 @@ def test_plan_stops_during_the_visibility_build(block, tmp_path, signum):
     elapsed, err = w.stop(signum)
     _check_stopped(w, signum, elapsed, err)
     assert _all_gone(workers)
+    assert not (tmp_path / "out").exists() and _leftovers(tmp_path) == []
+
+
+@pytest.mark.parametrize("signum", SIGNALS, ids=lambda s: signal.Signals(s).name)
+def test_plan_stops_during_the_ray_visibility_build(tmp_path, signum):
+    """The default build runs in the process itself (Embree's threads): the signal stops it there."""
+    w = Watched([sys.executable, "-m", "vpdrake.cli.main", "plan", "bracket", "--out", str(tmp_path / "out")],
+                tmp_path, {"VPDRAKE_CACHE": str(tmp_path / "cache")})
+    w.wait_for("visibility")  # the estimate line: the build (5,523 views, seconds) has begun
+    time.sleep(0.5)
+    elapsed, err = w.stop(signum)
+    _check_stopped(w, signum, elapsed, err)
+    assert "visibility: 5,523 views in" not in err  # stopped before the build ended
     assert not (tmp_path / "out").exists() and _leftovers(tmp_path) == []
 
 
