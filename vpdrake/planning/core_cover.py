@@ -22,7 +22,7 @@ import scipy.sparse as sp
 from vpdrake.planning.bounds import CoverageDual, core_views, set_cover_dual
 from vpdrake.planning.cover_plan import merge_identical_rows, union_mask
 from vpdrake.planning.greedy import CoverSearch, lazy_greedy, shrink_cover
-from vpdrake.planning.mip import MIP_MAX_NNZ, MipResult, MipTask, cpu_threads, solve_in_subprocess
+from vpdrake.planning.mip import MIP_MAX_NNZ, MipTask, cpu_threads, solve_in_subprocess
 
 # Share of the time left that the Lagrangian gets before the core MIP takes the rest.
 LAGRANGIAN_SHARE = 0.5
@@ -139,10 +139,13 @@ def _alternate(lag: _Descent, search: CoverSearch, until: float) -> None:
 
     One thread, two jobs that each need seconds on some part (the welded frame's bound 42 takes the
     Lagrangian ~3 s, its 42-view cover the search ~2 s; workpiece_1's bound the Lagrangian all it gets):
-    turns give each its share without knowing which will finish first. With the descent ended, the search has the turns to itself.
+    turns give each its share without knowing which will finish first. With the descent ended, the search
+    has the turns to itself.
     """
     ended = not lag.running
     for _ in _turns(lag, search, _TURN_S, until):
+        # lag.running == ended: the descent has ended since the call (a core MIP may take over), or, ended at
+        # the call, a cover found has started it again
         if lag.bound >= lag.n or time.time() >= until or lag.running == ended:
             return
 
@@ -187,10 +190,10 @@ def _fitting_core(dual: CoverageDual, M: sp.csc_matrix, u: np.ndarray, n: int, b
 
 
 def _core_mip(t: int, core: np.ndarray, Mc: sp.csc_matrix, wc: np.ndarray, target: float, deadline: float,
-              lag: _Descent, search: CoverSearch) -> bool:
+              lag: _Descent, search: CoverSearch) -> None:
     """HiGHS on the core until `deadline`: can t of its views reach the target? Its answer goes into `lag`
-    (infeasible refutes t for every view set; a cover found is a better incumbent). False where it proved
-    and found nothing."""
+    (infeasible refutes t for every view set; its dual bound holds for every cover of at most t views; a
+    cover found is a better incumbent)."""
     scale = float(wc.mean())
     Mc.sort_indices()
     task = MipTask(kind="set_cover", indptr=Mc.indptr, indices=Mc.indices, shape=Mc.shape, weights=wc / scale,
@@ -204,15 +207,13 @@ def _core_mip(t: int, core: np.ndarray, Mc: sp.csc_matrix, wc: np.ndarray, targe
                               lambda: lag.bound > t or lag.n <= t)
     if res.infeasible:  # no t views of the core, hence none at all, reach the target
         lag.raise_bound(t + 1, "core mip")
-        return True
-    before = (lag.bound, lag.n)
+        return
     if not math.isnan(res.dual_bound):
         # A cover of at most t views lies in the core (with t - k more views it is a t-view selection reaching
         # the target, and those use core views only): the core's bound holds for it, t + 1 for the others.
         lag.raise_bound(min(math.ceil(res.dual_bound - _VIEW_BOUND_SLACK), t + 1), "core mip")
     if res.views is not None:
         lag.offer(_topped_up(lag.M, lag.dual.w, core[res.views], target))
-    return (lag.bound, lag.n) != before
 
 
 def _topped_up(M: sp.csc_matrix, w: np.ndarray, views: np.ndarray, target: float) -> np.ndarray:
