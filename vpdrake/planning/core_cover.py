@@ -35,6 +35,8 @@ _VIEW_BOUND_SLACK = 1e-6
 _TURN_S = 0.5
 # Their turns while a core MIP runs in its worker: short, so the worker stops soon after they settle its question.
 _SIDE_TURN_S = 0.1
+# The shortest turn of a cover search that gains nothing, as a share of the Lagrangian's turn.
+_LEAST_SEARCH_TURN = 0.5
 
 
 @dataclass(frozen=True)
@@ -111,7 +113,7 @@ def prove_cover(dual: CoverageDual, M: sp.csc_matrix, start: np.ndarray, target:
     search = CoverSearch(M, dual.w, target, lag.cover, lag.R)
     core_size = 0
     while lag.bound < lag.n and time.time() < deadline:
-        _alternate(lag, search, time.time() + (deadline - time.time()) * LAGRANGIAN_SHARE)
+        _alternate(lag, search, time.time() + (deadline - time.time()) * LAGRANGIAN_SHARE, deadline)
         if lag.bound >= lag.n or lag.u is None:
             continue
         picked = _fitting_core(dual, M, lag.u, lag.n, lag.bound, target, deadline)
@@ -127,13 +129,13 @@ def prove_cover(dual: CoverageDual, M: sp.csc_matrix, start: np.ndarray, target:
                 _core_mip(t, core, Mc, wc, target, time.time() + (deadline - time.time()) * LAGRANGIAN_SHARE, lag,
                           search)
         elif not lag.running:  # the descent has ended and no core fits: only a better cover can help now
-            _alternate(lag, search, deadline)
+            _alternate(lag, search, deadline, deadline)
             if not lag.running:
                 break
     return CoverProof(lag.bound, lag.method, lag.cover, core_size)
 
 
-def _alternate(lag: _Descent, search: CoverSearch, until: float) -> None:
+def _alternate(lag: _Descent, search: CoverSearch, until: float, deadline: float) -> None:
     """The Lagrangian and the cover search by turns of _TURN_S until `until`, the incumbent is proven optimal, or
     the descent ends or starts again (a core MIP may go on from there), whichever comes first.
 
@@ -143,18 +145,20 @@ def _alternate(lag: _Descent, search: CoverSearch, until: float) -> None:
     has the turns to itself.
     """
     ended = not lag.running
-    for _ in _turns(lag, search, _TURN_S, until):
+    for _ in _turns(lag, search, _TURN_S, until, deadline):
         # lag.running == ended: the descent has ended since the call (a core MIP may take over), or, ended at
         # the call, a cover found has started it again
         if lag.bound >= lag.n or time.time() >= until or lag.running == ended:
             return
 
 
-def _turns(lag: _Descent, search: CoverSearch, turn: float, until: float = math.inf) -> Iterator[None]:
+def _turns(lag: _Descent, search: CoverSearch, turn: float, until: float, deadline: float) -> Iterator[None]:
     """Turns of `turn` s (to `until` at most), the Lagrangian's (while it runs) and the search's; one item each.
 
-    A cover the search finds goes to the Lagrangian (it aims below it, afresh) and back to the search.
+    A search round begun may run on to `deadline`. A cover the search finds goes to the Lagrangian (it aims
+    below it, afresh) and back to the search.
     """
+    search_turn = turn
     while lag.bound < lag.n:
         if lag.running:
             lag.run(min(until, time.time() + turn))
@@ -163,10 +167,16 @@ def _turns(lag: _Descent, search: CoverSearch, turn: float, until: float = math.
                 return
         if search.n != lag.n:  # a core MIP found a smaller cover
             search.aim_below(lag.cover)
-        found = search.run(min(until, time.time() + turn))
+        before = search.best_area
+        found = search.run(min(until, time.time() + (search_turn if lag.running else turn)), deadline)
         if found is not None:
-            lag.offer(shrink_cover(lag.M, lag.dual.w, found, lag.target, until, lag.R))
+            lag.offer(shrink_cover(lag.M, lag.dual.w, found, lag.target, deadline, lag.R))
             search.aim_below(lag.cover)
+        # A search that gained no area in its turn gets half the next (down to half the Lagrangian's):
+        # on workpiece_1 it stalls at 0.995 of the target while the bound still climbs; on the welded frame it
+        # gains in most turns until it finds its cover.
+        stalled = found is None and search.best_area <= before
+        search_turn = max(turn * _LEAST_SEARCH_TURN, search_turn / 2) if stalled else turn
         yield
 
 
@@ -202,7 +212,7 @@ def _core_mip(t: int, core: np.ndarray, Mc: sp.csc_matrix, wc: np.ndarray, targe
     # limit by seconds, and the worker's ~0.3 s start is small next to the Lagrangian before it. Meanwhile
     # the Lagrangian and the search go on here, in short turns, on a core of their own (HiGHS's branching is
     # mostly serial); the worker is stopped once they settle its question.
-    side = _turns(lag, search, _SIDE_TURN_S)
+    side = _turns(lag, search, _SIDE_TURN_S, deadline, deadline)
     res = solve_in_subprocess(replace(task, threads=max(1, cpu_threads() - 1)), side,
                               lambda: lag.bound > t or lag.n <= t)
     if res.infeasible:  # no t views of the core, hence none at all, reach the target

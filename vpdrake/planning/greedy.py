@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import heapq
+import math
 import time
 from dataclasses import replace
 
@@ -151,17 +152,24 @@ class CoverSearch:
         self.n = len(cover)
         self.current = np.asarray(cover[:-1], dtype=np.int64)
         self.area = float(self.w[union_mask(self.M, self.current)].sum())
+        self.best_area = self.area  # the most area n - 1 views have reached so far
 
-    def run(self, until: float) -> np.ndarray | None:
-        """Search until `until` (time.time()); a cover of n - 1 views once found (then aim_below it), else None."""
+    def run(self, until: float, deadline: float = math.inf) -> np.ndarray | None:
+        """Search until `until` (time.time()); a cover of n - 1 views once found (then aim_below it), else None.
+
+        A round begun goes to its end, or to `deadline`: a polish cut wherever a turn happens to end would
+        make the search's course depend on the machine's load (it found the welded frame's cover in one
+        run at 4.4 s and not by 10 s in the next).
+        """
         aim = self.n - 1
         while aim > 0 and time.time() < until:
             drop = self.rng.choice(aim, min(_PERTURB_VIEWS, aim), replace=False)
             trial = _greedy_add(self.M, self.R, self.w, np.delete(self.current, drop), aim)
-            trial = swap_search(self.M, self.w, trial, until, self.R)
+            trial = swap_search(self.M, self.w, trial, deadline, self.R)
             area = float(self.w[union_mask(self.M, trial)].sum())
             if area >= self.area * (1.0 - _ACCEPT_RTOL):  # a sideways move too: plateaus are wide here
                 self.current, self.area = trial, area
+                self.best_area = max(self.best_area, area)
             if self.area >= self.target:
                 return self.current
         return None
