@@ -1,9 +1,9 @@
 """The default plan's proven gap per part, on saved instances (#16): views, bound, gap, method, seconds.
 
-Run `python -m vpdrake.bench.cover_gap save DIR [NAME ...]` once: `prepare()` on each part of `bench_parts` (the
+Run `python -m vpdrake.bench.cover_gap save DIR [--parts NAME ...]` once: `prepare()` on each part of `bench_parts` (the
 bundled four and the seed's meshes at their poses) and DIR/NAME.npz with its pool matrix, the reachable
 sample areas and the target fraction that `vpdrake plan` (--coverage 0.95) hands `plan_views`. Then
-`python -m vpdrake.bench.cover_gap run DIR [--time-limit S] [NAME ...]` plans each saved instance in turn,
+`python -m vpdrake.bench.cover_gap run DIR [--time-limit S] [--parts NAME ...]` plans each saved instance in turn,
 in this one process, and prints a line per part with the load average when it ended.
 """
 
@@ -66,20 +66,20 @@ def run(folder: Path, seconds: float, names: list[str]) -> None:
 
 
 def main() -> None:
-    """`save DIR [NAME ...]` or `run DIR [--time-limit S] [NAME ...]`."""
+    """`save DIR [--parts NAME ...]` or `run DIR [--time-limit S] [--parts NAME ...]`."""
     p = argparse.ArgumentParser(prog="python -m vpdrake.bench.cover_gap", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="cmd", required=True)
     for name in ("save", "run"):
         c = sub.add_parser(name)
         c.add_argument("dir", type=Path)
-        c.add_argument("names", nargs="*", help="parts by name (file stem); default: all")
+        c.add_argument("--parts", nargs="+", default=[], metavar="NAME", help="parts by name (file stem); default: all")
     r = sub.choices["run"]
     r.add_argument("--time-limit", type=float, default=10.0, help="plan_views's time limit (s), the CLI's default")
     args = p.parse_args()
     if args.cmd == "save":
-        save(args.dir, args.names)
+        save(args.dir, args.parts)
     else:
-        run(args.dir, args.time_limit, args.names)
+        run(args.dir, args.time_limit, args.parts)
 
 
 if __name__ == "__main__":
