@@ -12,14 +12,11 @@ planning seconds. The old sampler lives here only, for this comparison.
 
 from __future__ import annotations
 
-import argparse
-import os
-import platform
 import time
 
 import numpy as np
 
-from vpdrake.bench.suite import _parts
+from vpdrake.bench.tables import part_arguments, print_header, save_rows
 from vpdrake.cell.config import CellConfig
 from vpdrake.cell.sensor import load_sensor_spec
 from vpdrake.coverage.samples import sample_surface
@@ -123,29 +120,23 @@ def measure(name: str, pose, tours: int = 10, seed: int = 0) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m vpdrake.bench.paths", description=__doc__.splitlines()[0])
-    p.add_argument("--parts", nargs="*", default=None, help="part names or mesh files (default: all six)")
-    p.add_argument("--tours", type=int, default=10, help="seeded tours of 8 views per part (default 10)")
-    p.add_argument("--json", default=None, metavar="OUT")
-    args = p.parse_args(argv)
-    parts = [(n, None) for n in args.parts] if args.parts else _parts(quick=False)
-    rows = [measure(n, pose, tours=args.tours) for n, pose in parts]
-    print(f"machine: {platform.machine()} {platform.processor() or ''}, {os.cpu_count()} cores")
-    print("| part | colliding moves | solved: sampler / OMPL | movej s on moves both solve | s per solved move | "
-          "vias per move | min clearance mm | planning s per move |")
-    print("|---|---|---|---|---|---|---|---|")
-    for r in rows:
+    args, parts = part_arguments(
+        "python -m vpdrake.bench.paths", __doc__, argv,
+        lambda p: p.add_argument("--tours", type=int, default=10, help="seeded tours of 8 views per part (default 10)"))
+    print_header(["part", "colliding moves", "solved: sampler / OMPL", "movej s on moves both solve",
+                  "s per solved move", "vias per move", "min clearance mm", "planning s per move"])
+    rows = []
+    for n, pose in parts:  # each row as soon as it is measured
+        r = measure(n, pose, tours=args.tours)
+        rows.append(r)
         a, b = r["sampler"], r["ompl"]
         print(f"| {r['part']} | {r['moves']} | {a['success']:.0%} / {b['success']:.0%} | "
               f"{a['motion_s_common']:.1f} / {b['motion_s_common']:.1f} ({r['common']}) | "
               f"{a['motion_s_per_move']:.2f} / {b['motion_s_per_move']:.2f} | "
               f"{a['vias_per_move']:.1f} / {b['vias_per_move']:.1f} | "
               f"{a['min_clearance_m'] * 1000:.1f} / {b['min_clearance_m'] * 1000:.1f} | "
-              f"{a['planning_s_per_move']:.2f} / {b['planning_s_per_move']:.2f} |")
-    if args.json:
-        from vpdrake.util.atomic import write_json_atomic
-
-        write_json_atomic(args.json, rows)
+              f"{a['planning_s_per_move']:.2f} / {b['planning_s_per_move']:.2f} |", flush=True)
+    save_rows(args.json, rows)
     return 0
 
 

@@ -10,17 +10,15 @@ printed as soon as it is measured.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-from vpdrake.bench.suite import bench_parts
+from vpdrake.bench.tables import part_arguments, print_header, save_rows
 
 
 def plan_row(part: str, pose: tuple | None) -> dict:
@@ -50,15 +48,9 @@ def plan_row(part: str, pose: tuple | None) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m vpdrake.bench.plans", description=__doc__.splitlines()[0])
-    p.add_argument("--parts", nargs="*", default=None, help="part names or mesh files (default: all six)")
-    p.add_argument("--json", default=None, metavar="OUT")
-    args = p.parse_args(argv)
-    parts = [(n, None) for n in args.parts] if args.parts else bench_parts(quick=False)
-    print(f"machine: {platform.machine()} {platform.processor() or ''}, {os.cpu_count()} cores")
-    print("| part | candidates | views (0.95 of reachable) | proven bound | gap | method | reachable share "
-          "| plan s (cold) | peak MB | cycle s |")
-    print("|---|---|---|---|---|---|---|---|---|---|", flush=True)
+    args, parts = part_arguments("python -m vpdrake.bench.plans", __doc__, argv)
+    print_header(["part", "candidates", "views (0.95 of reachable)", "proven bound", "gap", "method", "reachable share",
+                  "plan s (cold)", "peak MB", "cycle s"])
     rows = []
     for part, pose in parts:
         r = plan_row(str(part), pose)
@@ -66,10 +58,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"| {r['part']} | {r['candidates']:,} | {r['views']} | {r['bound']:g} | {r['gap']:.1%} | {r['method']} "
               f"| {r['reachable_share']:.1%} | {r['seconds']:.0f} | {r['peak_rss_mb']:,.0f} | {r['cycle_s']:.1f} |",
               flush=True)
-    if args.json:
-        from vpdrake.util.atomic import write_json_atomic
-
-        write_json_atomic(args.json, rows)
+    save_rows(args.json, rows)
     return 0
 
 

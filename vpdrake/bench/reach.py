@@ -8,14 +8,11 @@ covering 0.95 of the inspectable area both can reach and of each one's own reach
 
 from __future__ import annotations
 
-import argparse
-import json
-import platform
 import time
 
 import numpy as np
 
-from vpdrake.bench.suite import bench_parts
+from vpdrake.bench.tables import part_arguments, print_header, save_rows
 from vpdrake.cell.config import CellConfig
 from vpdrake.cell.sensor import load_sensor_spec
 from vpdrake.mesh.workpieces import load_workpiece
@@ -63,16 +60,10 @@ def measure(name: str, pose) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m vpdrake.bench.reach", description=__doc__.splitlines()[0])
-    p.add_argument("--parts", nargs="*", default=None, help="part names or mesh files (default: all six)")
-    p.add_argument("--json", default=None, metavar="OUT")
-    args = p.parse_args(argv)
-    parts = [(n, None) for n in args.parts] if args.parts else bench_parts(quick=False)
-    print(f"machine: {platform.machine()} {platform.processor() or ''}, {__import__('os').cpu_count()} cores")
-    print("| part | candidates | reachable (nominal -> searched) | reachable share of inspectable | "
-          f"views for {TARGET} of the nominal reachable area | views for {TARGET} of own reachable (gap) | "
-          "reachability s |")
-    print("|---|---|---|---|---|---|---|", flush=True)
+    args, parts = part_arguments("python -m vpdrake.bench.reach", __doc__, argv)
+    print_header(["part", "candidates", "reachable (nominal -> searched)", "reachable share of inspectable",
+                  f"views for {TARGET} of the nominal reachable area", f"views for {TARGET} of own reachable (gap)",
+                  "reachability s"])
     rows = []
     for n, pose in parts:  # each row as soon as it is measured: a long run that is stopped keeps its rows
         r = measure(n, pose)
@@ -82,10 +73,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{a['reachable_share']:.1%} -> {b['reachable_share']:.1%} | {a['views_for_common']} -> "
               f"{b['views_for_common']} | {a['views_for_reachable']} ({a['gap']:.1%}) -> {b['views_for_reachable']} "
               f"({b['gap']:.1%}) | {a['reachability_s']:.1f} -> {b['reachability_s']:.1f} |", flush=True)
-    if args.json:
-        from vpdrake.util.atomic import write_json_atomic
-
-        write_json_atomic(args.json, rows)
+    save_rows(args.json, rows)
     return 0
 
 

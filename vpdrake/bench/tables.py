@@ -1,0 +1,38 @@
+"""What the per-part bench scripts share: their arguments, the machine line, a markdown header, rows, the JSON file."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+from collections.abc import Callable, Sequence
+
+from vpdrake.bench.suite import bench_parts
+
+
+def part_arguments(prog: str, doc: str, argv: Sequence[str] | None,
+                   more: Callable[[argparse.ArgumentParser], None] | None = None
+                   ) -> tuple[argparse.Namespace, list[tuple[str, tuple | None]]]:
+    """Parse `--parts NAME|FILE ...` (default: the six bench parts), `--json OUT` and `more`'s options."""
+    p = argparse.ArgumentParser(prog=prog, description=doc.splitlines()[0])
+    p.add_argument("--parts", nargs="*", default=None, help="part names or mesh files (default: all six)")
+    p.add_argument("--json", default=None, metavar="OUT")
+    if more:
+        more(p)
+    args = p.parse_args(argv)
+    return args, [(n, None) for n in args.parts] if args.parts else bench_parts(quick=False)
+
+
+def print_header(columns: Sequence[str]) -> None:
+    """The machine, then a markdown table's header (printed at once: rows follow as they are measured)."""
+    print(f"machine: {platform.machine()} {platform.processor() or ''}, {os.cpu_count()} cores")
+    print("| " + " | ".join(columns) + " |")
+    print("|" + "---|" * len(columns), flush=True)
+
+
+def save_rows(path: str | None, rows: list[dict]) -> None:
+    """The measured rows as JSON at `path` (atomic), where one was given."""
+    if path:
+        from vpdrake.util.atomic import write_json_atomic
+
+        write_json_atomic(path, rows)
