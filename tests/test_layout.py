@@ -116,3 +116,14 @@ def test_a_classical_plan_and_its_verification_load_no_rl_stack(tmp_path):
     result = json.loads(r.stdout.strip().splitlines()[-1])
     assert result["rc"] == [0, 0], r.stdout[-2000:]
     assert result["bad"] == []
+
+
+def test_every_module_imports_and_every_imported_name_exists(tmp_path):
+    """Each module imports in a fresh interpreter (a renamed function breaks its importers at once, not in a bench run)."""
+    import subprocess
+    import sys
+
+    names = sorted(_module_name(p) for p in PACKAGE.rglob("*.py") if p.name != "__main__.py")
+    code = "import importlib, sys\nfor n in sys.argv[1:]:\n    importlib.import_module(n)\n"
+    r = subprocess.run([sys.executable, "-c", code, *names], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
