@@ -254,3 +254,26 @@ def test_a_reader_never_sees_two_runs_mixed(tmp_path):
     t.join()
     assert reads[0] > 10 and mixed == []
     assert (out / "f0").read_text() == "199" and _leftovers(tmp_path) == []
+
+
+@pytest.mark.parametrize("signum", SIGNALS, ids=lambda s: signal.Signals(s).name)
+def test_an_interrupt_inside_an_extensions_start_up_is_still_the_interrupt(monkeypatch, capsys, signum):
+    """A signal during `import open3d` surfaces as pybind11's ImportError raised from it: one line, 128 + signal."""
+    from vpdrake.cli import main as cli
+    from vpdrake.cli import workpieces_cmd
+    from vpdrake.cli.interrupts import Interrupted
+
+    def interrupted_import(args):
+        try:
+            raise Interrupted(signum)
+        except KeyboardInterrupt as e:
+            raise ImportError("initialization failed") from e
+
+    monkeypatch.setattr(workpieces_cmd, "run", interrupted_import)
+    assert cli.main(["workpieces"]) == 128 + signum
+    err = capsys.readouterr().err
+    assert err.strip() == interrupted_line(signum) and "Traceback" not in err
+    # Any other failure still propagates.
+    monkeypatch.setattr(workpieces_cmd, "run", lambda args: (_ for _ in ()).throw(ImportError("no such module")))
+    with pytest.raises(ImportError):
+        cli.main(["workpieces"])

@@ -63,6 +63,25 @@ def _drake_log_level(verbose: bool) -> None:
     logging.getLogger("drake").setLevel(logging.DEBUG if verbose else logging.WARNING)
 
 
+def interrupt_behind(exc: BaseException) -> KeyboardInterrupt | None:
+    """The KeyboardInterrupt among exc's causes and contexts, if any."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
+def _interrupted(e: KeyboardInterrupt, said: list) -> int:
+    """Say the one interrupted line; the exit status 128 + the signal."""
+    signum = e.signum if isinstance(e, Interrupted) else signal.SIGINT
+    print(interrupted_line(signum), file=sys.stderr, flush=True)
+    said.append(True)
+    return 128 + signum
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `vpdrake` console script."""
     parser = build_parser()
@@ -84,11 +103,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                     _drake_log_level(args.verbose)
                     check_cache_folder()
                 return int(args.func(args) or 0)
+            except Exception as e:
+                # An interrupt inside a C extension's start-up (pybind11's "initialization failed") or a
+                # library call surfaces as another exception caused by it: it is still the interrupt.
+                cause = interrupt_behind(e)
+                if cause is None:
+                    raise
+                return _interrupted(cause, said)
             except KeyboardInterrupt as e:
-                signum = e.signum if isinstance(e, Interrupted) else signal.SIGINT
-                print(interrupted_line(signum), file=sys.stderr, flush=True)
-                said.append(True)
-                return 128 + signum
+                return _interrupted(e, said)
     except VpdrakeError as e:
         print(f"vpdrake: error: {printable(e)}", file=sys.stderr)
         return 2

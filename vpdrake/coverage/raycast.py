@@ -62,8 +62,18 @@ def _shape_mesh(shape, drake_mesh_types) -> trimesh.Trimesh:
     raise TypeError(f"ray casting does not know Drake shape {type(shape).__name__}")
 
 
+def _open3d():
+    """open3d, imported whole: a signal during its extension's start-up would leave it half-initialised
+    (pybind11 "initialization failed", and an exit status of 1 at shutdown), so it waits until the import ends."""
+    from vpdrake.util.critical import critical_section
+
+    with critical_section():
+        import open3d
+    return open3d
+
+
 def _scene(vertices: np.ndarray, faces: np.ndarray):
-    import open3d as o3d
+    o3d = _open3d()
 
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(o3d.core.Tensor(np.ascontiguousarray(vertices, dtype=np.float32)),
@@ -73,7 +83,7 @@ def _scene(vertices: np.ndarray, faces: np.ndarray):
 
 def _occluded(scene, rays: np.ndarray) -> np.ndarray:
     """Rays (n, 6) [origin, segment] that hit the scene before the segment's end (t < 1)."""
-    import open3d as o3d
+    o3d = _open3d()
 
     if not len(rays):
         return np.zeros(0, dtype=bool)
