@@ -91,9 +91,10 @@ def _occluded(scene, rays: np.ndarray) -> np.ndarray:
                                  tnear=0.0, tfar=1.0).numpy()
 
 
-def part_scene(workpiece: Workpiece):
-    """The part's triangles in the world, as an Embree scene (one for every mode: the part never moves)."""
-    m = workpiece.mesh_in_world()
+def part_scene(workpiece: Workpiece, fixed: trimesh.Trimesh):
+    """The part's triangles in the world with the cell's fixed geometry (`fixed`, world frame), as one Embree
+    scene (the same in every mode: neither moves)."""
+    m = trimesh.util.concatenate([workpiece.mesh_in_world(), fixed])
     return _scene(m.vertices, m.faces)
 
 
@@ -120,20 +121,20 @@ class CellRayScene:
         self.plant, self._context = plant, plant.CreateDefaultContext()
         self._sensor = plant.GetBodyByName("n35_sensor")
         inspector = scene_graph.model_inspector()
-        static = {plant.world_body().index(), *(b.index() for b in plant.GetBodiesWeldedTo(plant.world_body()))}
         world_parts: list[trimesh.Trimesh] = []
         by_body: dict = {}
         for gid in inspector.GetAllGeometryIds(Role.kPerception):
             body = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
             m = _shape_mesh(inspector.GetShape(gid), (Mesh, Convex))
             m.apply_transform(inspector.GetPoseInFrame(gid).GetAsMatrix4())
-            if body.index() in static:
-                m.apply_transform(plant.EvalBodyPoseInWorld(self._context, body).GetAsMatrix4())
+            if body.index() == plant.world_body().index():
                 world_parts.append(m)
             else:
+                # A body welded to the world (the robot's base) is one more body at a constant pose: culled
+                # by its box like the arm's links, it costs no cast in most views.
                 by_body.setdefault(body.index(), []).append(m)
-        world = trimesh.util.concatenate(world_parts)
-        self.world = [part if part is not None else part_scene(workpiece), _scene(world.vertices, world.faces)]
+        # The world body's geometry (the table, the same in every mode) shares the part's scene: one cast.
+        self.world = part if part is not None else part_scene(workpiece, trimesh.util.concatenate(world_parts))
         self.bodies: list[_Body] = []
         for index, parts in by_body.items():
             m = trimesh.util.concatenate(parts)
@@ -160,9 +161,11 @@ def segment_rays(X_WC: np.ndarray, points: np.ndarray, occ: SensorSpec) -> np.nd
     o = X_WC[:3, 3]
     d = points - o
     z = d @ X_WC[:3, 2]
-    start = o + d * (occ.clipping_near / z)[:, None]
-    end = o + d * (1.0 - depth_tolerance(z, occ) / z)[:, None]
-    return np.hstack([start, end - start])
+    near = occ.clipping_near / z
+    rays = np.empty((len(points), 6), dtype=np.float32)  # what Embree takes: no conversion later
+    rays[:, :3] = o + d * near[:, None]
+    rays[:, 3:] = d * (1.0 - depth_tolerance(z, occ) / z - near)[:, None]
+    return rays
 
 
 def _image_planes(spec: SensorSpec) -> np.ndarray:
@@ -239,7 +242,7 @@ class RayMeasurer:
     def scene(self, mode: str) -> CellRayScene:
         """The ray scene for "robot" (joints) or "sensor" (the sensor alone), built once."""
         if mode not in self._scenes:
-            part = next(iter(self._scenes.values())).world[0] if self._scenes else None
+            part = next(iter(self._scenes.values())).world if self._scenes else None
             sc = CellRayScene(self.config, self.workpiece, self.occ, mode, part)
             self._scenes[mode] = sc
             self._corners[mode] = np.array([b.corners for b in sc.bodies]).reshape(-1, 8, 3)
@@ -265,9 +268,7 @@ class RayMeasurer:
             if not len(cand):
                 break
             rays = segment_rays(X_WC, np.take(s.points, cand, axis=0), self.occ)
-            hit = _occluded(sc.world[0], rays)
-            free = np.flatnonzero(~hit)
-            hit[free] = _occluded(sc.world[1], rays[free])
+            hit = _occluded(sc.world, rays)
             if len(sc.bodies):
                 for b in np.flatnonzero(self._bodies_in_view(mode, X_WC, X_WB)):
                     free = np.flatnonzero(~hit)
