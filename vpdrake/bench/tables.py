@@ -6,6 +6,7 @@ import argparse
 import os
 import platform
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 from vpdrake.bench.suite import bench_parts
 
@@ -20,7 +21,11 @@ def part_arguments(prog: str, doc: str, argv: Sequence[str] | None,
     if more:
         more(p)
     args = p.parse_args(argv)
-    return args, [(n, None) for n in args.parts] if args.parts else bench_parts(quick=False)
+    known = {Path(str(name)).stem: (name, pose) for name, pose in bench_parts(quick=False)}
+    if not args.parts:
+        return args, list(known.values())
+    # A bench part named again (its name, or the seed mesh's path) keeps its pose.
+    return args, [(n, known[Path(n).stem][1] if Path(n).stem in known else None) for n in args.parts]
 
 
 def print_header(columns: Sequence[str]) -> None:
