@@ -206,7 +206,7 @@ def test_rays_and_rendered_images_agree_with_the_robot_in_view(spec):
         total += len(rendered)
         assert len(np.setxor1d(rendered, col)) <= 0.02 * max(1, len(rendered))
     assert total > 20 * 1000 and differ <= 0.01 * total
-    # The batch is the views one by one (threads and chunks change nothing).
+    # The batch is the views one by one (no state carries from one view to the next).
     for j in (0, len(ok) - 1):
         assert np.array_equal(np.flatnonzero(engine.measure_rays(poses[j], qs[j])), cols[j])
 

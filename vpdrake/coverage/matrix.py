@@ -83,7 +83,6 @@ _BYTES_PER_VIEW = 10e3
 # 2.65 ms per view (the casts grow only with the log of the triangles), 3.7 us per triangle (the Embree
 # scene's build, slower casts), and the plan process's peak: 700 MB of Drake/VTK/Open3D plus 1.33 kB per
 # triangle (trimesh, the ray scene, the renderers that verify), 10 kB per view as above.
-_RAY_S_START = 0.0
 _RAY_S_PER_TRIANGLE = 3.7e-6
 _RAY_S_PER_VIEW = 0.00265
 _RAY_PROCESS_BYTES = 700e6
@@ -115,7 +114,7 @@ class BuildEstimate:
 def estimate_build(triangles: int, views: int, workers: int | None = None, method: str = "render") -> BuildEstimate:
     """The expected cost of measuring `views` views of a `triangles`-triangle part (see the fits above)."""
     if method == "rays":
-        seconds = _RAY_S_START + _RAY_S_PER_TRIANGLE * triangles + _RAY_S_PER_VIEW * views
+        seconds = _RAY_S_PER_TRIANGLE * triangles + _RAY_S_PER_VIEW * views
         return BuildEstimate(seconds, _RAY_PROCESS_BYTES + _RAY_BYTES_PER_TRIANGLE * triangles + _BYTES_PER_VIEW * views, 1)
     w = worker_count(views, workers)
     seconds = _S_START + views * (_S_PER_VIEW + _S_PER_VIEW_TRIANGLE * triangles) / w

@@ -13,8 +13,7 @@ which a view's rays enter transformed by that body's pose (rigid, so the ray par
 
 from __future__ import annotations
 
-import collections
-import os
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,9 +38,9 @@ class _Body:
     corners: np.ndarray      # (8, 3) of the geometry's bounding box, body frame
 
 
-def _shape_mesh(shape, drake_mesh_types) -> trimesh.Trimesh:
-    """A Drake shape as a triangle mesh in its geometry frame."""
-    from pydrake.geometry import Box, Capsule, Cylinder, Ellipsoid, Sphere
+def _shape_mesh(shape) -> trimesh.Trimesh:
+    """A Drake shape as a triangle mesh in its geometry frame (the shapes a cell's visual geometry uses)."""
+    from pydrake.geometry import Box, Convex, Cylinder, Mesh, Sphere
 
     if isinstance(shape, Box):
         return trimesh.creation.box(extents=[shape.width(), shape.depth(), shape.height()])
@@ -49,19 +48,14 @@ def _shape_mesh(shape, drake_mesh_types) -> trimesh.Trimesh:
         return trimesh.creation.cylinder(radius=shape.radius(), height=shape.length(), sections=CYLINDER_SECTIONS)
     if isinstance(shape, Sphere):
         return trimesh.creation.icosphere(subdivisions=3, radius=shape.radius())
-    if isinstance(shape, Capsule):
-        return trimesh.creation.capsule(height=shape.length(), radius=shape.radius(), count=[32, 32])
-    if isinstance(shape, Ellipsoid):
-        m = trimesh.creation.icosphere(subdivisions=3)
-        m.apply_scale([shape.a(), shape.b(), shape.c()])
-        return m
-    if isinstance(shape, drake_mesh_types):
+    if isinstance(shape, (Mesh, Convex)):
         m = trimesh.load(str(shape.source().path()), force="mesh", process=False)
         m.apply_scale(shape.scale3())
         return m
     raise TypeError(f"ray casting does not know Drake shape {type(shape).__name__}")
 
 
+@functools.cache
 def _open3d():
     """open3d, imported whole: a signal during its extension's start-up would leave it half-initialised
     (pybind11 "initialization failed", and an exit status of 1 at shutdown), so it waits until the import ends."""
@@ -107,13 +101,12 @@ class CellRayScene:
 
     def __init__(self, config: CellConfig, workpiece: Workpiece, spec: SensorSpec, mode: str = "robot",
                  part=None) -> None:
-        from pydrake.geometry import Convex, Mesh, Role, SceneGraph
+        from pydrake.geometry import Role
         from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
         from pydrake.systems.framework import DiagramBuilder
 
         from vpdrake.cell.diagram import populate_plant
 
-        self.mode = mode
         builder = DiagramBuilder()
         plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
         populate_plant(plant, config, workpiece, spec, mode, workpiece_visual=False)
@@ -125,7 +118,7 @@ class CellRayScene:
         by_body: dict = {}
         for gid in inspector.GetAllGeometryIds(Role.kPerception):
             body = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
-            m = _shape_mesh(inspector.GetShape(gid), (Mesh, Convex))
+            m = _shape_mesh(inspector.GetShape(gid))
             m.apply_transform(inspector.GetPoseInFrame(gid).GetAsMatrix4())
             if body.index() == plant.world_body().index():
                 world_parts.append(m)
@@ -169,11 +162,12 @@ def segment_rays(X_WC: np.ndarray, points: np.ndarray, occ: SensorSpec) -> np.nd
 
 
 def _image_planes(spec: SensorSpec) -> np.ndarray:
-    """Inward normals (4, 3), camera frame, of the planes through the camera centre that bound the image."""
+    """Inward unit normals (4, 3), camera frame, of the planes through the camera centre that bound the image."""
     lo, hi_u, hi_v = -0.5, spec.width - 0.5, spec.height - 0.5
     a_lo, a_hi = (lo - spec.cx) / spec.fx, (hi_u - spec.cx) / spec.fx
     b_lo, b_hi = (lo - spec.cy) / spec.fy, (hi_v - spec.cy) / spec.fy
-    return np.array([[1.0, 0.0, -a_lo], [-1.0, 0.0, a_hi], [0.0, 1.0, -b_lo], [0.0, -1.0, b_hi]])
+    n = np.array([[1.0, 0.0, -a_lo], [-1.0, 0.0, a_hi], [0.0, 1.0, -b_lo], [0.0, -1.0, b_hi]])
+    return n / np.linalg.norm(n, axis=1, keepdims=True)
 
 
 class SampleBuckets:
@@ -184,7 +178,7 @@ class SampleBuckets:
     further than the maximum incidence from every direction the sphere can be seen from.
     """
 
-    def __init__(self, points: np.ndarray, normals: np.ndarray, size: float = 0.04) -> None:
+    def __init__(self, points: np.ndarray, normals: np.ndarray, spec: SensorSpec, size: float = 0.04) -> None:
         # 26 normal bins: the sign pattern of the normal's components beyond +-cos(67.5 deg) of each axis.
         nbin = np.clip(np.round(normals * 1.3), -1, 1).astype(np.int64)
         keys = np.hstack([np.floor(points / size).astype(np.int64), nbin])
@@ -197,26 +191,27 @@ class SampleBuckets:
         mean = np.add.reduceat(n, self.starts, axis=0)
         self.axes = mean / np.maximum(np.linalg.norm(mean, axis=1, keepdims=True), 1e-12)
         cos = np.einsum("ij,ij->i", n, np.repeat(self.axes, self.counts, axis=0))
-        self.cone = np.arccos(np.clip(np.minimum.reduceat(cos, self.starts), -1.0, 1.0))
-
-    def candidates(self, X_WCs: list[np.ndarray], spec: SensorSpec, planes: np.ndarray) -> np.ndarray:
-        """Sorted sample indices of the groups that every camera could measure (a superset of what it does)."""
+        cone = np.arccos(np.clip(np.minimum.reduceat(cos, self.starts), -1.0, 1.0))
+        # Seen from at least depth_min - r away, a sphere of radius r spans at most asin(r / (depth_min - r)):
+        # a normal turned further than max incidence + cone + that from every camera faces none of them.
         r = self.radii
-        if not hasattr(self, "_cos_max") or self._cos_max[0] != spec:
-            # Seen from at least depth_min - r away, a sphere of radius r spans at most asin(r / (depth_min - r)):
-            # a normal turned further than max incidence + cone + that from every camera faces none of them.
-            span = np.arcsin(np.clip(r / np.maximum(spec.depth_min - r, 1e-9), 0.0, 1.0))
-            span[r >= spec.depth_min] = np.pi
-            self._cos_max = (spec, np.cos(np.minimum(np.pi, np.radians(spec.max_incidence_deg) + self.cone + span)))
+        span = np.arcsin(np.clip(r / np.maximum(spec.depth_min - r, 1e-9), 0.0, 1.0))
+        span[r >= spec.depth_min] = np.pi
+        self.cos_facing = np.cos(np.minimum(np.pi, np.radians(spec.max_incidence_deg) + cone + span))
+        self.spec, self.planes = spec, _image_planes(spec)
+
+    def candidates(self, X_WCs: list[np.ndarray]) -> np.ndarray:
+        """Sorted sample indices of the groups that every camera could measure (a superset of what it does)."""
+        spec, r = self.spec, self.radii
         idx = np.arange(len(self.centres))
         for X_WC in X_WCs:
             to_cam = X_WC[:3, 3] - self.centres[idx]
             c = -to_cam @ X_WC[:3, :3]
             rr = r[idx]
             ok = (c[:, 2] >= spec.depth_min - rr) & (c[:, 2] <= spec.depth_max + rr)
-            ok &= np.all(c @ planes.T >= -rr[:, None], axis=1)
+            ok &= np.all(c @ self.planes.T >= -rr[:, None], axis=1)
             idx, to_cam = idx[ok], to_cam[ok]
-            facing = np.einsum("ij,ij->i", to_cam, self.axes[idx]) >= self._cos_max[1][idx] * np.linalg.norm(to_cam, axis=1)
+            facing = np.einsum("ij,ij->i", to_cam, self.axes[idx]) >= self.cos_facing[idx] * np.linalg.norm(to_cam, axis=1)
             idx = idx[facing]
         # The kept groups' runs of `order`, gathered without touching the others.
         counts = self.counts[idx]
@@ -228,14 +223,10 @@ class RayMeasurer:
     """What each view measures, occlusion by ray casting: frustum, range and incidence as the renderer's path, then rays."""
 
     def __init__(self, config: CellConfig, workpiece: Workpiece, samples, spec: SensorSpec, occlusion_spec: SensorSpec,
-                 camera_offsets: list[np.ndarray], threads: int | None = None) -> None:
+                 camera_offsets: list[np.ndarray]) -> None:
         self.config, self.workpiece, self.samples = config, workpiece, samples
         self.spec, self.occ, self.offsets = spec, occlusion_spec, camera_offsets
-        self.buckets = SampleBuckets(samples.points, samples.normals)
-        planes = _image_planes(spec)
-        self.planes = planes
-        self.unit_planes = planes / np.linalg.norm(planes, axis=1, keepdims=True)
-        self.threads = threads or os.cpu_count() or 1
+        self.buckets = SampleBuckets(samples.points, samples.normals, spec)
         self._scenes: dict[str, CellRayScene] = {}
         self._corners: dict[str, np.ndarray] = {}
 
@@ -254,13 +245,13 @@ class RayMeasurer:
         c_C = (c_W - X_WC[:3, 3]) @ X_WC[:3, :3]
         z = c_C[..., 2]
         out = np.all(z < self.occ.clipping_near, axis=1) | np.all(z > self.spec.depth_max, axis=1)
-        out |= np.any(np.all(c_C @ self.planes.T < 0, axis=1), axis=1)
+        out |= np.any(np.all(c_C @ self.buckets.planes.T < 0, axis=1), axis=1)
         return ~out
 
     def measure(self, mode: str, X_WCs: list[np.ndarray], X_WB: np.ndarray) -> np.ndarray:
         """Sorted indices of the samples measured by cameras X_WCs with the moving bodies at X_WB (B, 4, 4)."""
         s = self.samples
-        cand = self.buckets.candidates(X_WCs, self.spec, self.unit_planes)
+        cand = self.buckets.candidates(X_WCs)
         for X_WC in X_WCs:
             cand = cand[geometric_mask(np.take(s.points, cand, axis=0), np.take(s.normals, cand, axis=0), X_WC, self.spec)]
         sc = self._scenes[mode]
@@ -278,21 +269,15 @@ class RayMeasurer:
             cand = cand[~hit]
         return cand.astype(np.int32)
 
-    def measure_many(self, poses: np.ndarray, qs: np.ndarray | None, chunk: int = 16) -> list[np.ndarray]:
-        """Per view, the sorted indices of the samples it measures (robot at qs[j]; sensor alone where qs is None / NaN)."""
-        from concurrent.futures import ThreadPoolExecutor
+    def measure_many(self, poses: np.ndarray, qs: np.ndarray | None) -> list[np.ndarray]:
+        """Per view, the sorted indices of the samples it measures (robot at qs[j]; sensor alone where qs is None / NaN).
 
-        poses = np.asarray(poses, dtype=float).reshape(-1, 4, 4)
-        views = []   # (mode, cameras, body poses): posed here, since the plant context is not shared between threads
-        for j, X in enumerate(poses):
+        One thread: Embree threads each cast, and Python threads over views measured no faster (the GIL).
+        """
+        out = []
+        for j, X in enumerate(np.asarray(poses, dtype=float).reshape(-1, 4, 4)):
             q = None if qs is None or not np.all(np.isfinite(qs[j])) else np.asarray(qs[j], dtype=float)
             mode = "robot" if q is not None else "sensor"
             X_WS, body_poses = self.scene(mode).pose(q=q) if q is not None else self.scene(mode).pose(X_WS=X)
-            views.append((mode, camera_poses(X_WS, self.offsets), np.array(body_poses).reshape(-1, 4, 4)))
-
-        def run(start: int) -> list[np.ndarray]:
-            return [self.measure(*v) for v in views[start:start + chunk]]
-
-        # numpy and Embree release the GIL: threads share one copy of the samples and scenes.
-        with ThreadPoolExecutor(max(1, min(self.threads, -(-len(views) // chunk)))) as pool:
-            return [col for cols in pool.map(run, range(0, len(views), chunk)) for col in cols]
+            out.append(self.measure(mode, camera_poses(X_WS, self.offsets), np.array(body_poses).reshape(-1, 4, 4)))
+        return out
