@@ -29,14 +29,16 @@ def plan_row(part: str, pose: tuple | None) -> dict:
         if pose is not None:
             cmd += ["--pose", *map(str, pose)]
         env = {**os.environ, "VPDRAKE_CACHE": str(Path(tmp) / "cache")}
+        log = Path(tmp) / "stderr.txt"
         t0 = time.perf_counter()
-        proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        _, status, usage = os.wait4(proc.pid, 0)
+        # Output to a file, not a pipe: nothing reads a pipe while wait4 waits, and a full one would block the run.
+        with open(log, "w") as err_file:
+            proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=err_file)
+            _, status, usage = os.wait4(proc.pid, 0)  # its own rusage: the peak memory of this run alone
         seconds = time.perf_counter() - t0
-        proc.returncode = os.waitstatus_to_exitcode(status)
-        err = proc.stderr.read() if proc.stderr else ""
-        if proc.returncode != 0:
-            raise RuntimeError(f"vpdrake plan {part} failed ({proc.returncode}): {err.strip().splitlines()[-1:]}")
+        code = proc.returncode = os.waitstatus_to_exitcode(status)
+        if code != 0:
+            raise RuntimeError(f"vpdrake plan {part} failed ({code}): {log.read_text().strip().splitlines()[-1:]}")
         doc = json.loads((out / "plan.json").read_text())
     w = doc["workpiece"]
     return {"part": w["name"], "views": len(doc["views"]), "bound": doc["planner"]["bound"],

@@ -287,8 +287,6 @@ class _PeakWatch:
 
 def _scaling_setup(triangles: int, candidates: int):
     """The default part subdivided to ~`triangles`, its engine (sensor alone) and `candidates` surface views."""
-    import trimesh
-
     from vpdrake.cell.config import CellConfig
     from vpdrake.cell.sensor import load_sensor_spec
     from vpdrake.coverage.engine import CoverageEngine
@@ -296,12 +294,10 @@ def _scaling_setup(triangles: int, candidates: int):
     from vpdrake.planning.pipeline import make_candidates
 
     wp = load_workpiece(None)
-    tmp = _subdivided_default(triangles, Path(tempfile.mkdtemp()))
-    mesh = trimesh.load(tmp, force="mesh")
-    big = load_workpiece(tmp, pose=wp.pose_xyzrpy)
+    big = load_workpiece(_subdivided_default(triangles, Path(tempfile.mkdtemp())), pose=wp.pose_xyzrpy)
     engine = CoverageEngine(CellConfig(noise=False), big, load_sensor_spec())
     poses = make_candidates("surface", engine).poses
-    return int(len(mesh.faces)), engine, poses[np.resize(np.arange(len(poses)), candidates)]
+    return int(len(big.mesh.faces)), engine, poses[np.resize(np.arange(len(poses)), candidates)]
 
 
 def _scaling_case(triangles: int, candidates: int, workers: int) -> dict:

@@ -70,13 +70,15 @@ class Workpiece:
         return (self.units == "m" and self.source.suffix.lower() == ".obj"
                 and self.source.resolve().parent == WORKPIECES_DIR.resolve())
 
+    def _cache_stem(self) -> str:
+        """The name of this mesh's cached conversions: the source's hash, and the units (the mesh depends on them)."""
+        return self.sha256 if self.units == "m" else f"{self.sha256}-{self.units}"
+
     def obj_path(self) -> Path:
         """OBJ with vertex normals for Drake: the bundled file, or a converted copy cached by content hash."""
         if self.is_bundled():
             return self.source
-        # The converted mesh depends on the units too, so they are part of the cache name.
-        stem = self.sha256 if self.units == "m" else f"{self.sha256}-{self.units}"
-        path = cache_dir() / "meshes" / f"{stem}.obj"
+        path = cache_dir() / "meshes" / f"{self._cache_stem()}.obj"
         return cached_obj(self.mesh, path, header=f"vpdrake conversion of {self.source.name} ({self.units})")
 
     def hull_path(self) -> Path:
@@ -85,8 +87,7 @@ class Workpiece:
         Drake takes a Mesh's convex hull for collision anyway; handing it the hull spares every plant
         parsing the whole mesh (20 s and ~1 GB each at 1.4 M triangles).
         """
-        stem = self.sha256 if self.units == "m" else f"{self.sha256}-{self.units}"
-        return cached_obj(self.mesh.convex_hull, cache_dir() / "meshes" / f"{stem}-hull.obj",
+        return cached_obj(self.mesh.convex_hull, cache_dir() / "meshes" / f"{self._cache_stem()}-hull.obj",
                           header=f"vpdrake convex hull of {self.source.name} ({self.units})")
 
 

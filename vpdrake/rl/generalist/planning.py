@@ -75,21 +75,29 @@ def action_directions(policy) -> int:
     return int(policy.action_space.n) // len(STANDOFF_FRACTIONS)
 
 
-def prepare_actions(config: CellConfig, workpiece: Workpiece, spec: SensorSpec,
-                    n_directions: int | None = None) -> PreparedActions:
-    """Engine, checker, the part-relative actions (n_directions per stand-off) and their best reachable roll (timed)."""
+def _actions_setup(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, n_directions: int | None):
+    """What both preparations start from: the cell checked, the engine, the checker, the part-relative actions,
+    and the time the (timed) preparation began."""
     from vpdrake.cell.sanity import check_cell
     from vpdrake.coverage.engine import CoverageEngine
     from vpdrake.rl.generalist.actions import N_DIRECTIONS, build_actions
     from vpdrake.views.reachability import ReachabilityChecker
-    from vpdrake.views.roll_search import search_rolls
 
     check_cell(config, workpiece, spec)
     engine = CoverageEngine(replace(config, noise=False), workpiece, spec)
-    t0 = time.perf_counter()
+    t0 = time.perf_counter()  # the plan time counts reachability and the actions, not the engine's samples
     checker = ReachabilityChecker(config, workpiece, spec)
     actions = build_actions(engine.samples.points, workpiece.mesh_in_world().bounds, spec,
                             n_directions or N_DIRECTIONS)
+    return engine, checker, actions, t0
+
+
+def prepare_actions(config: CellConfig, workpiece: Workpiece, spec: SensorSpec,
+                    n_directions: int | None = None) -> PreparedActions:
+    """Engine, checker, the part-relative actions (n_directions per stand-off) and their best reachable roll (timed)."""
+    from vpdrake.views.roll_search import search_rolls
+
+    engine, checker, actions, t0 = _actions_setup(config, workpiece, spec, n_directions)
     found = search_rolls(checker, actions.candidates())
     mask = np.array([r.reachable for r in found.reaches])
     joints = np.full((len(mask), 6), np.nan)
@@ -104,20 +112,12 @@ def prepare_lazy(config: CellConfig, workpiece: Workpiece, spec: SensorSpec,
                  n_directions: int | None = None) -> PreparedActions:
     """The actions with an IK-only mask (some roll has an IK solution within the joint limits); collisions and
     the roll search run later, for the actions the policy picks (verify_action): a plan checks K views, not all."""
-    from vpdrake.cell.sanity import check_cell
-    from vpdrake.coverage.engine import CoverageEngine
-    from vpdrake.rl.generalist.actions import N_DIRECTIONS, build_actions
     from vpdrake.robot.ur_kinematics import Q_HOME, UR10E, ik_solutions
-    from vpdrake.views.reachability import ReachabilityChecker, flange_target, rotate_about_optical_axis
+    from vpdrake.views.reachability import flange_target, rotate_about_optical_axis
     from vpdrake.views.roll_search import ROLL_OFFSETS_DEG
 
-    check_cell(config, workpiece, spec)
-    engine = CoverageEngine(replace(config, noise=False), workpiece, spec)
-    t0 = time.perf_counter()
-    checker = ReachabilityChecker(config, workpiece, spec)
-    actions = build_actions(engine.samples.points, workpiece.mesh_in_world().bounds, spec,
-                            n_directions or N_DIRECTIONS)
-    rolled = np.array([[rotate_about_optical_axis(X, np.radians(o)) for o in ROLL_OFFSETS_DEG] for X in actions.poses])
+    engine, checker, actions, t0 = _actions_setup(config, workpiece, spec, n_directions)
+    rolled = np.stack([rotate_about_optical_axis(actions.poses, np.radians(o)) for o in ROLL_OFFSETS_DEG], axis=1)
     sols = ik_solutions(flange_target(rolled.reshape(-1, 4, 4), checker.X_WB, checker.X_FS), UR10E, q_ref=Q_HOME)
     mask = np.array([len(b) > 0 for b in sols]).reshape(len(actions), -1).any(axis=1)
     return PreparedActions(engine, actions.poses.copy(), mask, np.full((len(mask), 6), np.nan), actions.directions,
