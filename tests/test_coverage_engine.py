@@ -235,3 +235,30 @@ def test_skipping_unreachable_views_changes_no_column_and_no_plan(spec, tmp_path
     a = plan_views(every[:, np.flatnonzero(ok)], w, target_fraction=0.9, planner="greedy")
     b = plan_views(only, w, target_fraction=0.9, planner="greedy")
     assert list(a.views) == list(b.views) and a.covered_area == b.covered_area
+
+
+def test_union_of_views_tests_only_what_it_lacks_and_equals_the_columns_union(spec, tmp_path, monkeypatch):
+    """measured_union skips the samples it already holds: the same mask as the union of every view's full
+    column (robot and sensor-alone views mixed), whatever it starts from; cached under what it starts from."""
+    from vpdrake.coverage.matrix import measured_union
+    from vpdrake.views.candidates import surface_views
+
+    monkeypatch.setenv("VPDRAKE_CACHE", str(tmp_path / "cache"))
+    config, wp = CellConfig(noise=False), load_workpiece("flange")
+    engine = CoverageEngine(config, wp, spec)
+    poses = surface_views(engine.samples, (spec.depth_min, spec.depth_max)).poses[::13]
+    reaches = ReachabilityChecker(config, wp, spec).check_many(poses)
+    qs = np.array([r.q if r.reachable else np.full(6, np.nan) for r in reaches])
+    assert 0.2 < np.isfinite(qs[:, 0]).mean() < 0.95
+    cols = build_visibility_matrix(engine, poses, qs, method="rays", use_cache=False).matrix
+    seen = np.asarray(cols.sum(axis=1)).ravel() > 0
+    n = len(engine.samples)
+    assert 0.2 * n < seen.sum() < n
+    rng = np.random.default_rng(4)
+    for known in (np.zeros(n, dtype=bool), rng.random(n) < 0.5, seen & (rng.random(n) < 0.9)):
+        assert np.array_equal(measured_union(engine, poses, qs, known, method="rays"), seen | known)
+    # A second call is read back from the cache; another start is another entry.
+    entries = list((tmp_path / "cache" / "visibility").glob("union-*.npz"))
+    assert len(entries) == 3
+    assert np.array_equal(measured_union(engine, poses, qs, np.zeros(n, dtype=bool), method="rays"), seen)
+    assert len(list((tmp_path / "cache" / "visibility").glob("union-*.npz"))) == 3

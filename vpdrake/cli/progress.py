@@ -15,7 +15,7 @@ from typing import Any, TextIO
 Progress = Callable[[str, int, int], None]
 
 # What a stage counts, for its line ("3,392 views"); a stage not named here counts steps.
-STAGE_UNITS = {"roll search": "view", "reachability": "view", "visibility": "view", "verification": "view",
+STAGE_UNITS = {"roll search": "view", "reachability": "view", "visibility": "view", "area basis": "view", "verification": "view",
                "view clouds": "view", "replay": "sample", "coverage": "view", "exports": "file",
                "score": "pose", "seed voxel": "pose", "train": "step"}
 # Under this a rate says nothing: a visibility matrix read from the cache "renders" 6e8 views/s.

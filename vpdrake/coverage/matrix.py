@@ -324,3 +324,42 @@ def build_visibility_matrix(engine, poses: np.ndarray, qs: np.ndarray | None = N
     if use_cache:
         write_cached_matrix(path, key, m)
     return VisibilityMatrix(m, key)
+
+
+def measured_union(engine, poses: np.ndarray, qs: np.ndarray | None, known: np.ndarray, *,
+                   use_cache: bool = True, progress: ProgressFn | None = None, backend: str = "local",
+                   workers: int | None = None, method: str = "render") -> np.ndarray:
+    """Mask (n_samples,) of the samples `known` holds or any of the views measures (robot at qs[j], or alone).
+
+    Where only the union of what views measure counts (an area basis), the local ray build measures each
+    view only on the samples still outside it; other methods and backends build the views' columns
+    (`build_visibility_matrix`) and take their union. The same mask either way.
+    """
+    poses = np.asarray(poses, dtype=float).reshape(-1, 4, 4)
+    known = np.asarray(known, dtype=bool)
+    if method != "rays" or backend != "local":
+        V = build_visibility_matrix(engine, poses, qs, workers=workers, use_cache=use_cache, progress=progress,
+                                    backend=backend, method=method).matrix
+        return known | (np.asarray(V.sum(axis=1)).ravel() > 0)
+    h = hashlib.sha256(cache_key(engine, poses, qs, method).encode())
+    h.update(np.packbits(known).tobytes())
+    key = "union-" + h.hexdigest()[:32]
+    path = cache_dir() / "visibility" / f"{key}.npz"
+    cached = read_cached_matrix(path, key, (len(known), 1)) if use_cache else None
+    n = len(poses)
+    if progress:
+        progress(0, n)
+    union = known.copy()
+    if cached is not None:
+        union[cached.indices] = True
+        if progress:
+            progress(n, n)
+    else:
+        rays = engine.ray_measurer()
+        for s in range(0, n, RAY_CHUNK):
+            rays.add_to_union(union, poses[s:s + RAY_CHUNK], None if qs is None else qs[s:s + RAY_CHUNK])
+            if progress:
+                progress(min(n, s + RAY_CHUNK), n)
+        if use_cache:
+            write_cached_matrix(path, key, _to_csc([np.flatnonzero(union).astype(np.int32)], len(union)))
+    return union

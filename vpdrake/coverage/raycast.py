@@ -22,7 +22,7 @@ import trimesh
 from vpdrake.cell.config import CellConfig
 from vpdrake.cell.sensor import SensorSpec
 from vpdrake.coverage.measurement import depth_tolerance
-from vpdrake.coverage.visibility import camera_poses, geometric_mask
+from vpdrake.coverage.visibility import camera_frame_mask, camera_poses
 from vpdrake.mesh.workpieces import Workpiece
 
 # Facets of a cylinder's tessellation: the chord deviates 0.12 % of the radius (under 0.1 mm on the arm).
@@ -145,15 +145,17 @@ class CellRayScene:
         return self.plant.EvalBodyPoseInWorld(self._context, self._sensor).GetAsMatrix4(), poses
 
 
-def segment_rays(X_WC: np.ndarray, points: np.ndarray, occ: SensorSpec) -> np.ndarray:
+def segment_rays(X_WC: np.ndarray, points: np.ndarray, occ: SensorSpec, z: np.ndarray | None = None) -> np.ndarray:
     """Rays (n, 6) from camera C's near clipping plane to `depth_tolerance` in front of each point (t in [0, 1]).
 
     Along the ray from the camera centre the depth grows linearly with the ray parameter, so the near
     plane lies at the fraction near / z of the way and the tolerance ends it at 1 - tol(z) / z.
+    `z`: the points' depths in camera C, where known.
     """
     o = X_WC[:3, 3]
     d = points - o
-    z = d @ X_WC[:3, 2]
+    if z is None:
+        z = d @ X_WC[:3, 2]
     near = occ.clipping_near / z
     rays = np.empty((len(points), 6), dtype=np.float32)  # what Embree takes: no conversion later
     rays[:, :3] = o + d * near[:, None]
@@ -200,10 +202,12 @@ class SampleBuckets:
         self.cos_facing = np.cos(np.minimum(np.pi, np.radians(spec.max_incidence_deg) + cone + span))
         self.spec, self.planes = spec, _image_planes(spec)
 
-    def candidates(self, X_WCs: list[np.ndarray]) -> np.ndarray:
-        """Sorted sample indices of the groups that every camera could measure (a superset of what it does)."""
+    def candidates(self, X_WCs: list[np.ndarray], groups: np.ndarray | None = None) -> np.ndarray:
+        """Sorted sample indices of the groups that every camera could measure (a superset of what it does).
+
+        `groups`: the indices of the groups to test (default all)."""
         spec, r = self.spec, self.radii
-        idx = np.arange(len(self.centres))
+        idx = np.arange(len(self.centres)) if groups is None else groups
         for X_WC in X_WCs:
             to_cam = X_WC[:3, 3] - self.centres[idx]
             c = -to_cam @ X_WC[:3, :3]
@@ -217,6 +221,10 @@ class SampleBuckets:
         counts = self.counts[idx]
         run_start = np.repeat(self.starts[idx] - np.cumsum(counts) + counts, counts)
         return np.sort(self.order[run_start + np.arange(int(counts.sum()))])
+
+    def groups_with(self, mask: np.ndarray) -> np.ndarray:
+        """Indices of the groups holding at least one sample of `mask` (n,)."""
+        return np.flatnonzero(np.logical_or.reduceat(mask[self.order], self.starts))
 
 
 class RayMeasurer:
@@ -248,36 +256,72 @@ class RayMeasurer:
         out |= np.any(np.all(c_C @ self.buckets.planes.T < 0, axis=1), axis=1)
         return ~out
 
-    def measure(self, mode: str, X_WCs: list[np.ndarray], X_WB: np.ndarray) -> np.ndarray:
-        """Sorted indices of the samples measured by cameras X_WCs with the moving bodies at X_WB (B, 4, 4)."""
-        s = self.samples
-        cand = self.buckets.candidates(X_WCs)
-        for X_WC in X_WCs:
-            cand = cand[geometric_mask(np.take(s.points, cand, axis=0), np.take(s.normals, cand, axis=0), X_WC, self.spec)]
+    def measure(self, mode: str, X_WCs: list[np.ndarray], X_WB: np.ndarray, skip: np.ndarray | None = None) -> np.ndarray:
+        """Sorted indices of the samples measured by cameras X_WCs with the moving bodies at X_WB (B, 4, 4).
+
+        `skip` (n,): samples left untested (never in the result), e.g. those a union already holds.
+        The cameras differ by a translation only (`camera_poses`), so the samples are brought into the
+        first camera's frame once and into the others' by a shift.
+        """
+        s, spec = self.samples, self.spec
+        if skip is None:
+            cand = self.buckets.candidates(X_WCs)
+        else:
+            cand = self.buckets.candidates(X_WCs, self.buckets.groups_with(~skip))
+            cand = cand[~skip[cand]]
+        R, t0 = X_WCs[0][:3, :3], X_WCs[0][:3, 3]
+        p = np.take(s.points, cand, axis=0)
+        # Rows x, y, z in the first camera's frame (contiguous, the tests' layout); normals alike.
+        p_C = R.T @ p.T - (R.T @ t0)[:, None]
+        n_C = R.T @ np.take(s.normals, cand, axis=0).T
+        shifts = [R.T @ (X_WC[:3, 3] - t0) for X_WC in X_WCs]
+        idx = np.arange(len(cand))
+        for shift in shifts:
+            sub = np.take(p_C, idx, axis=1) - shift[:, None]
+            idx = idx[camera_frame_mask(sub, np.take(n_C, idx, axis=1), spec)]
+        p = np.take(p, idx, axis=0)
         sc = self._scenes[mode]
-        for X_WC in X_WCs:
-            if not len(cand):
+        for X_WC, shift in zip(X_WCs, shifts):
+            if not len(idx):
                 break
-            rays = segment_rays(X_WC, np.take(s.points, cand, axis=0), self.occ)
+            rays = segment_rays(X_WC, p, self.occ, z=np.take(p_C[2], idx) - shift[2])
             hit = _occluded(sc.world, rays)
             if len(sc.bodies):
                 for b in np.flatnonzero(self._bodies_in_view(mode, X_WC, X_WB)):
                     free = np.flatnonzero(~hit)
-                    R, t = X_WB[b, :3, :3], X_WB[b, :3, 3]
+                    R_b, t_b = X_WB[b, :3, :3], X_WB[b, :3, 3]
                     # Into the body frame: origins p -> R^T (p - t), directions d -> R^T d (row vectors: x @ R).
-                    hit[free] |= _occluded(sc.bodies[b].scene, np.hstack([(rays[free, :3] - t) @ R, rays[free, 3:] @ R]))
-            cand = cand[~hit]
-        return cand.astype(np.int32)
+                    hit[free] |= _occluded(sc.bodies[b].scene, np.hstack([(rays[free, :3] - t_b) @ R_b,
+                                                                          rays[free, 3:] @ R_b]))
+            idx, p = idx[~hit], p[~hit]
+        return cand[idx].astype(np.int32)
+
+    def _posed(self, X: np.ndarray, q: np.ndarray | None) -> tuple[str, list[np.ndarray], np.ndarray]:
+        """A view's mode, camera poses and moving bodies' poses (robot at q; the sensor alone at X where q is None)."""
+        mode = "robot" if q is not None else "sensor"
+        X_WS, body_poses = self.scene(mode).pose(q=q) if q is not None else self.scene(mode).pose(X_WS=X)
+        return mode, camera_poses(X_WS, self.offsets), np.array(body_poses).reshape(-1, 4, 4)
 
     def measure_many(self, poses: np.ndarray, qs: np.ndarray | None) -> list[np.ndarray]:
         """Per view, the sorted indices of the samples it measures (robot at qs[j]; sensor alone where qs is None / NaN).
 
         One thread: Embree threads each cast, and Python threads over views measured no faster (the GIL).
+        Measured side by side, all views' tests in one array per step were no faster either: the cost is
+        the arithmetic per (view, sample), not Python's per view.
         """
-        out = []
+        return [self.measure(*self._posed(X, _finite(qs, j))) for j, X in
+                enumerate(np.asarray(poses, dtype=float).reshape(-1, 4, 4))]
+
+    def add_to_union(self, known: np.ndarray, poses: np.ndarray, qs: np.ndarray | None) -> None:
+        """Mark in `known` (n,) every sample one of the views measures; each view tests only the samples still unmarked.
+
+        Where only the union counts (the area bases), a view costs what is still unknown: once the views
+        so far cover most of the part, little.
+        """
         for j, X in enumerate(np.asarray(poses, dtype=float).reshape(-1, 4, 4)):
-            q = None if qs is None or not np.all(np.isfinite(qs[j])) else np.asarray(qs[j], dtype=float)
-            mode = "robot" if q is not None else "sensor"
-            X_WS, body_poses = self.scene(mode).pose(q=q) if q is not None else self.scene(mode).pose(X_WS=X)
-            out.append(self.measure(mode, camera_poses(X_WS, self.offsets), np.array(body_poses).reshape(-1, 4, 4)))
-        return out
+            known[self.measure(*self._posed(X, _finite(qs, j)), skip=known)] = True
+
+
+def _finite(qs: np.ndarray | None, j: int) -> np.ndarray | None:
+    """Row j of qs as floats, or None (the sensor alone) where qs is None or the row is not finite."""
+    return None if qs is None or not np.all(np.isfinite(qs[j])) else np.asarray(qs[j], dtype=float)

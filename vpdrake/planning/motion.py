@@ -3,8 +3,8 @@
 A straight joint move that is free (Drake's SceneGraphCollisionChecker, the cell's margin) is kept.
 Otherwise OMPL's RRT-Connect plans in the UR10e's joint box with that checker as the state validity
 and motion checker; OMPL's simplifier and then a shortcut that minimises the movej time of the via
-chain (every via is a stop, so fewer and nearer vias are faster) shorten the path. The best of a few
-seeded restarts is kept. Timing always comes from vpdrake.planning.movej.
+chain (every via is a stop, so fewer and nearer vias are faster) shorten the path. Of a few seeded
+runs the fastest shortcut chain is refined and kept. Timing always comes from vpdrake.planning.movej.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from vpdrake.robot.ur_kinematics import UR10E
 
 CLEARANCE_STEP_RAD = 0.05
 BLEND_STEP_S = 0.004      # s between samples of a blend's rounded corner (<= 0.01 rad at the cell's speed)
-RESTARTS = 4              # seeded RRT-Connect runs per colliding move; the fastest after shortcutting is kept
+RESTARTS = 4              # seeded RRT-Connect runs per colliding move; the fastest after shortcutting is refined
 SEGMENT_TIME_LIMIT = 5.0  # s of OMPL search per run before the move counts as failed
 _REFINE_ROUNDS = 60       # local-search trials per via
 
@@ -158,12 +158,17 @@ def connect(checker, qa: np.ndarray, qb: np.ndarray, params: MotionParams, *, se
     if tuple(qb) < tuple(qa):  # plan every move in one direction, so b -> a is a -> b reversed
         back = connect(checker, qb, qa, params, seed=seed, restarts=restarts, time_limit=time_limit)
         return None if back is None else back[::-1]
-    best, best_key = None, (True, np.inf)
+    # The runs are cheap next to the refinement, and refined chains of different runs end within a few
+    # per cent of each other (measured on the bundled parts): refine the fastest shortcut chain, the
+    # next only where the refined one misses the margin.
+    shortcuts = []
     for r in range(restarts):
         qs = _rrt_connect(checker, qa, qb, seed * 1000 + r, time_limit)
-        if qs is None:
-            continue
-        short = _shortcut(checker, qs)
+        if qs is not None:
+            short = _shortcut(checker, qs)
+            shortcuts.append((_chain_time(short, params), r, short))
+    best, best_key = None, (True, np.inf)
+    for _, r, short in sorted(shortcuts, key=lambda c: c[:2]):
         for chain in (_refine(checker, short, params, np.random.default_rng(seed * 1000 + r)), short):
             # Between the edge checker's samples the distance can dip below the margin: prefer chains
             # whose sampled clearance (the figure plan.json reports) keeps it, then the fastest.
@@ -172,6 +177,8 @@ def connect(checker, qa: np.ndarray, qb: np.ndarray, params: MotionParams, *, se
                 best, best_key = chain[1:-1], key
             if not key[0]:
                 break
+        if not best_key[0]:
+            break
     return best
 
 

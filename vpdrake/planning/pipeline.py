@@ -14,7 +14,7 @@ import numpy as np
 from vpdrake.views.candidates import CandidateSet, seed_grid, seed_random, surface_views
 from vpdrake.cell.config import CellConfig
 from vpdrake.coverage.engine import CoverageEngine
-from vpdrake.coverage.matrix import build_visibility_matrix
+from vpdrake.coverage.matrix import build_visibility_matrix, measured_union
 from vpdrake.coverage.metrics import AreaBasis
 from vpdrake.coverage.reference import reference_views
 from vpdrake.util.errors import VpdrakeError
@@ -123,24 +123,27 @@ def prepare(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, candidat
     ok = lambda reaches: np.array([i for i, r in enumerate(reaches) if r.reachable], dtype=int)  # noqa: E731
     joints = lambda reaches, idx: np.array([reaches[i].q for i in idx]).reshape(-1, 6)  # noqa: E731
     ref_ok, surf_ok, pool_index = ok(ref_reach), ok(surf_reach), ok(cand_reach)
-    # One build (one worker pool): reference views with the sensor alone (NaN joints), then the
-    # reachable reference, surface and (another set's) candidate views with the robot.
-    blocks = [(ref.poses, np.full((len(ref), 6), np.nan)), (ref.poses[ref_ok], joints(ref_reach, ref_ok)),
-              (surface.poses[surf_ok], joints(surf_reach, surf_ok))]
+    # The planner's columns: the reachable surface and (another set's) candidate views with the robot.
+    blocks = [(surface.poses[surf_ok], joints(surf_reach, surf_ok))]
     if cand is not surface:
         blocks.append((cand.poses[pool_index], joints(cand_reach, pool_index)))
     cb = (lambda d, n: progress("visibility", d, n)) if progress else None
+    build = dict(backend=visibility_backend, workers=visibility_workers, method=occlusion)
     V = build_visibility_matrix(engine, np.concatenate([b[0] for b in blocks]),
-                                np.concatenate([b[1] for b in blocks]), progress=cb, backend=visibility_backend,
-                                workers=visibility_workers, method=occlusion).matrix
-    t2 = time.perf_counter()
-    starts = np.cumsum([0] + [len(b[0]) for b in blocks])
-    seen = lambda M: np.asarray(M.sum(axis=1)).ravel() > 0  # noqa: E731
+                                np.concatenate([b[1] for b in blocks]), progress=cb, **build).matrix
+    # The area basis needs only unions of what the reference views measure, so each of them is tested on
+    # what the union does not hold yet: reachable = the reference views with the robot and the surface
+    # views; measurable = that and the reference views with the sensor alone. Inspectable samples only.
     insp = engine.samples.inspectable
-    reachable = seen(V[:, starts[1]:starts[3]]) & insp
-    measurable = (seen(V[:, :starts[1]]) | reachable) & insp
+    cb = (lambda d, n: progress("area basis", d, n)) if progress else None
+    n_surf = len(surf_ok)
+    reachable = measured_union(engine, ref.poses[ref_ok], joints(ref_reach, ref_ok),
+                               (np.asarray(V[:, :n_surf].sum(axis=1)).ravel() > 0) | ~insp, progress=cb,
+                               **build) & insp
+    measurable = measured_union(engine, ref.poses, None, reachable | ~insp, progress=cb, **build) & insp
+    t2 = time.perf_counter()
     basis = AreaBasis(engine.samples, measurable, reachable)
-    pool = V[:, starts[2]:starts[3]] if cand is surface else V[:, starts[3]:]
+    pool = V[:, :n_surf] if cand is surface else V[:, n_surf:]
     pending = tuple(surf_pending[i] for i in pool_index) if cand is surface and surf_pending else ()
     return Prepared(engine, checker, basis, cand, count_reasons(cand_reach), pool_index,
                     [cand_reach[i] for i in pool_index], pool.tocsc(),
