@@ -206,17 +206,18 @@ class SampleBuckets:
         """Sorted sample indices of the groups that every camera could measure (a superset of what it does).
 
         `groups`: the indices of the groups to test (default all)."""
-        spec, r = self.spec, self.radii
+        spec = self.spec
         idx = np.arange(len(self.centres)) if groups is None else groups
+        # Centres and cone axes in the first camera's frame; the others differ by a shift (camera_poses).
+        R, t0 = X_WCs[0][:3, :3], X_WCs[0][:3, 3]
+        c0, a, rr = (self.centres[idx] - t0) @ R, self.axes[idx] @ R, self.radii[idx]
         for X_WC in X_WCs:
-            to_cam = X_WC[:3, 3] - self.centres[idx]
-            c = -to_cam @ X_WC[:3, :3]
-            rr = r[idx]
+            c = c0 - R.T @ (X_WC[:3, 3] - t0)
             ok = (c[:, 2] >= spec.depth_min - rr) & (c[:, 2] <= spec.depth_max + rr)
             ok &= np.all(c @ self.planes.T >= -rr[:, None], axis=1)
-            idx, to_cam = idx[ok], to_cam[ok]
-            facing = np.einsum("ij,ij->i", to_cam, self.axes[idx]) >= self.cos_facing[idx] * np.linalg.norm(to_cam, axis=1)
-            idx = idx[facing]
+            # Facing: the ray to the camera, -c, within the cone's reach of its axis.
+            ok &= -np.einsum("ij,ij->i", c, a) >= self.cos_facing[idx] * np.linalg.norm(c, axis=1)
+            idx, c0, a, rr = idx[ok], c0[ok], a[ok], rr[ok]
         # The kept groups' runs of `order`, gathered without touching the others.
         counts = self.counts[idx]
         run_start = np.repeat(self.starts[idx] - np.cumsum(counts) + counts, counts)
@@ -247,14 +248,19 @@ class RayMeasurer:
             self._corners[mode] = np.array([b.corners for b in sc.bodies]).reshape(-1, 8, 3)
         return self._scenes[mode]
 
-    def _bodies_in_view(self, mode: str, X_WC: np.ndarray, X_WB: np.ndarray) -> np.ndarray:
-        """Mask (bodies,) of moving bodies whose bounding box is not wholly outside camera C's rays."""
+    def _bodies_in_view(self, mode: str, X_WCs: list[np.ndarray], X_WB: np.ndarray) -> np.ndarray:
+        """Mask (cameras, bodies) of moving bodies whose bounding box is not wholly outside each camera's rays."""
         c_W = np.einsum("bij,bkj->bki", X_WB[:, :3, :3], self._corners[mode]) + X_WB[:, None, :3, 3]
-        c_C = (c_W - X_WC[:3, 3]) @ X_WC[:3, :3]
-        z = c_C[..., 2]
-        out = np.all(z < self.occ.clipping_near, axis=1) | np.all(z > self.spec.depth_max, axis=1)
-        out |= np.any(np.all(c_C @ self.buckets.planes.T < 0, axis=1), axis=1)
-        return ~out
+        R, t0 = X_WCs[0][:3, :3], X_WCs[0][:3, 3]
+        c0 = (c_W - t0) @ R
+        out = []
+        for X_WC in X_WCs:
+            c_C = c0 - R.T @ (X_WC[:3, 3] - t0)
+            z = c_C[..., 2]
+            outside = np.all(z < self.occ.clipping_near, axis=1) | np.all(z > self.spec.depth_max, axis=1)
+            outside |= np.any(np.all(c_C @ self.buckets.planes.T < 0, axis=1), axis=1)
+            out.append(~outside)
+        return np.array(out).reshape(len(X_WCs), -1)
 
     def measure(self, mode: str, X_WCs: list[np.ndarray], X_WB: np.ndarray, skip: np.ndarray | None = None) -> np.ndarray:
         """Sorted indices of the samples measured by cameras X_WCs with the moving bodies at X_WB (B, 4, 4).
@@ -281,13 +287,14 @@ class RayMeasurer:
             idx = idx[camera_frame_mask(sub, np.take(n_C, idx, axis=1), spec)]
         p = np.take(p, idx, axis=0)
         sc = self._scenes[mode]
-        for X_WC, shift in zip(X_WCs, shifts):
+        in_view = self._bodies_in_view(mode, X_WCs, X_WB) if len(sc.bodies) and len(idx) else None
+        for i, (X_WC, shift) in enumerate(zip(X_WCs, shifts)):
             if not len(idx):
                 break
             rays = segment_rays(X_WC, p, self.occ, z=np.take(p_C[2], idx) - shift[2])
             hit = _occluded(sc.world, rays)
-            if len(sc.bodies):
-                for b in np.flatnonzero(self._bodies_in_view(mode, X_WC, X_WB)):
+            if in_view is not None:
+                for b in np.flatnonzero(in_view[i]):
                     free = np.flatnonzero(~hit)
                     R_b, t_b = X_WB[b, :3, :3], X_WB[b, :3, 3]
                     # Into the body frame: origins p -> R^T (p - t), directions d -> R^T d (row vectors: x @ R).

@@ -135,12 +135,13 @@ def prepare(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, candidat
     # what the union does not hold yet: reachable = the reference views with the robot and the surface
     # views; measurable = that and the reference views with the sensor alone. Inspectable samples only.
     insp = engine.samples.inspectable
-    cb = (lambda d, n: progress("area basis", d, n)) if progress else None
-    n_surf = len(surf_ok)
+    n_surf, n_basis = len(surf_ok), len(ref_ok) + len(ref)
+    cb = (lambda start: lambda d, n: progress("area basis", start + d, n_basis)) if progress else lambda start: None
     reachable = measured_union(engine, ref.poses[ref_ok], joints(ref_reach, ref_ok),
-                               (np.asarray(V[:, :n_surf].sum(axis=1)).ravel() > 0) | ~insp, progress=cb,
+                               (np.asarray(V[:, :n_surf].sum(axis=1)).ravel() > 0) | ~insp, progress=cb(0),
                                **build) & insp
-    measurable = measured_union(engine, ref.poses, None, reachable | ~insp, progress=cb, **build) & insp
+    measurable = measured_union(engine, ref.poses, None, reachable | ~insp, progress=cb(len(ref_ok)),
+                                **build) & insp
     t2 = time.perf_counter()
     basis = AreaBasis(engine.samples, measurable, reachable)
     pool = V[:, :n_surf] if cand is surface else V[:, n_surf:]
