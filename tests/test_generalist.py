@@ -77,7 +77,8 @@ def tiny_run(tmp_path_factory):
     index = build_dataset(root / "data", 2, 11, config, spec, n_directions=TEST_DIRECTIONS)
     files = dataset_files(root / "data")
     cfg = GeneralistConfig(name="generalist-test", dataset=str(root / "data"), dataset_parts=2, budgets=(3, 4),
-                           steps=256, n_envs=4, hyperparameters={"n_steps": 32, "batch_size": 64, "n_epochs": 1})
+                           steps=256, n_envs=4, head="per_action", features_dim=32, imitation_rounds=2,
+                           imitation_epochs=2, hyperparameters={"n_steps": 32, "batch_size": 64, "n_epochs": 1})
     info = train_generalist(cfg, root / "run", parts=[load_part(f) for f in files])
     return root, index, files, info
 
@@ -160,9 +161,63 @@ def test_per_action_head_scores_each_action_from_its_own_entries():
     torch.manual_seed(0)
     n_dir, ctx = 8, 5
     head = PerActionHead(ctx, torch.as_tensor(hemisphere_directions(n_dir), dtype=torch.float32), 2)
-    latent = torch.rand(3, ctx + 2 * n_dir + n_dir + 9)
+    n_act = 2 * n_dir
+    latent = torch.rand(3, ctx + 2 * n_act + n_dir + 9)
     base = head(latent)
-    changed = latent.clone()
-    changed[:, ctx + 2 * n_dir + 3] += 1.0  # the facing entry of direction 3
-    moved = (head(changed) - base).abs().amax(dim=0) > 0
-    assert base.shape == (3, 2 * n_dir) and moved.nonzero().flatten().tolist() == [3, 3 + n_dir]
+    for entry, expected in ((ctx + 2 * n_act + 3, [3, 3 + n_dir]),   # the facing entry of direction 3
+                            (ctx + n_act + 5, [5])):                 # the unoccluded area of action 5
+        changed = latent.clone()
+        changed[:, entry] += 1.0
+        moved = (head(changed) - base).abs().amax(dim=0) > 0
+        assert base.shape == (3, n_act) and moved.nonzero().flatten().tolist() == expected
+
+
+def test_unoccluded_estimate_bounds_the_rendered_views_and_follows_the_episode(tiny_run):
+    """What an action would see unoccluded holds every sample the robot's rendered view measures (occlusion only
+    removes samples), and more where the part occludes itself; the episode's remaining estimate after some
+    views equals a recount over the samples still unmeasured."""
+    from vpdrake.rl.dataset import load_part
+    from vpdrake.rl.generalist.observation import EpisodeState, PartGrid, unoccluded_views
+
+    _, _, files, _ = tiny_run
+    spec = load_sensor_spec()
+    part = load_part(files[0])
+    E = unoccluded_views(part.points, part.normals, part.poses, spec, spec.camera_offsets("stereo")).toarray()
+    reach = np.flatnonzero(part.mask)
+    assert len(reach) >= 10
+    for a in reach:
+        assert not (part.visibility[a] & ~E[:, a]).any()
+    assert (E[:, reach].T & ~part.visibility[reach]).sum() > 0.01 * part.visibility[reach].sum()
+    dirs = hemisphere_directions(len(part.mask) // 2)
+    grid = PartGrid(part.points, part.normals, part.weights, part.bounds, np.zeros(2), dirs, spec.max_incidence_deg, E)
+    state = EpisodeState(grid, part.mask, 3)
+    for a in reach[[0, len(reach) // 2, -1]]:
+        state.take(int(a), part.visibility[a])
+    left = (part.weights * ~state.covered) @ E / part.weights.sum()
+    obs = state.observation()["vector"]
+    assert np.allclose(obs[len(part.mask):2 * len(part.mask)], left, atol=1e-6)
+    # Every 2nd sample standing for two (how a plan's denser samples are estimated): the same areas.
+    E2 = unoccluded_views(part.points, part.normals, part.poses, spec, spec.camera_offsets("stereo"), stride=2)
+    assert not E2[1::2].count_nonzero() and np.array_equal(E2[::2].toarray(), E[::2])
+    grid2 = PartGrid(part.points, part.normals, part.weights, part.bounds, np.zeros(2), dirs, spec.max_incidence_deg,
+                     E2, stride=2)
+    big = grid.unoccluded_area > 0.05
+    assert big.sum() >= 5
+    assert np.allclose(grid2.unoccluded_area[big], grid.unoccluded_area[big], rtol=0.1)
+
+
+def test_greedy_teacher_matches_brute_force_and_dagger_records_every_state(tiny_run):
+    """The teacher's choice is the brute-force best gain among available actions; the tiny run's imitation saw
+    each part and budget's states (one per view) in its first round and twice as many after the second."""
+    from vpdrake.rl.generalist.imitation import greedy_action
+
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        vis = rng.random((12, 40)) < 0.3
+        w, covered, avail = rng.random(40), rng.random(40) < 0.4, rng.random(12) < 0.7
+        avail[0] = True
+        gains = [(w[vis[a] & ~covered].sum() if avail[a] else -1.0) for a in range(12)]
+        assert greedy_action(vis, w, covered, avail) == int(np.argmax(gains))
+    _, _, _, info = tiny_run
+    rounds = info["imitation"]["rounds"]
+    assert [r["states"] for r in rounds] == [2 * (3 + 4), 4 * (3 + 4)] and all(np.isfinite(r["loss"]) for r in rounds)

@@ -223,6 +223,31 @@ class SampleBuckets:
         run_start = np.repeat(self.starts[idx] - np.cumsum(counts) + counts, counts)
         return np.sort(self.order[run_start + np.arange(int(counts.sum()))])
 
+    def unoccluded(self, points: np.ndarray, normals: np.ndarray, X_WCs: list[np.ndarray],
+                   skip: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+        """The samples (of the `points`, `normals` these groups were built from) every camera would measure with
+        nothing in the way (frustum, depth range, incidence), sorted; also their positions in the first camera's
+        frame (3, m) and each camera's shift from it in that frame. `skip` (n,): samples left untested.
+
+        The cameras differ by a translation only (`camera_poses`), so the samples are brought into the
+        first camera's frame once and into the others' by a shift.
+        """
+        if skip is None:
+            cand = self.candidates(X_WCs)
+        else:
+            cand = self.candidates(X_WCs, self.groups_with(~skip))
+            cand = cand[~skip[cand]]
+        R, t0 = X_WCs[0][:3, :3], X_WCs[0][:3, 3]
+        # Rows x, y, z (contiguous, the tests' layout); normals alike.
+        p_C = R.T @ np.take(points, cand, axis=0).T - (R.T @ t0)[:, None]
+        n_C = R.T @ np.take(normals, cand, axis=0).T
+        shifts = [R.T @ (X_WC[:3, 3] - t0) for X_WC in X_WCs]
+        idx = np.arange(len(cand))
+        for shift in shifts:
+            sub = np.take(p_C, idx, axis=1) - shift[:, None]
+            idx = idx[camera_frame_mask(sub, np.take(n_C, idx, axis=1), self.spec)]
+        return cand[idx], np.take(p_C, idx, axis=1), shifts
+
     def groups_with(self, mask: np.ndarray) -> np.ndarray:
         """Indices of the groups holding at least one sample of `mask` (n,)."""
         return np.flatnonzero(np.logical_or.reduceat(mask[self.order], self.starts))
@@ -266,32 +291,15 @@ class RayMeasurer:
         """Sorted indices of the samples measured by cameras X_WCs with the moving bodies at X_WB (B, 4, 4).
 
         `skip` (n,): samples left untested (never in the result), e.g. those a union already holds.
-        The cameras differ by a translation only (`camera_poses`), so the samples are brought into the
-        first camera's frame once and into the others' by a shift.
         """
-        s, spec = self.samples, self.spec
-        if skip is None:
-            cand = self.buckets.candidates(X_WCs)
-        else:
-            cand = self.buckets.candidates(X_WCs, self.buckets.groups_with(~skip))
-            cand = cand[~skip[cand]]
-        R, t0 = X_WCs[0][:3, :3], X_WCs[0][:3, 3]
-        p = np.take(s.points, cand, axis=0)
-        # Rows x, y, z in the first camera's frame (contiguous, the tests' layout); normals alike.
-        p_C = R.T @ p.T - (R.T @ t0)[:, None]
-        n_C = R.T @ np.take(s.normals, cand, axis=0).T
-        shifts = [R.T @ (X_WC[:3, 3] - t0) for X_WC in X_WCs]
-        idx = np.arange(len(cand))
-        for shift in shifts:
-            sub = np.take(p_C, idx, axis=1) - shift[:, None]
-            idx = idx[camera_frame_mask(sub, np.take(n_C, idx, axis=1), spec)]
-        p = np.take(p, idx, axis=0)
+        idx, p_C, shifts = self.buckets.unoccluded(self.samples.points, self.samples.normals, X_WCs, skip)
+        p = np.take(self.samples.points, idx, axis=0)
         sc = self._scenes[mode]
         in_view = self._bodies_in_view(mode, X_WCs, X_WB) if len(sc.bodies) and len(idx) else None
         for i, (X_WC, shift) in enumerate(zip(X_WCs, shifts)):
             if not len(idx):
                 break
-            rays = segment_rays(X_WC, p, self.occ, z=np.take(p_C[2], idx) - shift[2])
+            rays = segment_rays(X_WC, p, self.occ, z=p_C[2] - shift[2])
             hit = _occluded(sc.world, rays)
             if in_view is not None:
                 for b in np.flatnonzero(in_view[i]):
@@ -300,8 +308,8 @@ class RayMeasurer:
                     # Into the body frame: origins p -> R^T (p - t), directions d -> R^T d (row vectors: x @ R).
                     hit[free] |= _occluded(sc.bodies[b].scene, np.hstack([(rays[free, :3] - t_b) @ R_b,
                                                                           rays[free, 3:] @ R_b]))
-            idx, p = idx[~hit], p[~hit]
-        return cand[idx].astype(np.int32)
+            idx, p, p_C = idx[~hit], p[~hit], p_C[:, ~hit]
+        return idx.astype(np.int32)
 
     def _posed(self, X: np.ndarray, q: np.ndarray | None) -> tuple[str, list[np.ndarray], np.ndarray]:
         """A view's mode, camera poses and moving bodies' poses (robot at q; the sensor alone at X where q is None)."""

@@ -1,4 +1,4 @@
-# The shipped generalist (vpdrake/rl/models/generalist.zip): MaskablePPO with a voxel 3D CNN over
+# The first generalist (shipped until 2026-12-17; generalist-dagger replaced it): MaskablePPO with a voxel 3D CNN over
 # 64 generated parts. Build its data first:
 #   vpdrake dataset build --parts 64 --seed 0 --out runs/generalist-data
 # then `vpdrake train generalist-small` (docs/generalist.md: wall time, figures).

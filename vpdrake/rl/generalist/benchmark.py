@@ -64,6 +64,25 @@ def table_markdown(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def summary_markdown(rows: list[dict]) -> str:
+    """Per budget over the parts: the policy's share of greedy, uniform's, the policy's lead over uniform, and
+    the policy's plan time as a share of greedy's (mean and range; parts at <= 1/4)."""
+    import numpy as np
+
+    lines = ["| K | policy / greedy, mean (range) | uniform / greedy, mean | policy - uniform, mean (range) | "
+             "policy s / greedy s, mean (max) | parts at <= 1/4 |", "|---|---|---|---|---|---|"]
+    for k in sorted({r["budget"] for r in rows}):
+        rs = [r for r in rows if r["budget"] == k]
+        share = np.array([r["policy"]["coverage"] / r["greedy"]["coverage"] for r in rs])
+        uni = np.array([r["uniform"]["coverage"] / r["greedy"]["coverage"] for r in rs])
+        lead = 100 * np.array([r["policy"]["coverage"] - r["uniform"]["coverage"] for r in rs])
+        time_share = np.array([r["policy"]["seconds"] / r["greedy"]["seconds"] for r in rs])
+        lines.append(f"| {k} | {share.mean():.1%} ({share.min():.1%} - {share.max():.1%}) | {uni.mean():.1%} | "
+                     f"{lead.mean():+.1f} pt ({lead.min():+.1f} to {lead.max():+.1f}) | {time_share.mean():.2f} "
+                     f"({time_share.max():.2f}) | {int((time_share <= 0.25).sum())} of {len(rs)} |")
+    return "\n".join(lines)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """CLI: evaluate a model on the held-out parts and print the table."""
     parser = argparse.ArgumentParser(prog="python -m vpdrake.rl.generalist.benchmark", description=__doc__.splitlines()[0])
@@ -74,7 +93,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     parts = HELD_OUT if args.parts is None else [p for p in HELD_OUT if any(Path(p[0]).stem == Path(a).stem
                                                                             for a in args.parts)]
-    print(table_markdown(evaluate_parts(args.model, args.budgets, parts, args.json)))
+    rows = evaluate_parts(args.model, args.budgets, parts, args.json)
+    print(table_markdown(rows))
+    print()
+    print(summary_markdown(rows))
     return 0
 
 

@@ -14,7 +14,8 @@ import numpy as np
 
 from vpdrake.rl.dataset import PartData
 from vpdrake.rl.generalist.actions import STANDOFF_FRACTIONS, hemisphere_directions
-from vpdrake.rl.generalist.observation import EpisodeState, PartGrid, observation_shapes
+from vpdrake.cell.sensor import SensorSpec
+from vpdrake.rl.generalist.observation import EpisodeState, PartGrid, observation_shapes, unoccluded_views
 
 DEFAULT_BUDGETS = (5, 10, 20)
 
@@ -24,9 +25,9 @@ class GeneralistEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, parts: Sequence[PartData], base_xy: Sequence[float], max_incidence_deg: float,
+    def __init__(self, parts: Sequence[PartData], base_xy: Sequence[float], spec: SensorSpec,
                  budgets: Sequence[int] = DEFAULT_BUDGETS, seed: int | None = None,
-                 grids: dict[int, PartGrid] | None = None) -> None:
+                 grids: dict[int, PartGrid] | None = None, camera_model: str = "stereo") -> None:
         if not parts:
             raise ValueError("GeneralistEnv needs at least one part")
         self.parts = list(parts)
@@ -34,7 +35,7 @@ class GeneralistEnv(gym.Env):
         self.base_xy = np.asarray(base_xy, dtype=float)
         n_actions = len(self.parts[0].mask)
         self.directions = hemisphere_directions(n_actions // len(STANDOFF_FRACTIONS))
-        self.max_incidence_deg = float(max_incidence_deg)
+        self.spec, self.camera_offsets = spec, spec.camera_offsets(camera_model)
         shapes = observation_shapes(n_actions, len(self.directions))
         self.action_space = gym.spaces.Discrete(n_actions)
         self.observation_space = gym.spaces.Dict({
@@ -56,7 +57,9 @@ class GeneralistEnv(gym.Env):
         p = self.part = self.parts[i]
         if i not in self._grids:
             self._grids[i] = PartGrid(p.points, p.normals, p.weights, p.bounds, self.base_xy, self.directions,
-                                      self.max_incidence_deg)
+                                      self.spec.max_incidence_deg,
+                                      unoccluded_views(p.points, p.normals, p.poses, self.spec, self.camera_offsets,
+                                                       p.mask))
         self.state = EpisodeState(self._grids[i], p.mask, budget)
         return self.state.observation(), {"part": p.name, "budget": budget, "coverage": 0.0}
 

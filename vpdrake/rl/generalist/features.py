@@ -50,7 +50,8 @@ class VoxelCNNWithVector(VoxelCNN):
 
 class PerActionHead(nn.Module):
     """Logits from one small MLP shared by all actions: each sees its direction (3), its stand-off, whether it is
-    available, the unmeasured area facing its direction, and a context from the whole observation.
+    available, the unmeasured area it would see unoccluded, the unmeasured area facing its direction, and a
+    context from the whole observation (the vector's layout: vpdrake.rl.generalist.observation).
 
     Sharing the scorer across actions means what one direction learns (view where unmeasured surface faces)
     holds for every direction, instead of 256 output rows learning it apart.
@@ -66,13 +67,16 @@ class PerActionHead(nn.Module):
             [directions.repeat(n_standoffs, 1), (standoff.float() / max(1, n_standoffs - 1))[:, None]], dim=1))
         self.register_buffer("direction_index", torch.arange(self.n_actions) % n_dir)
         self.context = nn.Sequential(nn.Linear(context_dim, context), nn.ReLU())
-        self.score = nn.Sequential(nn.Linear(context + 6, hidden), nn.ReLU(), nn.Linear(hidden, 1))
+        self.score = nn.Sequential(nn.Linear(context + 7, hidden), nn.ReLU(), nn.Linear(hidden, 1))
 
     def forward(self, latent: torch.Tensor) -> torch.Tensor:
         g, vec = latent[:, :self.context_dim], latent[:, self.context_dim:]
-        available = vec[:, :self.n_actions]
-        facing = vec[:, self.n_actions:self.n_actions + self.n_dir][:, self.direction_index]
+        a, d = self.n_actions, self.n_dir
+        available, unoccluded = vec[:, :a], vec[:, a:2 * a]
+        facing = vec[:, 2 * a:2 * a + d][:, self.direction_index]
         b = latent.shape[0]
-        x = torch.cat([self.constant.expand(b, -1, -1), available[..., None], facing[..., None],
+        # Areas are fractions of the part's: scaled so a typical view's share is of order one.
+        x = torch.cat([self.constant.expand(b, -1, -1), available[..., None], 10.0 * unoccluded[..., None],
+                       10.0 * facing[..., None],
                        self.context(g)[:, None, :].expand(-1, self.n_actions, -1)], dim=2)
         return self.score(x).squeeze(-1)

@@ -144,14 +144,19 @@ def verify_action(prepared: PreparedActions, a: int) -> bool:
 def roll_out(policy, prepared: PreparedActions, budget: int) -> Rollout:
     """The policy's deterministic rollout of `budget` views; each chosen view is checked (if not yet) and rendered
     with the robot."""
+    from vpdrake.rl.dataset import TRAIN_SPACING_M
     from vpdrake.rl.generalist.actions import STANDOFF_FRACTIONS
-    from vpdrake.rl.generalist.observation import EpisodeState, PartGrid
+    from vpdrake.rl.generalist.observation import EpisodeState, PartGrid, unoccluded_views
 
     t0 = time.perf_counter()
-    s = prepared.engine.samples
-    grid = PartGrid(s.points, s.normals, s.areas * s.inspectable, prepared.engine.workpiece.mesh_in_world().bounds,
+    e = prepared.engine
+    s = e.samples
+    # The unoccluded estimate at the training data's sample density (it is a share of area, as trained).
+    stride = max(1, int(round((TRAIN_SPACING_M / s.spacing) ** 2)))
+    grid = PartGrid(s.points, s.normals, s.areas * s.inspectable, e.workpiece.mesh_in_world().bounds,
                     prepared.base_xy, prepared.directions[:len(prepared.mask) // len(STANDOFF_FRACTIONS)],
-                    prepared.engine.spec.max_incidence_deg)
+                    e.spec.max_incidence_deg, unoccluded_views(s.points, s.normals, prepared.poses, e.spec,
+                                                               e.camera_offsets(), prepared.mask, stride), stride)
     state = EpisodeState(grid, prepared.mask, budget)
     actions, masks = [], []
     while not state.done:

@@ -1,5 +1,8 @@
 """Train the generalist: MaskablePPO over the dataset's parts in vectorised envs, checkpoints and resume.
 
+A config may start the policy by imitating greedy on the training parts first (imitation_rounds,
+vpdrake.rl.generalist.imitation); PPO then fine-tunes the same network on the reward.
+
 MaskablePPO because the action set is discrete with a per-part mask (unreachable and taken views): the
 mask keeps the policy's probability off them instead of teaching it by penalties, and an on-policy
 method needs no replay buffer of 20k-float voxel observations.
@@ -45,6 +48,9 @@ class GeneralistConfig:
     features_dim: int = 256
     net_arch: tuple[int, ...] = (256,)
     head: str = "mlp"                           # "mlp": SB3's output layer; "per_action": one scorer shared by all actions
+    imitation_rounds: int = 0                   # DAgger rounds from greedy before PPO (vpdrake.rl.generalist.imitation)
+    imitation_epochs: int = 8
+    imitation_lr: float = 1e-3
     hyperparameters: dict = field(default_factory=dict)
 
 
@@ -97,9 +103,9 @@ def make_env(cfg: GeneralistConfig, parts: list, n_envs: int):
     from vpdrake.rl.generalist.env import GeneralistEnv
 
     base_xy = CellConfig().robot_base_xyzrpy[:2]
-    incidence = load_sensor_spec().max_incidence_deg
+    spec = load_sensor_spec()
     grids: dict = {}  # one observation grid per part for all the envs
-    makers = [(lambda k=k: GeneralistEnv(parts, base_xy, incidence, cfg.budgets, seed=cfg.seed * 1000 + k,
+    makers = [(lambda k=k: GeneralistEnv(parts, base_xy, spec, cfg.budgets, seed=cfg.seed * 1000 + k,
                                          grids=grids)) for k in range(n_envs)]
     return VecMonitor(DummyVecEnv(makers))
 
@@ -179,6 +185,16 @@ def train_generalist(cfg: GeneralistConfig, out: Path, steps: int | None = None,
                 write_json_atomic(out / "train.json", {**info, "steps_done": self.num_timesteps,
                                                        "seconds": time.perf_counter() - t0, "finished": False})
             return True
+
+    if cfg.imitation_rounds and start is None:
+        from vpdrake.rl.generalist.imitation import imitate_greedy
+
+        t_im = time.perf_counter()
+        info["imitation"] = imitate_greedy(model, env.unwrapped.envs[0], cfg.budgets, cfg.imitation_rounds,
+                                           cfg.imitation_epochs, lr=cfg.imitation_lr)
+        info["imitation"]["seconds"] = time.perf_counter() - t_im
+        (out / "checkpoints").mkdir(exist_ok=True)
+        model.save(out / "checkpoints" / "model_0_steps.zip")
 
     saver = CheckpointCallback(save_freq=every, save_path=str(out / "checkpoints"), name_prefix="model")
     try:
