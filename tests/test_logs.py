@@ -26,7 +26,7 @@ STAGE = re.compile(r"vpdrake: (?P<stage>[a-z ]+): (?:(?P<done>[\d,]+) (?P<unit>[
 # The visibility build's estimate, printed when it starts (cli.common.with_build_estimate).
 ESTIMATE = re.compile(r"vpdrake: visibility: [\d,]+ views x [\d,]+ triangles: about .*")
 # What `plan` runs, in order; ordering and verification run again only when a view must keep its branch.
-PLAN_STAGES = ["roll search", "reachability", "visibility", "planner", "ordering", "verification", "seed voxel",
+PLAN_STAGES = ["roll search", "reachability", "visibility", "area basis", "planner", "ordering", "verification", "seed voxel",
                "view clouds", "exports"]
 
 
@@ -133,10 +133,11 @@ def test_verify_on_a_warm_cache_shows_no_absurd_rate(planned) -> None:
     assert "\r" not in r.stderr
     lines = _stage_lines(r.stderr)
     stages = [m["stage"] for m in lines]
-    assert stages == ["roll search", "reachability", "visibility", "replay", "coverage"], stages
+    assert stages == ["roll search", "reachability", "visibility", "area basis", "replay", "coverage"], stages
     _check_rates(lines)
-    visibility = next(m for m in lines if m["stage"] == "visibility")
-    assert float(visibility["s"]) < MIN_RATE_SECONDS and visibility["rate"] is None  # read from the plan's cache
+    for stage in ("visibility", "area basis"):  # both read from the plan's cache
+        m = next(m for m in lines if m["stage"] == stage)
+        assert float(m["s"]) < MIN_RATE_SECONDS and m["rate"] is None, stage
 
 
 def test_drakes_info_messages_only_with_verbose(planned, tmp_path: Path) -> None:

@@ -78,7 +78,8 @@ def test_plan_with_ray_gives_the_local_matrix_and_views(ray_local, parts, tmp_pa
     assert local.returncode == 0, err[-2000:]
     result = json.loads(out.strip().splitlines()[-1])
     assert result == {"rc": 0, "ray": []}
-    (local_file,) = (tmp_path / "cache_local" / "visibility").glob("*.npz")
+    # The planner's matrix (the local area basis is cached as unions, "union-*": a Ray build takes whole columns).
+    (local_file,) = [p for p in (tmp_path / "cache_local" / "visibility").glob("*.npz") if not p.name.startswith("union-")]
     ray_file = cache_dir() / "visibility" / local_file.name  # the same cache key
     assert ray_file.is_file()
     m_local, m_ray = _entry(local_file), _entry(ray_file)
