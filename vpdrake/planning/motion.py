@@ -158,8 +158,8 @@ def connect(checker, qa: np.ndarray, qb: np.ndarray, params: MotionParams, *, se
     if tuple(qb) < tuple(qa):  # plan every move in one direction, so b -> a is a -> b reversed
         back = connect(checker, qb, qa, params, seed=seed, restarts=restarts, time_limit=time_limit)
         return None if back is None else back[::-1]
-    # The runs are cheap next to the refinement, and refined chains of different runs end within a few
-    # per cent of each other (measured on the bundled parts): refine the fastest shortcut chain, the
+    # The runs are cheap next to the refinement, and refining the fastest shortcut chain alone ended
+    # 0-2.6 % slower than the best of four refinements (the bracket's colliding moves): refine it, the
     # next only where the refined one misses the margin.
     shortcuts = []
     for r in range(restarts):
