@@ -43,11 +43,13 @@ def run_train(args: argparse.Namespace) -> int:
     report, close = stage_progress()
     try:
         info = train_generalist(cfg, out, args.steps, resume=args.resume, n_envs=args.envs,
-                                progress=lambda d, n: report("train", d, n))
+                                progress=lambda d, n: report("train", d, n),
+                                imitation_progress=lambda d, n: report("imitation", d, n))
     finally:
         close()
     cov = info.get("last_100_episode_coverage")
-    print(f"{cfg.name}: maskable_ppo, {info['steps_done']} steps on {info['parts']} parts in {info['seconds']:.1f} s "
+    dagger = f"{len(info['imitation']['rounds'])} DAgger rounds from greedy, then " if "imitation" in info else ""
+    print(f"{cfg.name}: {dagger}maskable_ppo, {info['steps_done']} steps on {info['parts']} parts in {info['seconds']:.1f} s "
           f"({info['n_envs']} envs)" + (f"; last 100 training episodes' coverage {cov:.3f}" if cov is not None else "")
           + f"; wrote {out / 'model.zip'}")
     return 0

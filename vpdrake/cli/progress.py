@@ -15,9 +15,9 @@ from typing import Any, TextIO
 Progress = Callable[[str, int, int], None]
 
 # What a stage counts, for its line ("3,392 views"); a stage not named here counts steps.
-STAGE_UNITS = {"roll search": "view", "reachability": "view", "visibility": "view", "area basis": "view", "verification": "view",
-               "view clouds": "view", "replay": "sample", "coverage": "view", "exports": "file",
-               "score": "pose", "seed voxel": "pose", "train": "step"}
+STAGE_UNITS = {"roll search": "view", "reachability": "view", "visibility": "view", "area basis": "view",
+               "verification": "view", "view clouds": "view", "replay": "sample", "coverage": "view", "exports": "file",
+               "score": "pose", "seed voxel": "pose", "train": "step", "imitation": "round"}
 # Under this a rate says nothing: a visibility matrix read from the cache "renders" 6e8 views/s.
 MIN_RATE_SECONDS = 1.0
 # The bar without tqdm's rate, for the same reason (a first report at the end of a cached stage).

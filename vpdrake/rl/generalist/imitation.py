@@ -89,8 +89,9 @@ def imitate_greedy(model, env, budgets: Sequence[int], rounds: int = 3, epochs: 
         gathered = _episodes(env, range(len(env.parts)), budgets, None if r == 0 else model, model.gamma)
         data.append(gathered)
         v, x, m, a, g = (np.concatenate([d[k] for d in data]) for k in range(5))
-        agree = float(np.mean([int(model.predict({"voxels": v[j], "vector": x[j]}, action_masks=m[j],
-                                                 deterministic=True)[0]) == a[j] for j in range(len(a))]))
+        chosen = np.concatenate([model.predict({"voxels": v[c], "vector": x[c]}, action_masks=m[c], deterministic=True)[0]
+                                 for c in np.array_split(np.arange(len(a)), max(1, len(a) // 256))])
+        agree = float(np.mean(chosen == a))
         policy.set_training_mode(True)
         losses = []
         for _ in range(epochs):

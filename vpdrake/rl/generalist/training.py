@@ -133,10 +133,12 @@ def new_model(cfg: GeneralistConfig, env):
 
 def train_generalist(cfg: GeneralistConfig, out: Path, steps: int | None = None, *, resume: bool = False,
                      n_envs: int | None = None, parts: list | None = None,
-                     progress: Callable[[int, int], None] | None = None) -> dict:
+                     progress: Callable[[int, int], None] | None = None,
+                     imitation_progress: Callable[[int, int], None] | None = None) -> dict:
     """Train into `out` (model.zip, config.yaml, train.json, checkpoints/); `resume` continues the newest checkpoint.
 
-    `parts` (PartData) replaces the config's dataset folder (tests).
+    `parts` (PartData) replaces the config's dataset folder (tests); progress(steps done, total) during PPO,
+    imitation_progress(rounds done, rounds) during the config's DAgger rounds.
     """
     import torch
     from sb3_contrib import MaskablePPO
@@ -190,8 +192,10 @@ def train_generalist(cfg: GeneralistConfig, out: Path, steps: int | None = None,
         from vpdrake.rl.generalist.imitation import imitate_greedy
 
         t_im = time.perf_counter()
+        if imitation_progress:
+            imitation_progress(0, cfg.imitation_rounds)
         info["imitation"] = imitate_greedy(model, env.unwrapped.envs[0], cfg.budgets, cfg.imitation_rounds,
-                                           cfg.imitation_epochs, lr=cfg.imitation_lr)
+                                           cfg.imitation_epochs, lr=cfg.imitation_lr, progress=imitation_progress)
         info["imitation"]["seconds"] = time.perf_counter() - t_im
         (out / "checkpoints").mkdir(exist_ok=True)
         model.save(out / "checkpoints" / "model_0_steps.zip")
