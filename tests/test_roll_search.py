@@ -102,13 +102,17 @@ def test_lazy_branches_complete_to_the_full_search_with_fewer_collision_checks(s
 
     checker, cand = setup
     calls = []
-    free = checker.is_free
+    free, batch = checker.is_free, checker.are_free
 
     def counted(q):
         calls.append(1)
         return free(q)
 
-    checker.is_free = counted
+    def counted_batch(qs):  # configurations checked, whether one by one or in a parallel batch
+        calls.extend([1] * len(qs))
+        return batch(qs)
+
+    checker.is_free, checker.are_free = counted, counted_batch
     try:
         full = search_rolls(checker, cand)
         n_full = len(calls)
@@ -117,8 +121,8 @@ def test_lazy_branches_complete_to_the_full_search_with_fewer_collision_checks(s
         n_lazy = len(calls)
         completed = [complete_branches(checker, r, p) for r, p in zip(lazy.reaches, lazy.pending)]
     finally:
-        checker.is_free = free
-    assert np.array_equal(full.candidates.poses, lazy.candidates.poses)
+        checker.is_free, checker.are_free = free, batch
+    assert n_full > 0 and np.array_equal(full.candidates.poses, lazy.candidates.poses)
     for a, b in zip(full.reaches, completed):
         assert a.reason == b.reason
         if a.reachable:

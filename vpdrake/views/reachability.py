@@ -92,6 +92,12 @@ class ReachabilityChecker:
         """Configuration q (6,) is collision free with the cell's margin."""
         return bool(self.checker.CheckConfigCollisionFree(np.asarray(q, dtype=float)))
 
+    def are_free(self, qs: list[np.ndarray]) -> list[bool]:
+        """`is_free` of each configuration, checked in parallel (Drake's own threads)."""
+        if not len(qs):
+            return []
+        return [bool(v) for v in self.checker.CheckConfigsCollisionFree([np.asarray(q, dtype=float) for q in qs])]
+
     def clearance(self, q: np.ndarray, influence: float = 1.0) -> float:
         """Smallest signed distance (m) between the robot (with sensor) and anything it may hit, at q;
         inf where nothing lies within `influence` (m) of it (a smaller influence is faster)."""
@@ -128,18 +134,24 @@ class ReachabilityChecker:
         solutions = ik_solutions(X_BF, UR10E, q_ref=q_ref)
         unsolved = [i for i, b in enumerate(solutions) if len(b) == 0]
         status = dict(zip(unsolved, ik_status_batch(X_BF[unsolved], UR10E))) if unsolved else {}
+        # The collision checks in two parallel batches (are_free): every pose's first branch, then the other
+        # branches of the poses that need them. A sensor that itself hits the cell leaves no branch free:
+        # one query instead of the other checks.
+        solved = [i for i, b in enumerate(solutions) if len(b)]
+        free = {i: np.zeros(len(solutions[i]), dtype=bool) for i in solved}
+        for i, ok in zip(solved, self.are_free([solutions[i][0] for i in solved])):
+            free[i][0] = ok
+        rest = [i for i in solved if len(solutions[i]) > 1 and (free[i][0] or not self.sensor_collides(poses[i]))]
+        flags = iter(self.are_free([q for i in rest for q in solutions[i][1:]]))
+        for i in rest:
+            free[i][1:] = [next(flags) for _ in solutions[i][1:]]
         out = []
         for i, branches in enumerate(solutions):
             if len(branches) == 0:
                 reason = "out_of_reach" if status[i] == "out_of_reach" else "joint_limits"
                 out.append(Reach(reason, None, np.zeros((0, 6))))
                 continue
-            free = np.zeros(len(branches), dtype=bool)
-            free[0] = self.is_free(branches[0])
-            # A sensor that itself hits the cell leaves no branch free: one query instead of the other checks.
-            if len(branches) > 1 and (free[0] or not self.sensor_collides(poses[i])):
-                free[1:] = [self.is_free(q) for q in branches[1:]]
-            ok = branches[free]
+            ok = branches[free[i]]
             out.append(Reach("ok", ok[0], ok) if len(ok) else Reach("collision", None, np.zeros((0, 6))))
         return out
 

@@ -64,23 +64,28 @@ def search_rolls(checker: ReachabilityChecker, cand: CandidateSet,
         if len(cand) else np.zeros((0, len(order), 4, 4))
     solutions = ik_solutions(flange_target(rolled.reshape(-1, 4, 4), checker.X_WB, checker.X_FS), UR10E,
                              q_ref=Q_HOME) if len(rolled) else []
-    for i, X in enumerate(cand.poses):
-        best = None                               # (clearance, offset, pose, branches, index of the first free)
-        for r, off in enumerate(order):
-            Xr = rolled[i, r]
-            tried += 1
-            branches = solutions[i * len(order) + r]
-            # Ranked by the branch the checker would pick (the free one closest to home); the other branches
-            # are collision checked only for the roll kept, the costly part of the search.
-            first = _first_free(checker, Xr, branches)
-            if first is None:
-                continue
+    n_rolls = len(order)
+    best: list = [None] * len(cand)           # per candidate: (clearance, offset, pose, branches, index of the first free)
+    active = np.ones(len(cand), dtype=bool)   # no roll with a clearance beyond the influence found yet
+    for r, off in enumerate(order):
+        idx = np.flatnonzero(active)
+        tried += len(idx)
+        # One roll for every candidate still searching: each collision check is independent of the others,
+        # so they run as parallel batches, a branch level at a time, with the same outcomes as one by one.
+        # Ranked by the branch the checker would pick (the free one closest to home); the other branches
+        # are collision checked only for the roll kept, the costly part of the search.
+        for i, first in _first_free_many(checker, [rolled[i, r] for i in idx],
+                                         [solutions[i * n_rolls + r] for i in idx], idx):
+            branches = solutions[i * n_rolls + r]
             c = checker.environment_clearance(branches[first], CLEARANCE_INFLUENCE_M)
-            if best is None or c > best[0] + CLEARANCE_TIE_M:
-                best = (c, off, Xr, branches, first)
+            if best[i] is None or c > best[i][0] + CLEARANCE_TIE_M:
+                best[i] = (c, off, rolled[i, r], branches, first)
             if np.isinf(c):
-                break
-        if best is None:
+                active[i] = False
+        if progress:
+            progress(int(len(cand) - active.sum()) if r < n_rolls - 1 else len(cand), len(cand))
+    for i, X in enumerate(cand.poses):
+        if best[i] is None:
             # Every branch of every roll collided or there was none: the nominal roll's outcome, as
             # checker.check(X) would find it, without checking its branches again.
             nominal = solutions[i * len(order)]
@@ -91,14 +96,12 @@ def search_rolls(checker: ReachabilityChecker, cand: CandidateSet,
             poses.append(X), rolls.append(order[0]), clear.append(np.nan)
             pending.append(np.zeros((0, 6)))
         else:
-            c, off, Xr, branches, first = best
+            c, off, Xr, branches, first = best[i]
             reach = Reach("ok", branches[first], branches[first:first + 1])
             rest = np.asarray(branches[first + 1:]).reshape(-1, 6)
             if all_branches:
                 reach, rest = complete_branches(checker, reach, rest), rest[:0]
             poses.append(Xr), reaches.append(reach), rolls.append(off), clear.append(c), pending.append(rest)
-        if progress and (i % 200 == 0 or i == len(cand) - 1):
-            progress(i + 1, len(cand))
     unsolved = [i for i, r in enumerate(reaches) if r is None]
     if unsolved:
         X_BF = flange_target(cand.poses[unsolved], checker.X_WB, checker.X_FS)
@@ -109,21 +112,29 @@ def search_rolls(checker: ReachabilityChecker, cand: CandidateSet,
                       np.array(rolls), np.array(clear), tried, () if all_branches else tuple(pending))
 
 
-def _first_free(checker: ReachabilityChecker, X_WS: np.ndarray, branches: np.ndarray) -> int | None:
-    """Index of the first collision-free branch, or None; a sensor in collision rules out every branch at once."""
-    for b, q in enumerate(branches):
-        if checker.is_free(q):
-            return b
-        # The first branch collided: where the sensor itself is the culprit, no branch can be free
-        # (a quarter of the rolls on the default part, with all their branches checked before).
-        if b == 0 and len(branches) > 1 and checker.sensor_collides(X_WS):
-            return None
-    return None
+def _first_free_many(checker: ReachabilityChecker, poses: list[np.ndarray], branches: list[np.ndarray],
+                     keys: np.ndarray) -> list[tuple[int, int]]:
+    """(key, index of its first collision-free branch) for each pose that has one, the collision checks batched
+    by branch level (checker.are_free). A first branch in collision because the sensor itself hits the cell
+    rules out the pose's other branches at once (a quarter of the rolls on the default part)."""
+    found: list[tuple[int, int]] = []
+    todo = [j for j in range(len(poses)) if len(branches[j])]
+    level = 0
+    while todo:
+        free = checker.are_free([branches[j][level] for j in todo])
+        nxt = []
+        for j, ok in zip(todo, free):
+            if ok:
+                found.append((int(keys[j]), level))
+            elif level + 1 < len(branches[j]) and not (level == 0 and checker.sensor_collides(poses[j])):
+                nxt.append(j)
+        todo, level = nxt, level + 1
+    return found
 
 
 def complete_branches(checker: ReachabilityChecker, reach: Reach, pending: np.ndarray) -> Reach:
     """`reach` with the collision-free ones of its `pending` IK branches added after its own (home-closest first)."""
     if len(pending) == 0:
         return reach
-    free = pending[[checker.is_free(q) for q in pending]]
+    free = pending[checker.are_free(list(pending))]
     return Reach(reach.reason, reach.q, np.concatenate([reach.branches, free]))
