@@ -145,17 +145,15 @@ class CellRayScene:
         return self.plant.EvalBodyPoseInWorld(self._context, self._sensor).GetAsMatrix4(), poses
 
 
-def segment_rays(X_WC: np.ndarray, points: np.ndarray, occ: SensorSpec, z: np.ndarray | None = None) -> np.ndarray:
-    """Rays (n, 6) from camera C's near clipping plane to `depth_tolerance` in front of each point (t in [0, 1]).
+def segment_rays(X_WC: np.ndarray, points: np.ndarray, z: np.ndarray, occ: SensorSpec) -> np.ndarray:
+    """Rays (n, 6) from camera C's near clipping plane to `depth_tolerance` in front of each point (t in [0, 1]);
+    z (n,): the points' depths in camera C (the frustum test's).
 
     Along the ray from the camera centre the depth grows linearly with the ray parameter, so the near
     plane lies at the fraction near / z of the way and the tolerance ends it at 1 - tol(z) / z.
-    `z`: the points' depths in camera C, where known.
     """
     o = X_WC[:3, 3]
     d = points - o
-    if z is None:
-        z = d @ X_WC[:3, 2]
     near = occ.clipping_near / z
     rays = np.empty((len(points), 6), dtype=np.float32)  # what Embree takes: no conversion later
     rays[:, :3] = o + d * near[:, None]
@@ -201,6 +199,7 @@ class SampleBuckets:
         span[r >= spec.depth_min] = np.pi
         self.cos_facing = np.cos(np.minimum(np.pi, np.radians(spec.max_incidence_deg) + cone + span))
         self.spec, self.planes = spec, _image_planes(spec)
+        self.points, self.normals = points, normals
 
     def candidates(self, X_WCs: list[np.ndarray], groups: np.ndarray | None = None) -> np.ndarray:
         """Sorted sample indices of the groups that every camera could measure (a superset of what it does).
@@ -223,11 +222,11 @@ class SampleBuckets:
         run_start = np.repeat(self.starts[idx] - np.cumsum(counts) + counts, counts)
         return np.sort(self.order[run_start + np.arange(int(counts.sum()))])
 
-    def unoccluded(self, points: np.ndarray, normals: np.ndarray, X_WCs: list[np.ndarray],
+    def unoccluded(self, X_WCs: list[np.ndarray],
                    skip: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
-        """The samples (of the `points`, `normals` these groups were built from) every camera would measure with
-        nothing in the way (frustum, depth range, incidence), sorted; also their positions in the first camera's
-        frame (3, m) and each camera's shift from it in that frame. `skip` (n,): samples left untested.
+        """The samples every camera would measure with nothing in the way (frustum, depth range, incidence),
+        sorted; also their positions in the first camera's frame (3, m) and each camera's shift from it in
+        that frame. `skip` (n,): samples left untested.
 
         The cameras differ by a translation only (`camera_poses`), so the samples are brought into the
         first camera's frame once and into the others' by a shift.
@@ -239,8 +238,8 @@ class SampleBuckets:
             cand = cand[~skip[cand]]
         R, t0 = X_WCs[0][:3, :3], X_WCs[0][:3, 3]
         # Rows x, y, z (contiguous, the tests' layout); normals alike.
-        p_C = R.T @ np.take(points, cand, axis=0).T - (R.T @ t0)[:, None]
-        n_C = R.T @ np.take(normals, cand, axis=0).T
+        p_C = R.T @ np.take(self.points, cand, axis=0).T - (R.T @ t0)[:, None]
+        n_C = R.T @ np.take(self.normals, cand, axis=0).T
         shifts = [R.T @ (X_WC[:3, 3] - t0) for X_WC in X_WCs]
         idx = np.arange(len(cand))
         for shift in shifts:
@@ -292,14 +291,14 @@ class RayMeasurer:
 
         `skip` (n,): samples left untested (never in the result), e.g. those a union already holds.
         """
-        idx, p_C, shifts = self.buckets.unoccluded(self.samples.points, self.samples.normals, X_WCs, skip)
+        idx, p_C, shifts = self.buckets.unoccluded(X_WCs, skip)
         p = np.take(self.samples.points, idx, axis=0)
         sc = self._scenes[mode]
         in_view = self._bodies_in_view(mode, X_WCs, X_WB) if len(sc.bodies) and len(idx) else None
         for i, (X_WC, shift) in enumerate(zip(X_WCs, shifts)):
             if not len(idx):
                 break
-            rays = segment_rays(X_WC, p, self.occ, z=p_C[2] - shift[2])
+            rays = segment_rays(X_WC, p, p_C[2] - shift[2], self.occ)
             hit = _occluded(sc.world, rays)
             if in_view is not None:
                 for b in np.flatnonzero(in_view[i]):

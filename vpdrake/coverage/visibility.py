@@ -15,7 +15,7 @@ from vpdrake.coverage.measurement import visible_in_depth
 from vpdrake.cell.sensor import SensorSpec
 
 
-def in_image(x: np.ndarray, y: np.ndarray, z: np.ndarray, spec: SensorSpec, margin_px: float = 0.0) -> np.ndarray:
+def _in_image(x: np.ndarray, y: np.ndarray, z: np.ndarray, spec: SensorSpec, margin_px: float = 0.0) -> np.ndarray:
     """Camera-frame points inside the image and the depth range."""
     # The image bounds as u = fx x / z + cx in [lo, hi), multiplied out by z > 0: no division.
     lo, hi_u, hi_v = -0.5 + margin_px, spec.width - 0.5 - margin_px, spec.height - 0.5 - margin_px
@@ -25,7 +25,7 @@ def in_image(x: np.ndarray, y: np.ndarray, z: np.ndarray, spec: SensorSpec, marg
         (fy_y >= (lo - spec.cy) * z) & (fy_y < (hi_v - spec.cy) * z)
 
 
-def facing(normals: np.ndarray, to_cam: np.ndarray, spec: SensorSpec) -> np.ndarray:
+def _facing(normals: np.ndarray, to_cam: np.ndarray, spec: SensorSpec) -> np.ndarray:
     """Points whose normal is within the maximum incidence of the ray to the camera (to_cam = camera - p)."""
     cos_inc = np.einsum("ij,ij->i", normals, to_cam) / np.sqrt(np.einsum("ij,ij->i", to_cam, to_cam))
     return cos_inc >= np.cos(np.radians(spec.max_incidence_deg))
@@ -34,7 +34,7 @@ def facing(normals: np.ndarray, to_cam: np.ndarray, spec: SensorSpec) -> np.ndar
 def camera_frame_mask(p_C: np.ndarray, n_C: np.ndarray, spec: SensorSpec) -> np.ndarray:
     """`geometric_mask` for samples given in the camera's frame: positions and normals as rows (3, n)."""
     x, y, z = p_C
-    idx = np.flatnonzero(in_image(x, y, z, spec))
+    idx = np.flatnonzero(_in_image(x, y, z, spec))
     q, m = np.take(p_C, idx, axis=1), np.take(n_C, idx, axis=1)
     # The ray to the camera is -p in its own frame.
     cos_inc = -np.einsum("ij,ij->j", m, q) / np.sqrt(np.einsum("ij,ij->j", q, q))
@@ -49,9 +49,9 @@ def geometric_mask(points: np.ndarray, normals: np.ndarray, X_WC: np.ndarray, sp
     R, t = X_WC[:3, :3], X_WC[:3, 3]
     x, y, z = (points @ R - t @ R).T
     # On a part larger than the view the incidence is computed only for the few samples inside.
-    idx = np.flatnonzero(in_image(x, y, z, spec, margin_px))
+    idx = np.flatnonzero(_in_image(x, y, z, spec, margin_px))
     out = np.zeros(len(points), dtype=bool)
-    out[idx[facing(np.take(normals, idx, axis=0), t - np.take(points, idx, axis=0), spec)]] = True
+    out[idx[_facing(np.take(normals, idx, axis=0), t - np.take(points, idx, axis=0), spec)]] = True
     return out
 
 

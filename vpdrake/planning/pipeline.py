@@ -136,11 +136,14 @@ def prepare(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, candidat
     # views; measurable = that and the reference views with the sensor alone. Inspectable samples only.
     insp = engine.samples.inspectable
     n_surf, n_basis = len(surf_ok), len(ref_ok) + len(ref)
-    cb = (lambda start: lambda d, n: progress("area basis", start + d, n_basis)) if progress else lambda start: None
+
+    def basis_progress(start: int):  # both unions as one stage
+        return (lambda d, n: progress("area basis", start + d, n_basis)) if progress else None
+
     reachable = measured_union(engine, ref.poses[ref_ok], joints(ref_reach, ref_ok),
-                               (np.asarray(V[:, :n_surf].sum(axis=1)).ravel() > 0) | ~insp, progress=cb(0),
-                               **build) & insp
-    measurable = measured_union(engine, ref.poses, None, reachable | ~insp, progress=cb(len(ref_ok)),
+                               (np.asarray(V[:, :n_surf].sum(axis=1)).ravel() > 0) | ~insp,
+                               progress=basis_progress(0), **build) & insp
+    measurable = measured_union(engine, ref.poses, None, reachable | ~insp, progress=basis_progress(len(ref_ok)),
                                 **build) & insp
     t2 = time.perf_counter()
     basis = AreaBasis(engine.samples, measurable, reachable)

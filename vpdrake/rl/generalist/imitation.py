@@ -33,41 +33,41 @@ def _rows(part) -> sp.csr_matrix:
     return sp.csr_matrix(part.visibility, dtype=np.float64)
 
 
-def _episodes(env, part_ids: Sequence[int], budgets: Sequence[int], policy, gamma: float):
-    """(observations, masks, teacher actions, teacher returns) of the states visited by `policy` (None: greedy)."""
+def _episodes(env, rows: Sequence[sp.csr_matrix], budgets: Sequence[int], policy, gamma: float):
+    """(observations, masks, teacher actions, teacher returns) of the states visited by `policy` (None: greedy)
+    on every part of `env`; rows[i]: part i's visibility as `_rows` gives it."""
     obs_v, obs_x, masks, acts, rets = [], [], [], [], []
-    for i in part_ids:
-        p = env.parts[i]
-        rows = _rows(p)
+    for i, p in enumerate(env.parts):
         for budget in budgets:
             obs, _ = env.reset(options={"part": i, "budget": budget})
             s = env.state
-            # The teacher's return from each state on: greedy to the end of the budget from there.
             while not s.done:
-                teacher = greedy_action(rows, p.weights, s.covered, s.action_mask())
+                teacher, ret = _greedy_rollout(p, rows[i], s, gamma)
                 obs_v.append(obs["voxels"]), obs_x.append(obs["vector"]), masks.append(s.action_mask().copy())
                 acts.append(teacher)
-                rets.append(_greedy_return(p, rows, s, gamma))
+                rets.append(ret)
                 a = teacher if policy is None else int(policy.predict(obs, action_masks=s.action_mask(),
                                                                       deterministic=True)[0])
                 obs, _, _, _, _ = env.step(a)
     return (np.array(obs_v), np.array(obs_x), np.array(masks), np.array(acts), np.array(rets, dtype=np.float32))
 
 
-def _greedy_return(part, rows: sp.csr_matrix, state, gamma: float) -> float:
-    """Discounted sum of the coverage greedy adds from `state` to the end of its budget (the state is not changed)."""
+def _greedy_rollout(part, rows: sp.csr_matrix, state, gamma: float) -> tuple[int, float]:
+    """Greedy from `state` (not changed) to the end of its budget: its first action (the teacher's label) and the
+    discounted sum of the coverage it adds (the value's target). The state must have an action left."""
     covered, available = state.covered.copy(), state.action_mask().copy()
-    total, discount = 0.0, 1.0
+    first, total, discount = -1, 0.0, 1.0
     for _ in range(state.budget - state.step):
         if not available.any():
             break
         a = greedy_action(rows, part.weights, covered, available)
+        first = a if first < 0 else first
         new = part.visibility[a] & ~covered
         total += discount * float(part.weights[new].sum() / part.weights.sum())
         covered |= new
         available[a] = False
         discount *= gamma
-    return total
+    return first, total
 
 
 def imitate_greedy(model, env, budgets: Sequence[int], rounds: int = 3, epochs: int = 8, batch_size: int = 128,
@@ -83,10 +83,11 @@ def imitate_greedy(model, env, budgets: Sequence[int], rounds: int = 3, epochs: 
     for g in policy.optimizer.param_groups:
         g["lr"] = lr
     rng = np.random.default_rng(model.seed)
+    rows = [_rows(p) for p in env.parts]  # once: every round's teacher reads them
     data: list = []
     history = []
     for r in range(rounds):
-        gathered = _episodes(env, range(len(env.parts)), budgets, None if r == 0 else model, model.gamma)
+        gathered = _episodes(env, rows, budgets, None if r == 0 else model, model.gamma)
         data.append(gathered)
         v, x, m, a, g = (np.concatenate([d[k] for d in data]) for k in range(5))
         chosen = np.concatenate([model.predict({"voxels": v[c], "vector": x[c]}, action_masks=m[c], deterministic=True)[0]

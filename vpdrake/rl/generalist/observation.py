@@ -50,7 +50,7 @@ def unoccluded_views(points: np.ndarray, normals: np.ndarray, poses: np.ndarray,
         if available is not None and not available[a]:
             cols.append(np.zeros(0, dtype=np.int64))
             continue
-        cols.append(keep[buckets.unoccluded(points, normals, camera_poses(X_WS, camera_offsets))[0]])
+        cols.append(keep[buckets.unoccluded(camera_poses(X_WS, camera_offsets))[0]])
     indptr = np.concatenate([[0], np.cumsum([len(c) for c in cols])])
     data = np.ones(int(indptr[-1]), dtype=bool)
     idx = np.concatenate(cols) if cols else np.zeros(0, dtype=np.int64)
