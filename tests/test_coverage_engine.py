@@ -262,3 +262,57 @@ def test_union_of_views_tests_only_what_it_lacks_and_equals_the_columns_union(sp
     assert len(entries) == 3
     assert np.array_equal(measured_union(engine, poses, qs, np.zeros(n, dtype=bool), method="rays"), seen)
     assert len(list((tmp_path / "cache" / "visibility").glob("union-*.npz"))) == 3
+
+
+def test_ray_scene_poses_every_body_as_the_plant_does(spec):
+    """The ray scene's batched kinematics (the URDF's joints in numpy, welds read once) against Drake's
+    MultibodyPlant body by body, at random joint positions; the sensor alone is its own pose."""
+    from vpdrake.coverage.raycast import CellRayScene
+
+    config, wp = CellConfig(noise=False), load_workpiece("flange")
+    rays = CoverageEngine(config, wp, spec).ray_measurer()
+    scene = rays.scene("robot")
+    qs = np.random.default_rng(7).uniform(-np.pi, np.pi, (5, 6))
+    X_WS, X_WB = scene.poses_many(qs=qs)
+    assert X_WB.shape == (5, len(scene.bodies), 4, 4) and len(scene.bodies) >= 6
+    plant, ctx = scene.plant, scene.plant.CreateDefaultContext()
+    for q, X_S, X_B in zip(qs, X_WS, X_WB):
+        plant.SetPositions(ctx, q)
+        assert np.allclose(X_S, plant.EvalBodyPoseInWorld(ctx, plant.GetBodyByName("n35_sensor")).GetAsMatrix4(),
+                           atol=1e-12)
+        for b, X in zip(scene.bodies, X_B):
+            assert np.allclose(X, plant.EvalBodyPoseInWorld(ctx, plant.get_body(b.index)).GetAsMatrix4(), atol=1e-12)
+    alone = rays.scene("sensor")
+    assert isinstance(alone, CellRayScene)
+    X_WS, X_WB = alone.poses_many(X_WSs=X_WS)
+    assert np.array_equal(X_WB[:, 0], X_WS)
+
+
+def test_helper_processes_build_the_same_matrix_and_unions_and_a_dead_one_is_one_line(spec, tmp_path, monkeypatch):
+    """Views shared with a helper process (vpdrake.coverage.ray_helpers) give the one-process matrix and
+    unions exactly, robot and sensor-alone views mixed; a helper that dies fails the build with a VpdrakeError."""
+    from vpdrake.coverage.matrix import measured_union
+    from vpdrake.coverage.ray_helpers import RayHelpers
+    from vpdrake.util.errors import VpdrakeError
+    from vpdrake.views.candidates import surface_views
+
+    monkeypatch.setenv("VPDRAKE_CACHE", str(tmp_path / "cache"))
+    config, wp = CellConfig(noise=False), load_workpiece("flange")
+    engine = CoverageEngine(config, wp, spec)
+    poses = surface_views(engine.samples, (spec.depth_min, spec.depth_max)).poses[::7]
+    reaches = ReachabilityChecker(config, wp, spec).check_many(poses)
+    qs = np.array([r.q if r.reachable else np.full(6, np.nan) for r in reaches])
+    assert len(poses) > 3 * 64 and 0.2 < np.isfinite(qs[:, 0]).mean() < 0.95
+    alone = build_visibility_matrix(engine, poses, qs, method="rays", use_cache=False).matrix
+    n = len(engine.samples)
+    known = np.random.default_rng(2).random(n) < 0.3
+    with RayHelpers(engine, 1) as helpers:
+        shared = build_visibility_matrix(engine, poses, qs, method="rays", use_cache=False, helpers=helpers).matrix
+        union = measured_union(engine, poses, qs, known, method="rays", use_cache=False, helpers=helpers)
+        assert helpers._helpers[0].proc.poll() is None  # it took part: still alive, and answered below
+    assert (shared != alone).nnz == 0
+    assert np.array_equal(union, known | (np.asarray(alone.sum(axis=1)).ravel() > 0))
+    with RayHelpers(engine, 1) as helpers:
+        helpers._helpers[0].proc.kill()
+        with pytest.raises(VpdrakeError, match="ray helper process ended"):
+            build_visibility_matrix(engine, poses, qs, method="rays", use_cache=False, helpers=helpers)

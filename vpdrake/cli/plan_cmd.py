@@ -36,6 +36,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "(default), or Drake's rendered depth images (slower); the views are verified by rendering")
     p.add_argument("--ray", action="store_true",
                    help="build the visibility matrix on Ray (the cluster at RAY_ADDRESS, else a local instance)")
+    p.add_argument("--workers", type=positive_int, default=None, metavar="N",
+                   help="processes building the visibility matrix here (default: one per core; on Ray: its actors)")
     p.set_defaults(func=run)
 
 
@@ -78,7 +80,8 @@ def run(args: argparse.Namespace) -> int:
             plan = plan_inspection(config, workpiece, spec, views=args.views, coverage=coverage,
                                    planner="given" if policy else args.planner,
                                    candidates=policy or args.candidates, time_limit=args.time_limit,
-                                   progress=progress, visibility_backend=backend, occlusion=args.occlusion)
+                                   progress=progress, visibility_backend=backend, visibility_workers=args.workers,
+                                   occlusion=args.occlusion)
         if policy:
             dropped = len(policy) - len(plan.views)
             print(f"policy {printable(args.planner)}: {len(policy)} views; {len(plan.views)} reachable and adding "

@@ -250,13 +250,14 @@ def _to_csc(cols: list[np.ndarray], n_samples: int) -> sp.csc_matrix:
 def build_visibility_matrix(engine, poses: np.ndarray, qs: np.ndarray | None = None, *,
                             workers: int | None = None, use_cache: bool = True,
                             progress: ProgressFn | None = None, chunk: int = 24,
-                            backend: str = "local", method: str = "render") -> VisibilityMatrix:
+                            backend: str = "local", method: str = "render", helpers=None) -> VisibilityMatrix:
     """Measure every view into a sparse matrix: the robot at qs[j], or the sensor alone where qs is None / row j NaN.
 
     `backend`: "local" (this process, or a process pool over `workers` cores) or "ray" (actors on the
     connected Ray cluster, vpdrake.coverage.ray_build); the matrix and its cache key are the same.
     `method` (METHODS): "rays" builds locally in this one process (Embree threads the casts), so its
-    memory does not grow with workers; `workers` then applies to a Ray backend only.
+    memory does not grow with workers; `workers` then applies to a Ray backend only, and `helpers`
+    (vpdrake.coverage.ray_helpers.RayHelpers) shares the views with processes on the other cores.
     """
     if backend not in BACKENDS:
         raise ValueError(f"backend {backend!r} is not one of {BACKENDS}")
@@ -285,6 +286,8 @@ def build_visibility_matrix(engine, poses: np.ndarray, qs: np.ndarray | None = N
                                        chunk=chunk if method == "render" else RAY_CHUNK, workers=workers_given,
                                        progress=progress, code_version=code_version)
         log.info("visibility on Ray: %d views, %d actors, %.1f s", n, report.actors, report.wall_s)
+    elif method == "rays" and helpers is not None:
+        cols = helpers.columns(engine.ray_measurer(), poses, qs, RAY_CHUNK, progress)
     elif method == "rays":
         rays = engine.ray_measurer()
         for s in range(0, n, RAY_CHUNK):
@@ -328,12 +331,12 @@ def build_visibility_matrix(engine, poses: np.ndarray, qs: np.ndarray | None = N
 
 def measured_union(engine, poses: np.ndarray, qs: np.ndarray | None, known: np.ndarray, *,
                    use_cache: bool = True, progress: ProgressFn | None = None, backend: str = "local",
-                   workers: int | None = None, method: str = "render") -> np.ndarray:
+                   workers: int | None = None, method: str = "render", helpers=None) -> np.ndarray:
     """Mask (n_samples,) of the samples `known` holds or any of the views measures (robot at qs[j], or alone).
 
     Where only the union of what views measure counts (an area basis), the local ray build measures each
     view only on the samples still outside it; other methods and backends build the views' columns
-    (`build_visibility_matrix`) and take their union. The same mask either way.
+    (`build_visibility_matrix`) and take their union. The same mask either way. `helpers`: as there.
     """
     poses = np.asarray(poses, dtype=float).reshape(-1, 4, 4)
     known = np.asarray(known, dtype=bool)
@@ -355,11 +358,14 @@ def measured_union(engine, poses: np.ndarray, qs: np.ndarray | None, known: np.n
         if progress:
             progress(n, n)
     else:
-        rays = engine.ray_measurer()
-        for s in range(0, n, RAY_CHUNK):
-            rays.add_to_union(union, poses[s:s + RAY_CHUNK], None if qs is None else qs[s:s + RAY_CHUNK])
-            if progress:
-                progress(min(n, s + RAY_CHUNK), n)
+        if helpers is not None:
+            helpers.add_to_union(engine.ray_measurer(), union, poses, qs, RAY_CHUNK, progress)
+        else:
+            rays = engine.ray_measurer()
+            for s in range(0, n, RAY_CHUNK):
+                rays.add_to_union(union, poses[s:s + RAY_CHUNK], None if qs is None else qs[s:s + RAY_CHUNK])
+                if progress:
+                    progress(min(n, s + RAY_CHUNK), n)
         if use_cache:
             write_cached_matrix(path, key, _to_csc([np.flatnonzero(union).astype(np.int32)], len(union)))
     return union

@@ -133,17 +133,46 @@ class CellRayScene:
             m = trimesh.util.concatenate(parts)
             corners = trimesh.bounds.corners(m.bounds)
             self.bodies.append(_Body(index, _scene(m.vertices, m.faces), corners))
+        self._tree = self._links = None
+        if mode == "robot":
+            self._robot_kinematics()
+        elif any(b.index != self._sensor.index() for b in self.bodies):
+            raise ValueError("ray scene: the sensor-alone cell moves a body other than the sensor")
 
-    def pose(self, q: np.ndarray | None = None, X_WS: np.ndarray | None = None) -> tuple[np.ndarray, list[np.ndarray]]:
-        """Set the robot's joints q (mode robot) or the sensor pose X_WS (alone): the sensor pose and each body's pose."""
-        from vpdrake.cell.diagram import sensor_pose_positions
+    def _robot_kinematics(self) -> None:
+        """Each moving body as a link of the committed URDF (the plant parsed the same file) or welded to one."""
+        from vpdrake.robot.urdf_tree import load_urdf_tree
+        from vpdrake.util.folders import UR10E_URDF
 
-        self.plant.SetPositions(self._context, np.asarray(q, dtype=float) if q is not None
-                                else sensor_pose_positions(np.asarray(X_WS, dtype=float)))
-        poses = [self.plant.EvalBodyPoseInWorld(self._context, self.plant.get_body(b.index)).GetAsMatrix4()
-                 for b in self.bodies]
-        return self.plant.EvalBodyPoseInWorld(self._context, self._sensor).GetAsMatrix4(), poses
+        plant, ctx = self.plant, self._context
+        self._tree = load_urdf_tree(UR10E_URDF)
+        links = {j.child for j in self._tree.joints} | {self._tree.root}
+        welds = {plant.get_joint(j).child_body().index(): plant.get_joint(j) for j in plant.GetJointIndices()
+                 if plant.get_joint(j).type_name() == "weld"}
+        X_W = lambda body: plant.EvalBodyPoseInWorld(ctx, body).GetAsMatrix4()  # noqa: E731
+        # Welds are constant: the base in the world and a body on its link, read off the plant once.
+        self._X_W_root = X_W(plant.GetBodyByName(self._tree.root))
+        self._links = []
+        for body in [plant.get_body(b.index) for b in self.bodies] + [self._sensor]:
+            if body.name() in links:
+                self._links.append((body.name(), np.eye(4)))
+            elif body.index() in welds and welds[body.index()].parent_body().name() in links:
+                parent = welds[body.index()].parent_body()
+                self._links.append((parent.name(), np.linalg.solve(X_W(parent), X_W(body))))
+            else:
+                raise ValueError(f"ray scene: moving body {body.name()} is neither a link of {UR10E_URDF.name} "
+                                 "nor welded to one")
 
+    def poses_many(self, qs: np.ndarray | None = None,
+                   X_WSs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Sensor poses (n, 4, 4) and moving bodies' poses (n, B, 4, 4) for joints qs (n, 6) (mode robot) or
+        sensor poses X_WSs (n, 4, 4) (alone): the plant's kinematics in numpy, for a chunk of views at once."""
+        if self._tree is None:  # the sensor alone: its body is its frame
+            X = np.asarray(X_WSs, dtype=float).reshape(-1, 4, 4)
+            return X, np.repeat(X[:, None], len(self.bodies), axis=1)
+        L = self._tree.link_poses(np.asarray(qs, dtype=float).reshape(-1, 6))
+        X = np.stack([self._X_W_root @ L[link] @ X_LB for link, X_LB in self._links], axis=1)
+        return X[:, -1], X[:, :-1]
 
 def segment_rays(X_WC: np.ndarray, points: np.ndarray, z: np.ndarray, occ: SensorSpec) -> np.ndarray:
     """Rays (n, 6) from camera C's near clipping plane to `depth_tolerance` in front of each point (t in [0, 1]);
@@ -310,11 +339,22 @@ class RayMeasurer:
             idx, p, p_C = idx[~hit], p[~hit], p_C[:, ~hit]
         return idx.astype(np.int32)
 
-    def _posed(self, X: np.ndarray, q: np.ndarray | None) -> tuple[str, list[np.ndarray], np.ndarray]:
-        """A view's mode, camera poses and moving bodies' poses (robot at q; the sensor alone at X where q is None)."""
-        mode = "robot" if q is not None else "sensor"
-        X_WS, body_poses = self.scene(mode).pose(q=q) if q is not None else self.scene(mode).pose(X_WS=X)
-        return mode, camera_poses(X_WS, self.offsets), np.array(body_poses).reshape(-1, 4, 4)
+    def _posed_many(self, poses: np.ndarray, qs: np.ndarray | None) -> list[tuple[str, list[np.ndarray], np.ndarray]]:
+        """Per view, its mode, camera poses and moving bodies' poses (robot at qs[j]; the sensor alone at poses[j]
+        where qs is None or row j is not finite)."""
+        poses = np.asarray(poses, dtype=float).reshape(-1, 4, 4)
+        robot = (np.zeros(len(poses), dtype=bool) if qs is None
+                 else np.all(np.isfinite(np.asarray(qs, dtype=float).reshape(len(poses), -1)), axis=1))
+        out: list = [None] * len(poses)
+        for mode, rows in (("robot", np.flatnonzero(robot)), ("sensor", np.flatnonzero(~robot))):
+            if not len(rows):
+                continue
+            sc = self.scene(mode)
+            X_WS, X_WB = sc.poses_many(qs=np.asarray(qs, dtype=float)[rows]) if mode == "robot" \
+                else sc.poses_many(X_WSs=poses[rows])
+            for k, j in enumerate(rows):
+                out[j] = (mode, camera_poses(X_WS[k], self.offsets), X_WB[k])
+        return out
 
     def measure_many(self, poses: np.ndarray, qs: np.ndarray | None) -> list[np.ndarray]:
         """Per view, the sorted indices of the samples it measures (robot at qs[j]; sensor alone where qs is None / NaN).
@@ -323,8 +363,7 @@ class RayMeasurer:
         Measured side by side, all views' tests in one array per step were no faster either: the cost is
         the arithmetic per (view, sample), not Python's per view.
         """
-        return [self.measure(*self._posed(X, _finite(qs, j))) for j, X in
-                enumerate(np.asarray(poses, dtype=float).reshape(-1, 4, 4))]
+        return [self.measure(*posed) for posed in self._posed_many(poses, qs)]
 
     def add_to_union(self, known: np.ndarray, poses: np.ndarray, qs: np.ndarray | None) -> None:
         """Mark in `known` (n,) every sample one of the views measures; each view tests only the samples still unmarked.
@@ -332,10 +371,5 @@ class RayMeasurer:
         Where only the union counts (the area bases), a view costs what is still unknown: once the views
         so far cover most of the part, little.
         """
-        for j, X in enumerate(np.asarray(poses, dtype=float).reshape(-1, 4, 4)):
-            known[self.measure(*self._posed(X, _finite(qs, j)), skip=known)] = True
-
-
-def _finite(qs: np.ndarray | None, j: int) -> np.ndarray | None:
-    """Row j of qs as floats, or None (the sensor alone) where qs is None or the row is not finite."""
-    return None if qs is None or not np.all(np.isfinite(qs[j])) else np.asarray(qs[j], dtype=float)
+        for posed in self._posed_many(poses, qs):
+            known[self.measure(*posed, skip=known)] = True

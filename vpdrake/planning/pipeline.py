@@ -15,6 +15,7 @@ from vpdrake.views.candidates import CandidateSet, seed_grid, seed_random, surfa
 from vpdrake.cell.config import CellConfig
 from vpdrake.coverage.engine import CoverageEngine
 from vpdrake.coverage.matrix import build_visibility_matrix, measured_union
+from vpdrake.coverage.ray_helpers import RayHelpers
 from vpdrake.coverage.metrics import AreaBasis
 from vpdrake.coverage.reference import reference_views
 from vpdrake.util.errors import VpdrakeError
@@ -95,6 +96,19 @@ def prepare(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, candidat
     checker = ReachabilityChecker(config, workpiece, spec)
     ref = reference_views(engine)
     surface = make_candidates("surface", engine)
+    local_rays = occlusion == "rays" and visibility_backend == "local"
+    # Started now, the helpers build their cells while the roll search runs here.
+    with RayHelpers.start(engine, len(surface) if local_rays else 0, visibility_workers) as helpers:
+        return _prepare(engine, checker, ref, surface, candidates, progress, roll_search,
+                        dict(backend=visibility_backend, workers=visibility_workers, method=occlusion, helpers=helpers),
+                        t0)
+
+
+def _prepare(engine: CoverageEngine, checker: ReachabilityChecker, ref, surface: CandidateSet,
+             candidates: str | CandidateSet, progress: Progress | None, roll_search: bool, build: dict,
+             t0: float) -> Prepared:
+    """`prepare` once its engine, checker, reference views and surface candidates exist; `build`: the
+    visibility builds' arguments."""
     report = progress or (lambda stage, done, total: None)
     if roll_search:
         report("roll search", 0, len(surface))
@@ -128,7 +142,6 @@ def prepare(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, candidat
     if cand is not surface:
         blocks.append((cand.poses[pool_index], joints(cand_reach, pool_index)))
     cb = (lambda d, n: progress("visibility", d, n)) if progress else None
-    build = dict(backend=visibility_backend, workers=visibility_workers, method=occlusion)
     V = build_visibility_matrix(engine, np.concatenate([b[0] for b in blocks]),
                                 np.concatenate([b[1] for b in blocks]), progress=cb, **build).matrix
     # The area basis needs only unions of what the reference views measure, so each of them is tested on
@@ -151,7 +164,7 @@ def prepare(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, candidat
     pending = tuple(surf_pending[i] for i in pool_index) if cand is surface and surf_pending else ()
     return Prepared(engine, checker, basis, cand, count_reasons(cand_reach), pool_index,
                     [cand_reach[i] for i in pool_index], pool.tocsc(),
-                    {"reachability_s": t1 - t0, "visibility_s": t2 - t1}, pending, occlusion)
+                    {"reachability_s": t1 - t0, "visibility_s": t2 - t1}, pending, build["method"])
 
 
 @dataclass(frozen=True)
