@@ -24,8 +24,8 @@ def part_arguments(prog: str, doc: str, argv: Sequence[str] | None,
     known = {Path(str(name)).stem: (name, pose) for name, pose in bench_parts(quick=False)}
     if not args.parts:
         return args, list(known.values())
-    # A bench part named again (its name, or the seed mesh's path) keeps its pose.
-    return args, [(n, known[Path(n).stem][1] if Path(n).stem in known else None) for n in args.parts]
+    # A bench part named again (its name, or the seed mesh's path) is that part, at its pose.
+    return args, [known.get(Path(n).stem, (n, None)) for n in args.parts]
 
 
 def print_header(columns: Sequence[str]) -> None:
