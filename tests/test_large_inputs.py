@@ -23,16 +23,31 @@ def test_the_estimate_is_near_the_measured_builds(triangles, views, workers, sec
     assert 0.6 * peak_mb < est.peak_bytes / 1e6 < 1.6 * peak_mb
 
 
-# Cold `vpdrake plan` runs (rays, one process): triangles, views, visibility seconds, the plan's peak MB.
-MEASURED_RAYS = [(1_362, 5_523, 14.7, 722), (1_394_688, 5_505, 19.9, 2_566)]
+# Cold `vpdrake plan` runs (rays): processes, triangles, views, visibility seconds, the plan's peak MB (all
+# its processes). One process: earlier sessions; two: `vpdrake bench --only plan`, 2026-12-17 (the default
+# part; the 1.39 M-triangle part starts no helper, MAX_TRIANGLES).
+MEASURED_RAYS = [(1, 1_362, 5_523, 14.7, 722), (1, 1_394_688, 5_505, 19.9, 2_566), (2, 1_362, 5_523, 7.5, 961)]
 
 
-@pytest.mark.parametrize("triangles, views, seconds, peak_mb", MEASURED_RAYS)
-def test_the_ray_estimate_is_near_the_measured_plans(triangles, views, seconds, peak_mb):
-    est = estimate_build(triangles, views, workers=8, method="rays")
-    assert est.workers == 1  # one process whatever the cores: memory does not grow with them
+@pytest.mark.parametrize("processes, triangles, views, seconds, peak_mb", MEASURED_RAYS)
+def test_the_ray_estimate_is_near_the_measured_plans(processes, triangles, views, seconds, peak_mb):
+    est = estimate_build(triangles, views, workers=processes, method="rays")
+    assert est.workers == 1 and est.helpers == processes - 1
     assert 0.6 * seconds < est.seconds < 1.6 * seconds
     assert 0.6 * peak_mb < est.peak_bytes / 1e6 < 1.6 * peak_mb
+
+
+def test_helpers_start_for_many_views_of_a_part_that_is_not_huge():
+    """The helper rule: every core but this one's, none for a small build or a huge mesh, none where
+    --workers 1; the estimate says what starts."""
+    from vpdrake.coverage.matrix import MAX_TRIANGLES, MIN_VIEWS, helper_count
+
+    assert helper_count(1_362, 2_708, workers=2) == 1 and helper_count(1_362, 2_708, workers=4) == 3
+    assert helper_count(1_362, 2_708, workers=1) == 0
+    assert helper_count(1_362, MIN_VIEWS - 1, workers=2) == 0
+    assert helper_count(MAX_TRIANGLES + 1, 10_000, workers=2) == 0
+    assert "main + 1 helper)" in estimate_build(1_362, 2_708, workers=2, method="rays").describe()
+    assert "(1 process)" in estimate_build(MAX_TRIANGLES + 1, 2_708, workers=2, method="rays").describe()
 
 
 def test_the_estimate_grows_with_views_and_triangles():
@@ -59,7 +74,8 @@ def test_score_prints_the_estimate_first_and_shows_progress(tmp_path, capfd, mon
 
 
 def test_the_ray_build_starts_no_worker_processes(tmp_path, monkeypatch):
-    """The plan's build holds the mesh once: it runs in this process whatever the cores (no pool, no copies)."""
+    """The ray build by itself runs in this process whatever the cores (no pool): helper processes are the
+    caller's choice (`prepare` starts them, vpdrake.coverage.ray_helpers)."""
     import numpy as np
 
     from vpdrake.cell.config import CellConfig

@@ -73,17 +73,18 @@ def unit_fraction(text: str) -> float:
 
 
 def with_build_estimate(progress: Callable[[str, int, int], None], triangles: int,
-                        method: str = "render") -> Callable[[str, int, int], None]:
+                        method: str = "render", workers: int | None = None) -> Callable[[str, int, int], None]:
     """progress, which first prints the visibility build's expected time and memory when that build starts.
 
-    `method`: how the build decides occlusion (vpdrake.coverage.matrix.METHODS)."""
+    `method`: how the build decides occlusion (vpdrake.coverage.matrix.METHODS); `workers`: its processes
+    (default: as the build chooses)."""
     from tqdm import tqdm
 
     from vpdrake.coverage.matrix import estimate_build
 
     def update(stage: str, done: int, total: int) -> None:
         if stage == "visibility" and done == 0:
-            est = estimate_build(triangles, total, method=method)
+            est = estimate_build(triangles, total, workers=workers, method=method)
             tqdm.write(f"vpdrake: visibility: {total:,} views x {triangles:,} triangles: {est.describe()}",
                        file=sys.stderr)
         progress(stage, done, total)

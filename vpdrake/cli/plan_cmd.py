@@ -74,7 +74,9 @@ def run(args: argparse.Namespace) -> int:
         planner_info = {"model": str(found.model), "model_sha256": found.sha256, "rollout_seconds": found.seconds}
     out = check_output_folder(Path(args.out) if args.out else PROGRAMS_DIR / sanitize_name(workpiece.name))
     progress, close = stage_progress()
-    progress = with_build_estimate(progress, len(workpiece.mesh.faces), args.occlusion)
+    # On Ray the build's processes are its actors; here, this one and its helpers.
+    progress = with_build_estimate(progress, len(workpiece.mesh.faces), args.occlusion,
+                                   workers=1 if args.ray else args.workers)
     try:
         with backend_for(args.ray) as backend:
             plan = plan_inspection(config, workpiece, spec, views=args.views, coverage=coverage,

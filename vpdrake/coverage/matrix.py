@@ -87,6 +87,12 @@ _RAY_S_PER_TRIANGLE = 3.7e-6
 _RAY_S_PER_VIEW = 0.00265
 _RAY_PROCESS_BYTES = 700e6
 _RAY_BYTES_PER_TRIANGLE = 1.33e3
+# Each helper process (vpdrake.coverage.ray_helpers) measures at 0.7 of this one's rate beside it (a 1.7x
+# build on two processes, default part and abc_mesh_1_scale_4) and holds 350 MB plus 0.5 kB per triangle
+# (no renderers): `vpdrake bench --only plan` on the 2-core machine, 2026-12-17.
+_RAY_HELPER_RATE = 0.7
+_RAY_HELPER_BYTES = 350e6
+_RAY_HELPER_BYTES_PER_TRIANGLE = 0.5e3
 
 
 def worker_count(views: int, workers: int | None = None, chunk: int = 24) -> int:
@@ -96,6 +102,46 @@ def worker_count(views: int, workers: int | None = None, chunk: int = 24) -> int
     return max(1, min(workers, views // (2 * chunk) or 1))
 
 
+def available_cores() -> int:
+    """Cores this process may run on (its affinity mask, not the machine's count)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+# Below this many views a helper's start-up (seconds of the other core) costs more than it saves.
+MIN_VIEWS = 1000
+# Above this many triangles a helper's copy of the cell costs more memory than its share of the casts is
+# worth: on the default part subdivided to 1.39 M triangles it added 1.1 GB (1.95 -> 3.08 GB) to save 3 s
+# of a 60 s plan, whose time goes to ordering and collision checks there.
+MAX_TRIANGLES = 500_000
+
+
+def helper_count(triangles: int, views: int, workers: int | None = None) -> int:
+    """Helper processes (vpdrake.coverage.ray_helpers) a ray build of `views` views of a `triangles`-triangle part starts: `workers` processes in all less
+    this one (default: one per available core, as many as half the free memory holds); 0 for a small build
+    or a large part."""
+    n = (workers if workers is not None else available_cores()) - 1
+    fits = 0.5 * _available_memory() / estimate_build(triangles, 0, workers=1, method="rays").peak_bytes
+    if workers is None and fits < n:
+        n = int(fits)
+    return n if n >= 1 and views >= MIN_VIEWS and triangles <= MAX_TRIANGLES else 0
+
+
+def _available_memory() -> float:
+    """Bytes of memory the system can give without swapping (MemAvailable; unlimited where unknown)."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024.0
+    except OSError:
+        pass
+    return float("inf")
+
+
+
 @dataclass(frozen=True)
 class BuildEstimate:
     """Expected wall time (s) and peak memory (bytes, all processes) of a visibility build."""
@@ -103,19 +149,25 @@ class BuildEstimate:
     seconds: float
     peak_bytes: float
     workers: int
+    helpers: int = 0        # the ray build's helper processes (vpdrake.coverage.ray_helpers) beside the main one
 
     def describe(self) -> str:
         """One line for the user: 'about 4.2 min, 6.1 GB (main + 2 workers)'."""
         t = f"{self.seconds / 60:.1f} min" if self.seconds >= 90 else f"{self.seconds:.0f} s"
-        procs = "1 process" if self.workers == 1 else f"main + {self.workers} workers"
+        procs = ("1 process" if self.workers == 1 and not self.helpers else
+                 f"main + {self.helpers} helper{'s' if self.helpers > 1 else ''}" if self.helpers else
+                 f"main + {self.workers} workers")
         return f"about {t}, peak memory about {self.peak_bytes / 1e9:.1f} GB ({procs})"
 
 
 def estimate_build(triangles: int, views: int, workers: int | None = None, method: str = "render") -> BuildEstimate:
     """The expected cost of measuring `views` views of a `triangles`-triangle part (see the fits above)."""
     if method == "rays":
-        seconds = _RAY_S_PER_TRIANGLE * triangles + _RAY_S_PER_VIEW * views
-        return BuildEstimate(seconds, _RAY_PROCESS_BYTES + _RAY_BYTES_PER_TRIANGLE * triangles + _BYTES_PER_VIEW * views, 1)
+        h = helper_count(triangles, views, workers) if workers != 1 else 0
+        seconds = _RAY_S_PER_TRIANGLE * triangles + _RAY_S_PER_VIEW * views / (1.0 + _RAY_HELPER_RATE * h)
+        peak = (_RAY_PROCESS_BYTES + _RAY_BYTES_PER_TRIANGLE * triangles + _BYTES_PER_VIEW * views
+                + h * (_RAY_HELPER_BYTES + _RAY_HELPER_BYTES_PER_TRIANGLE * triangles))
+        return BuildEstimate(seconds, peak, 1, h)
     w = worker_count(views, workers)
     seconds = _S_START + views * (_S_PER_VIEW + _S_PER_VIEW_TRIANGLE * triangles) / w
     per_process = _PROCESS_BYTES + _BYTES_PER_TRIANGLE * triangles
@@ -255,9 +307,9 @@ def build_visibility_matrix(engine, poses: np.ndarray, qs: np.ndarray | None = N
 
     `backend`: "local" (this process, or a process pool over `workers` cores) or "ray" (actors on the
     connected Ray cluster, vpdrake.coverage.ray_build); the matrix and its cache key are the same.
-    `method` (METHODS): "rays" builds locally in this one process (Embree threads the casts), so its
-    memory does not grow with workers; `workers` then applies to a Ray backend only, and `helpers`
-    (vpdrake.coverage.ray_helpers.RayHelpers) shares the views with processes on the other cores.
+    `method` (METHODS): "rays" builds locally in this process (Embree threads the casts), and `helpers`
+    (vpdrake.coverage.ray_helpers.RayHelpers, started by the caller) share its views with processes on
+    the other cores; `workers` then applies to a Ray backend only.
     """
     if backend not in BACKENDS:
         raise ValueError(f"backend {backend!r} is not one of {BACKENDS}")

@@ -35,14 +35,6 @@ ProgressFn = Callable[[int, int], None]
 IN_FLIGHT = 2
 
 
-def available_cores() -> int:
-    """Cores this process may run on (its affinity mask, not the machine's count)."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not Linux
-        return os.cpu_count() or 1
-
-
 # --- in the helper process -------------------------------------------------------------------------------
 
 def _columns(rays, poses: np.ndarray, qs: np.ndarray | None) -> list[np.ndarray]:
@@ -169,9 +161,6 @@ class _Helper:
 class RayHelpers:
     """Helper processes for the local ray build, each with its own copy of the engine's cell and samples."""
 
-    # Below this many views a helper's start-up (seconds of the other core) costs more than it saves.
-    MIN_VIEWS = 1000
-
     def __init__(self, engine, processes: int) -> None:
         from vpdrake.coverage.matrix import worker_args
 
@@ -183,10 +172,12 @@ class RayHelpers:
 
     @classmethod
     def start(cls, engine, views: int, workers: int | None = None) -> contextlib.AbstractContextManager:
-        """A context of helpers for a build of about `views` views, `workers` processes in all (default: one
-        per available core); its value is None where that is one process or the build is small."""
-        n = (workers if workers is not None else available_cores()) - 1
-        return cls(engine, n) if n >= 1 and views >= cls.MIN_VIEWS else contextlib.nullcontext()
+        """A context of `helper_count` helpers for a build of about `views` views of the engine's part; its
+        value is None where that count is 0."""
+        from vpdrake.coverage.matrix import helper_count
+
+        n = helper_count(len(engine.workpiece.mesh.faces), views, workers)
+        return cls(engine, n) if n else contextlib.nullcontext()
 
     @property
     def processes(self) -> int:
