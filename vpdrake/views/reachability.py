@@ -125,6 +125,29 @@ class ReachabilityChecker:
         """All IK branches for sensor pose X_WS, filtered by joint limits and collisions."""
         return self.check_many([X_WS], q_ref)[0]
 
+    def free_branches(self, poses: Sequence[np.ndarray], branches: Sequence[np.ndarray],
+                      first_only: bool = False) -> list[np.ndarray]:
+        """Per pose, flags (one per IK branch) of the branches checked collision-free; `first_only`: a pose
+        stops at its first free branch (the later ones stay False, unchecked).
+
+        The checks are batched a branch level at a time over every pose still open (are_free, Drake's
+        threads). A first branch in collision because the sensor itself hits the cell leaves no branch free:
+        one query instead of the pose's other checks (a quarter of the rolls on the default part).
+        """
+        flags = [np.zeros(len(b), dtype=bool) for b in branches]
+        todo = [j for j, b in enumerate(branches) if len(b)]
+        level = 0
+        while todo:
+            nxt = []
+            for j, ok in zip(todo, self.are_free([branches[j][level] for j in todo])):
+                flags[j][level] = ok
+                last = level + 1 >= len(branches[j])
+                if last or (ok and first_only) or (level == 0 and not ok and self.sensor_collides(poses[j])):
+                    continue
+                nxt.append(j)
+            todo, level = nxt, level + 1
+        return flags
+
     def check_many(self, poses: Sequence[np.ndarray], q_ref: np.ndarray | None = None) -> list[Reach]:
         """`check` for each pose; the IK of all poses is one batched solve (ik_solutions)."""
         q_ref = Q_HOME if q_ref is None else q_ref
@@ -134,17 +157,7 @@ class ReachabilityChecker:
         solutions = ik_solutions(X_BF, UR10E, q_ref=q_ref)
         unsolved = [i for i, b in enumerate(solutions) if len(b) == 0]
         status = dict(zip(unsolved, ik_status_batch(X_BF[unsolved], UR10E))) if unsolved else {}
-        # The collision checks in two parallel batches (are_free): every pose's first branch, then the other
-        # branches of the poses that need them. A sensor that itself hits the cell leaves no branch free:
-        # one query instead of the other checks.
-        solved = [i for i, b in enumerate(solutions) if len(b)]
-        free = {i: np.zeros(len(solutions[i]), dtype=bool) for i in solved}
-        for i, ok in zip(solved, self.are_free([solutions[i][0] for i in solved])):
-            free[i][0] = ok
-        rest = [i for i in solved if len(solutions[i]) > 1 and (free[i][0] or not self.sensor_collides(poses[i]))]
-        flags = iter(self.are_free([q for i in rest for q in solutions[i][1:]]))
-        for i in rest:
-            free[i][1:] = [next(flags) for _ in solutions[i][1:]]
+        free = self.free_branches(poses, solutions)
         out = []
         for i, branches in enumerate(solutions):
             if len(branches) == 0:

@@ -114,22 +114,9 @@ def search_rolls(checker: ReachabilityChecker, cand: CandidateSet,
 
 def _first_free_many(checker: ReachabilityChecker, poses: list[np.ndarray], branches: list[np.ndarray],
                      keys: np.ndarray) -> list[tuple[int, int]]:
-    """(key, index of its first collision-free branch) for each pose that has one, the collision checks batched
-    by branch level (checker.are_free). A first branch in collision because the sensor itself hits the cell
-    rules out the pose's other branches at once (a quarter of the rolls on the default part)."""
-    found: list[tuple[int, int]] = []
-    todo = [j for j in range(len(poses)) if len(branches[j])]
-    level = 0
-    while todo:
-        free = checker.are_free([branches[j][level] for j in todo])
-        nxt = []
-        for j, ok in zip(todo, free):
-            if ok:
-                found.append((int(keys[j]), level))
-            elif level + 1 < len(branches[j]) and not (level == 0 and checker.sensor_collides(poses[j])):
-                nxt.append(j)
-        todo, level = nxt, level + 1
-    return found
+    """(key, index of its first collision-free branch) for each pose that has one (checker.free_branches)."""
+    flags = checker.free_branches(poses, branches, first_only=True)
+    return [(int(keys[j]), int(np.argmax(f))) for j, f in enumerate(flags) if f.any()]
 
 
 def complete_branches(checker: ReachabilityChecker, reach: Reach, pending: np.ndarray) -> Reach:
