@@ -77,6 +77,7 @@ def run(args: argparse.Namespace) -> int:
     # On Ray the build's processes are its actors; here, this one and its helpers.
     progress = with_build_estimate(progress, len(workpiece.mesh.faces), args.occlusion,
                                    workers=1 if args.ray else args.workers)
+    report = None
     try:
         with backend_for(args.ray) as backend:
             plan = plan_inspection(config, workpiece, spec, views=args.views, coverage=coverage,
@@ -94,6 +95,9 @@ def run(args: argparse.Namespace) -> int:
                                "Try another --pose or --candidates")
         import numpy as np
 
+        from vpdrake.exports.report_png import ReportJob
+
+        report = ReportJob(plan, workpiece)  # drawn in its own process while the rest is computed
         poses = np.array([v.X_WS for v in plan.views])
         joints = np.array([v.joints for v in plan.views])
         progress("seed voxel", 0, len(poses))
@@ -105,8 +109,10 @@ def run(args: argparse.Namespace) -> int:
         files = write_plan_outputs(out, plan, workpiece, spec, config,
                                    candidates=policy.name if policy else args.candidates, planner=args.planner,
                                    seed_voxel=seed_voxel, view_points=points, progress=progress,
-                                   planner_info=planner_info)
+                                   planner_info=planner_info, report_job=report)
     finally:
+        if report is not None:
+            report.close()
         close()
     if args.meshcat:
         _show(plan, workpiece, spec, config, out)

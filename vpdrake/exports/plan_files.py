@@ -22,6 +22,7 @@ from scipy.spatial.transform import Rotation
 from vpdrake import __version__
 from vpdrake.exports.mcap_log import write_plan_log
 from vpdrake.exports.poses_csv import write_poses_csv
+from vpdrake.exports.report_png import ReportJob, write_report_png
 from vpdrake.util.atomic import replace_folder
 from vpdrake.exports.review_html import write_review_html
 from vpdrake.cell.sensor_mount import load_payload
@@ -91,42 +92,6 @@ def plan_document(plan, workpiece, spec, config, candidates: str, planner: str, 
     }
 
 
-def write_report_png(path: Path, plan, workpiece) -> None:
-    """Coverage vs number of views, and the part with covered (green) and uncovered (red) surface."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    s = plan.prepared.engine.samples
-    fig = plt.figure(figsize=(15, 5))
-    ax = fig.add_subplot(1, 3, 1)
-    k = np.arange(1, len(plan.curve) + 1)
-    for key, label in (("reachable", "of reachable"), ("inspectable", "of inspectable"),
-                       ("total_area", "of whole mesh (seed)")):
-        ax.plot(k, [c[key] for c in plan.curve], marker="o", label=label)
-    ax.set_xlabel("views")
-    ax.set_ylabel("coverage")
-    ax.set_ylim(0, 1.02)
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="lower right")
-    ax.set_title(f"{sanitize_name(workpiece.name)}: {len(plan.views)} views")
-    idx = np.flatnonzero(s.inspectable)
-    idx = idx[np.random.default_rng(0).permutation(len(idx))[:12000]]
-    colors = np.where(plan.covered[idx, None], [[0.1, 0.7, 0.2]], [[0.85, 0.1, 0.1]])
-    p = s.points[idx]
-    for i, (elev, azim) in enumerate(((35, -60), (35, 120))):
-        a3 = fig.add_subplot(1, 3, 2 + i, projection="3d")
-        a3.scatter(p[:, 0], p[:, 1], p[:, 2], c=colors, s=1.5, depthshade=False)
-        a3.view_init(elev=elev, azim=azim)
-        a3.set_box_aspect(np.ptp(p, axis=0) + 1e-3)
-        a3.set_axis_off()
-        a3.set_title("covered (green) / not covered (red)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-
-
 def _input_bytes(path: Path, what: str, sha256: str | None = None) -> bytes:
     """An input file's bytes for the folder's copy; VpdrakeError if it changed since it was loaded."""
     try:
@@ -141,8 +106,10 @@ def _input_bytes(path: Path, what: str, sha256: str | None = None) -> bytes:
 def write_plan_outputs(out_dir: Path, plan, workpiece, spec, config, *, candidates: str, planner: str,
                        seed_voxel: float, view_points: list[np.ndarray],
                        progress: Callable[[str, int, int], None] | None = None,
-                       planner_info: dict | None = None) -> list[Path]:
-    """Write every plan file into out_dir, all or nothing; progress("exports", done, total) per file."""
+                       planner_info: dict | None = None, report_job: ReportJob | None = None) -> list[Path]:
+    """Write every plan file into out_dir, all or nothing; progress("exports", done, total) per file.
+
+    `report_job`: report.png already being drawn beside this process (default: drawn here)."""
     out_dir = Path(out_dir)
     part_name = part_file_name(workpiece)
     part = _input_bytes(workpiece.source, "the mesh file", workpiece.sha256)
@@ -157,7 +124,7 @@ def write_plan_outputs(out_dir: Path, plan, workpiece, spec, config, *, candidat
         ("poses.csv", lambda p: write_poses_csv(p, np.array([v.X_WS for v in plan.views]))),
         ("log.mcap", lambda p: write_plan_log(p, plan, workpiece, spec, config, view_points=view_points,
                                               created=doc["created"])),
-        ("report.png", lambda p: write_report_png(p, plan, workpiece)),
+        ("report.png", lambda p: report_job.write(p) if report_job else write_report_png(p, plan, workpiece)),
         ("review.html", lambda p: write_review_html(p, plan, workpiece, spec, config)),
         (part_name, lambda p: p.write_bytes(part)),
         (SENSOR_FILE, lambda p: p.write_bytes(sensor)),

@@ -1,0 +1,117 @@
+"""report.png: coverage against the number of views, and the part with its covered and uncovered surface.
+
+Drawing it costs the plan command ~1.7 s of matplotlib (its import and two 3-D scatters) on one core
+while the other idles, so `ReportJob` draws it in a process of its own (`python -m
+vpdrake.exports.report_png`, which imports numpy and matplotlib only) from the few arrays it needs, while
+the plan goes on with the seed voxel figure, the view clouds and the other exports.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from vpdrake.util.errors import VpdrakeError
+
+# Inspectable samples drawn in the 3-D views (a seeded subset: enough to show the uncovered patches).
+POINTS_DRAWN = 12000
+
+
+def report_data(plan, workpiece) -> dict:
+    """What the report shows, as plain arrays: the coverage curve, the title, a subset of the inspectable
+    samples and whether the plan covers each."""
+    from vpdrake.exports.urscript import sanitize_name
+
+    s = plan.prepared.engine.samples
+    idx = np.flatnonzero(s.inspectable)
+    idx = idx[np.random.default_rng(0).permutation(len(idx))[:POINTS_DRAWN]]
+    return {"curve": {key: [c[key] for c in plan.curve] for key in ("reachable", "inspectable", "total_area")},
+            "title": f"{sanitize_name(workpiece.name)}: {len(plan.views)} views",
+            "points": s.points[idx], "covered": plan.covered[idx]}
+
+
+def draw_report(path: Path, data: dict) -> None:
+    """Draw `report_data`'s figure into `path` (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=(15, 5))
+    ax = fig.add_subplot(1, 3, 1)
+    for key, label in (("reachable", "of reachable"), ("inspectable", "of inspectable"),
+                       ("total_area", "of whole mesh (seed)")):
+        ax.plot(np.arange(1, len(data["curve"][key]) + 1), data["curve"][key], marker="o", label=label)
+    ax.set_xlabel("views")
+    ax.set_ylabel("coverage")
+    ax.set_ylim(0, 1.02)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="lower right")
+    ax.set_title(data["title"])
+    p = data["points"]
+    colors = np.where(data["covered"][:, None], [[0.1, 0.7, 0.2]], [[0.85, 0.1, 0.1]])
+    for i, (elev, azim) in enumerate(((35, -60), (35, 120))):
+        a3 = fig.add_subplot(1, 3, 2 + i, projection="3d")
+        a3.scatter(p[:, 0], p[:, 1], p[:, 2], c=colors, s=1.5, depthshade=False)
+        a3.view_init(elev=elev, azim=azim)
+        a3.set_box_aspect(np.ptp(p, axis=0) + 1e-3)
+        a3.set_axis_off()
+        a3.set_title("covered (green) / not covered (red)")
+    fig.tight_layout()
+    fig.savefig(path, format="png", dpi=90)
+    plt.close(fig)
+
+
+def write_report_png(path: Path, plan, workpiece) -> None:
+    """Coverage vs number of views, and the part with covered (green) and uncovered (red) surface."""
+    draw_report(path, report_data(plan, workpiece))
+
+
+class ReportJob:
+    """report.png drawn by a process of its own, started at once; `write(path)` waits for it and writes it there."""
+
+    def __init__(self, plan, workpiece) -> None:
+        import vpdrake
+
+        fd, name = tempfile.mkstemp(prefix="vpdrake-report-", suffix=".png")
+        os.close(fd)
+        self._png = Path(name)
+        root = os.path.dirname(os.path.dirname(os.path.abspath(vpdrake.__file__)))  # this very vpdrake
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")]))}
+        self._proc = subprocess.Popen([sys.executable, "-m", "vpdrake.exports.report_png", str(self._png)],
+                                      stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                      env=env)
+        try:
+            self._proc.stdin.write(pickle.dumps(report_data(plan, workpiece)))
+            self._proc.stdin.close()
+        except BaseException:
+            self.close()
+            raise
+
+    def write(self, path: Path) -> None:
+        """Wait for the drawing, then write it to `path`; VpdrakeError where the drawing process failed."""
+        err = self._proc.stderr.read().decode(errors="replace").strip()
+        if self._proc.wait() != 0:
+            self.close()
+            last = err.splitlines()[-1] if err else f"exit status {self._proc.returncode}"
+            raise VpdrakeError(f"drawing report.png failed ({last}); re-run the plan")
+        # Copied, not moved: the temporary file is private (0600); the folder's files get the umask's modes.
+        Path(path).write_bytes(self._png.read_bytes())
+        self.close()
+
+    def close(self) -> None:
+        """End the drawing process if it still runs and remove its file."""
+        if self._proc.poll() is None:
+            self._proc.kill()
+            self._proc.wait()
+        self._png.unlink(missing_ok=True)
+
+
+if __name__ == "__main__":
+    draw_report(Path(sys.argv[1]), pickle.loads(sys.stdin.buffer.read()))
