@@ -237,19 +237,27 @@ def test_skipping_unreachable_views_changes_no_column_and_no_plan(spec, tmp_path
     assert list(a.views) == list(b.views) and a.covered_area == b.covered_area
 
 
+def _flange_views_mixed(spec, stride: int):
+    """The flange's engine and every `stride`-th surface view with its joints, NaN (the sensor alone) where
+    the robot cannot reach it: a mix of both kinds of view."""
+    from vpdrake.views.candidates import surface_views
+
+    config, wp = CellConfig(noise=False), load_workpiece("flange")
+    engine = CoverageEngine(config, wp, spec)
+    poses = surface_views(engine.samples, (spec.depth_min, spec.depth_max)).poses[::stride]
+    reaches = ReachabilityChecker(config, wp, spec).check_many(poses)
+    qs = np.array([r.q if r.reachable else np.full(6, np.nan) for r in reaches])
+    assert 0.2 < np.isfinite(qs[:, 0]).mean() < 0.95
+    return engine, poses, qs
+
+
 def test_union_of_views_tests_only_what_it_lacks_and_equals_the_columns_union(spec, tmp_path, monkeypatch):
     """measured_union skips the samples it already holds: the same mask as the union of every view's full
     column (robot and sensor-alone views mixed), whatever it starts from; cached under what it starts from."""
     from vpdrake.coverage.matrix import measured_union
-    from vpdrake.views.candidates import surface_views
 
     monkeypatch.setenv("VPDRAKE_CACHE", str(tmp_path / "cache"))
-    config, wp = CellConfig(noise=False), load_workpiece("flange")
-    engine = CoverageEngine(config, wp, spec)
-    poses = surface_views(engine.samples, (spec.depth_min, spec.depth_max)).poses[::13]
-    reaches = ReachabilityChecker(config, wp, spec).check_many(poses)
-    qs = np.array([r.q if r.reachable else np.full(6, np.nan) for r in reaches])
-    assert 0.2 < np.isfinite(qs[:, 0]).mean() < 0.95
+    engine, poses, qs = _flange_views_mixed(spec, 13)
     cols = build_visibility_matrix(engine, poses, qs, method="rays", use_cache=False).matrix
     seen = np.asarray(cols.sum(axis=1)).ravel() > 0
     n = len(engine.samples)
@@ -294,15 +302,10 @@ def test_helper_processes_build_the_same_matrix_and_unions_and_a_dead_one_is_one
     from vpdrake.coverage.matrix import measured_union
     from vpdrake.coverage.ray_helpers import RayHelpers
     from vpdrake.util.errors import VpdrakeError
-    from vpdrake.views.candidates import surface_views
 
     monkeypatch.setenv("VPDRAKE_CACHE", str(tmp_path / "cache"))
-    config, wp = CellConfig(noise=False), load_workpiece("flange")
-    engine = CoverageEngine(config, wp, spec)
-    poses = surface_views(engine.samples, (spec.depth_min, spec.depth_max)).poses[::7]
-    reaches = ReachabilityChecker(config, wp, spec).check_many(poses)
-    qs = np.array([r.q if r.reachable else np.full(6, np.nan) for r in reaches])
-    assert len(poses) > 3 * 64 and 0.2 < np.isfinite(qs[:, 0]).mean() < 0.95
+    engine, poses, qs = _flange_views_mixed(spec, 7)
+    assert len(poses) > 3 * 64
     alone = build_visibility_matrix(engine, poses, qs, method="rays", use_cache=False).matrix
     n = len(engine.samples)
     known = np.random.default_rng(2).random(n) < 0.3
