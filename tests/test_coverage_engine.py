@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 import pytest
 import trimesh
@@ -296,9 +298,11 @@ def test_ray_scene_poses_every_body_as_the_plant_does(spec):
     assert np.array_equal(X_WB[:, 0], X_WS)
 
 
-def test_helper_processes_build_the_same_matrix_and_unions_and_a_dead_one_is_one_line(spec, tmp_path, monkeypatch):
+def test_helper_processes_build_the_same_matrix_and_unions_and_survive_a_dead_one(spec, tmp_path, monkeypatch,
+                                                                                 caplog):
     """Views shared with a helper process (vpdrake.coverage.ray_helpers) give the one-process matrix and
-    unions exactly, robot and sensor-alone views mixed; a helper that dies fails the build with a VpdrakeError."""
+    unions exactly, robot and sensor-alone views mixed; a helper that dies leaves its views to this process
+    (the same matrix, a warning); a failing task is a VpdrakeError."""
     from vpdrake.coverage.matrix import measured_union
     from vpdrake.coverage.ray_helpers import RayHelpers
     from vpdrake.util.errors import VpdrakeError
@@ -315,7 +319,13 @@ def test_helper_processes_build_the_same_matrix_and_unions_and_a_dead_one_is_one
         assert helpers._helpers[0].proc.poll() is None  # it took part: still alive, and answered below
     assert (shared != alone).nnz == 0
     assert np.array_equal(union, known | (np.asarray(alone.sum(axis=1)).ravel() > 0))
+    # A helper that dies leaves its chunks to this process: the same matrix, a warning.
     with RayHelpers(engine, 1) as helpers:
         helpers._helpers[0].proc.kill()
-        with pytest.raises(VpdrakeError, match="ray helper process ended"):
-            build_visibility_matrix(engine, poses, qs, method="rays", use_cache=False, helpers=helpers)
+        with caplog.at_level(logging.WARNING, logger="vpdrake.coverage.ray_helpers"):
+            late = build_visibility_matrix(engine, poses, qs, method="rays", use_cache=False, helpers=helpers).matrix
+    assert (late != alone).nnz == 0 and "ray helper process ended" in caplog.text
+    # A task that fails in a helper fails the build, in one line.
+    with RayHelpers(engine, 1) as helpers:
+        with pytest.raises(VpdrakeError, match="a ray helper failed: .*Error"):
+            helpers._helpers[0].submit("columns", np.zeros(5), None).result(timeout=120)  # no 4x4 poses

@@ -15,6 +15,7 @@ example) would turn into a second plan, or an error.
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import queue
 import subprocess
@@ -30,6 +31,7 @@ import numpy as np
 from vpdrake.util.critical import critical_section
 from vpdrake.util.errors import VpdrakeError
 
+log = logging.getLogger(__name__)
 ProgressFn = Callable[[int, int], None]
 # Chunks queued per helper: the next is waiting when one finishes, so a helper never idles on a round trip.
 IN_FLIGHT = 2
@@ -85,6 +87,10 @@ def _serve(read_fd: int, write_fd: int) -> None:
 
 # --- in the planning process ----------------------------------------------------------------------------
 
+class HelperDied(VpdrakeError):
+    """A helper process ended before answering (killed, out of memory): its chunks are measured here instead."""
+
+
 class _Helper:
     """One helper process: requests go down one pipe, answers come back up the other to futures."""
 
@@ -106,6 +112,7 @@ class _Helper:
         self._lock = threading.Lock()
         self._tag = 0
         self._sent_engine = threading.Event()
+        self.dead = False
         # The engine's arguments go down from the answers' thread: the send waits for the helper's imports.
         threading.Thread(target=self._answers, args=(engine_args,), daemon=True).start()
 
@@ -142,12 +149,12 @@ class _Helper:
 
     def _fail(self) -> None:
         code = self.proc.wait()
+        self.dead = True
         with self._lock:
             pending, self._futures = self._futures, {}
         for f in pending.values():
             if not f.done():
-                f.set_exception(VpdrakeError(f"a ray helper process ended (exit status {code}); check the machine's "
-                                             "memory, or plan with --workers 1"))
+                f.set_exception(HelperDied(f"a ray helper process ended (exit status {code})"))
 
     def close(self) -> None:
         if self.proc.poll() is None:
@@ -165,10 +172,15 @@ class RayHelpers:
         from vpdrake.coverage.matrix import worker_args
 
         args = worker_args(engine)
+        self._warned = False
         self._helpers: list[_Helper] = []
         with critical_section():  # an interrupt waits until every helper is started (and is ended by close)
-            for _ in range(processes):
-                self._helpers.append(_Helper(args))
+            try:
+                for _ in range(processes):
+                    self._helpers.append(_Helper(args))
+            except BaseException:
+                self.close()
+                raise
 
     @classmethod
     def start(cls, engine, views: int, workers: int | None = None) -> contextlib.AbstractContextManager:
@@ -177,7 +189,13 @@ class RayHelpers:
         from vpdrake.coverage.matrix import helper_count
 
         n = helper_count(len(engine.workpiece.mesh.faces), views, workers)
-        return cls(engine, n) if n else contextlib.nullcontext()
+        if not n:
+            return contextlib.nullcontext()
+        try:
+            return cls(engine, n)
+        except OSError as e:  # no interpreter to start (an embedded Python): the build stays in this process
+            log.warning("no ray helper process could start (%s); visibility is built in this process", e)
+            return contextlib.nullcontext()
 
     @property
     def processes(self) -> int:
@@ -197,13 +215,16 @@ class RayHelpers:
     def _share(self, n: int, chunk: int, local: Callable[[int, int], None], remote: Callable[[_Helper, int, int], Future],
                collect: Callable[[int, object], None], progress: ProgressFn | None) -> None:
         """Chunks [s, e) of n views: `remote(helper, s, e)` sends one to a helper (a future whose result
-        `collect(s, result)` takes), `local(s, e)` measures one here; the helpers from the front, here from the back."""
+        `collect(s, result)` takes), `local(s, e)` measures one here; the helpers from the front, here from the back.
+
+        A helper that dies (the machine's memory, a kill) leaves its chunks to the others and this process,
+        with a warning: the build goes on, slower."""
         todo = deque((s, min(n, s + chunk)) for s in range(0, n, chunk))
         running: dict[Future, tuple[int, int]] = {}
         done = 0
         while todo or running:
             for h in self._helpers:
-                while todo and h.busy < IN_FLIGHT:
+                while todo and h.busy < IN_FLIGHT and not h.dead:
                     s, e = todo.popleft()
                     running[remote(h, s, e)] = (s, e)
             if todo:
@@ -215,7 +236,15 @@ class RayHelpers:
                 finished = list(wait(running, return_when=FIRST_COMPLETED)[0])
             for f in finished:
                 s, e = running.pop(f)
-                collect(s, f.result())
+                try:
+                    result = f.result()
+                except HelperDied as died:
+                    if not self._warned:
+                        log.warning("%s; its views are measured by the other processes", died)
+                        self._warned = True
+                    todo.appendleft((s, e))
+                    continue
+                collect(s, result)
                 done += e - s
             if progress:
                 progress(done, n)
