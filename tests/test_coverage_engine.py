@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import time
 
 import numpy as np
 import pytest
@@ -320,10 +321,14 @@ def test_helper_processes_build_the_same_matrix_and_unions_and_survive_a_dead_on
     assert (shared != alone).nnz == 0
     assert np.array_equal(union, known | (np.asarray(alone.sum(axis=1)).ravel() > 0))
     # A helper that dies leaves its chunks to this process: the same matrix, a warning.
-    with RayHelpers(engine, 1) as helpers:
-        helpers._helpers[0].proc.kill()
-        with caplog.at_level(logging.WARNING, logger="vpdrake.coverage.ray_helpers"):
+    with caplog.at_level(logging.WARNING, logger="vpdrake.coverage.ray_helpers"):
+        with RayHelpers(engine, 1) as helpers:
+            helpers._helpers[0].proc.kill()
             late = build_visibility_matrix(engine, poses, qs, method="rays", use_cache=False, helpers=helpers).matrix
+            for _ in range(200):  # the helper's thread says so once it has seen the end (before or during the build)
+                if helpers._helpers[0].dead:
+                    break
+                time.sleep(0.05)
     assert (late != alone).nnz == 0 and "ray helper process ended" in caplog.text
     # A task that fails in a helper fails the build, in one line.
     with RayHelpers(engine, 1) as helpers:

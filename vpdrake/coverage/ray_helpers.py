@@ -112,7 +112,7 @@ class _Helper:
         self._lock = threading.Lock()
         self._tag = 0
         self._sent_engine = threading.Event()
-        self.dead = False
+        self.dead = self._closing = False
         # The engine's arguments go down from the answers' thread: the send waits for the helper's imports.
         threading.Thread(target=self._answers, args=(engine_args,), daemon=True).start()
 
@@ -149,6 +149,9 @@ class _Helper:
 
     def _fail(self) -> None:
         code = self.proc.wait()
+        if not self._closing:
+            log.warning("a ray helper process ended (exit status %s); its views are measured by the other processes",
+                        code)
         self.dead = True
         with self._lock:
             pending, self._futures = self._futures, {}
@@ -157,6 +160,7 @@ class _Helper:
                 f.set_exception(HelperDied(f"a ray helper process ended (exit status {code})"))
 
     def close(self) -> None:
+        self._closing = True
         if self.proc.poll() is None:
             self.proc.kill()
         self.proc.wait()
@@ -172,7 +176,6 @@ class RayHelpers:
         from vpdrake.coverage.matrix import worker_args
 
         args = worker_args(engine)
-        self._warned = False
         self._helpers: list[_Helper] = []
         with critical_section():  # an interrupt waits until every helper is started (and is ended by close)
             try:
@@ -238,10 +241,7 @@ class RayHelpers:
                 s, e = running.pop(f)
                 try:
                     result = f.result()
-                except HelperDied as died:
-                    if not self._warned:
-                        log.warning("%s; its views are measured by the other processes", died)
-                        self._warned = True
+                except HelperDied:  # said by the helper's own thread: measured elsewhere now
                     todo.appendleft((s, e))
                     continue
                 collect(s, result)
