@@ -21,6 +21,7 @@ from vpdrake.util.atomic import atomic_path
 from vpdrake.util.sparse import column_rows
 from vpdrake.util.critical import critical_section
 from vpdrake.util.folders import UR10E_URDF, cache_dir
+from vpdrake.util.machine import available_cores, available_memory
 
 log = logging.getLogger(__name__)
 
@@ -102,14 +103,6 @@ def worker_count(views: int, workers: int | None = None, chunk: int = 24) -> int
     return max(1, min(workers, views // (2 * chunk) or 1))
 
 
-def available_cores() -> int:
-    """Cores this process may run on (its affinity mask, not the machine's count)."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not Linux
-        return os.cpu_count() or 1
-
-
 # Below this many views a helper's start-up (seconds of the other core) costs more than it saves.
 MIN_VIEWS = 1000
 # Above this many triangles a helper's copy of the cell costs more memory than its share of the casts is
@@ -118,28 +111,20 @@ MIN_VIEWS = 1000
 MAX_TRIANGLES = 500_000
 
 
+def _helper_bytes(triangles: int) -> float:
+    """One ray helper process's memory for a `triangles`-triangle part (the fit above)."""
+    return _RAY_HELPER_BYTES + _RAY_HELPER_BYTES_PER_TRIANGLE * triangles
+
+
 def helper_count(triangles: int, views: int, workers: int | None = None) -> int:
-    """Helper processes (vpdrake.coverage.ray_helpers) a ray build of `views` views of a `triangles`-triangle part starts: `workers` processes in all less
-    this one (default: one per available core, as many as half the free memory holds); 0 for a small build
-    or a large part."""
+    """Helper processes (vpdrake.coverage.ray_helpers) a ray build of `views` views of a `triangles`-triangle
+    part starts: `workers` processes in all less this one (default: one per available core, as many as half
+    the free memory holds); 0 for a small build or a large part."""
     n = (workers if workers is not None else available_cores()) - 1
-    fits = 0.5 * _available_memory() / estimate_build(triangles, 0, workers=1, method="rays").peak_bytes
+    fits = 0.5 * available_memory() / _helper_bytes(triangles)
     if workers is None and fits < n:
         n = int(fits)
     return n if n >= 1 and views >= MIN_VIEWS and triangles <= MAX_TRIANGLES else 0
-
-
-def _available_memory() -> float:
-    """Bytes of memory the system can give without swapping (MemAvailable; unlimited where unknown)."""
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024.0
-    except OSError:
-        pass
-    return float("inf")
-
 
 
 @dataclass(frozen=True)
@@ -163,10 +148,10 @@ class BuildEstimate:
 def estimate_build(triangles: int, views: int, workers: int | None = None, method: str = "render") -> BuildEstimate:
     """The expected cost of measuring `views` views of a `triangles`-triangle part (see the fits above)."""
     if method == "rays":
-        h = helper_count(triangles, views, workers) if workers != 1 else 0
+        h = helper_count(triangles, views, workers)
         seconds = _RAY_S_PER_TRIANGLE * triangles + _RAY_S_PER_VIEW * views / (1.0 + _RAY_HELPER_RATE * h)
         peak = (_RAY_PROCESS_BYTES + _RAY_BYTES_PER_TRIANGLE * triangles + _BYTES_PER_VIEW * views
-                + h * (_RAY_HELPER_BYTES + _RAY_HELPER_BYTES_PER_TRIANGLE * triangles))
+                + h * _helper_bytes(triangles))
         return BuildEstimate(seconds, peak, 1, h)
     w = worker_count(views, workers)
     seconds = _S_START + views * (_S_PER_VIEW + _S_PER_VIEW_TRIANGLE * triangles) / w

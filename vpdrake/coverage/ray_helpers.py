@@ -95,16 +95,13 @@ class _Helper:
     """One helper process: requests go down one pipe, answers come back up the other to futures."""
 
     def __init__(self, engine_args: tuple) -> None:
-        import vpdrake
+        from vpdrake.util.folders import child_env
 
         down_r, down_w = os.pipe()
         up_r, up_w = os.pipe()
-        # This vpdrake, wherever it was imported from (a checkout, PYTHONPATH).
-        root = os.path.dirname(os.path.dirname(os.path.abspath(vpdrake.__file__)))
-        env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")]))}
         self.proc = subprocess.Popen([sys.executable, "-m", "vpdrake.coverage.ray_helpers", str(down_r), str(up_w)],
                                      pass_fds=(down_r, up_w), stdin=subprocess.DEVNULL,
-                                     stdout=subprocess.DEVNULL, env=env)
+                                     stdout=subprocess.DEVNULL, env=child_env())
         os.close(down_r)
         os.close(up_w)
         self._out, self._in = Connection(down_w, readable=False), Connection(up_r, writable=False)

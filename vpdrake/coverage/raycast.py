@@ -174,6 +174,7 @@ class CellRayScene:
         X = np.stack([self._X_W_root @ L[link] @ X_LB for link, X_LB in self._links], axis=1)
         return X[:, -1], X[:, :-1]
 
+
 def segment_rays(X_WC: np.ndarray, points: np.ndarray, z: np.ndarray, occ: SensorSpec) -> np.ndarray:
     """Rays (n, 6) from camera C's near clipping plane to `depth_tolerance` in front of each point (t in [0, 1]);
     z (n,): the points' depths in camera C (the frustum test's).

@@ -77,16 +77,14 @@ class ReportJob:
     """report.png drawn by a process of its own, started at once; `write(path)` waits for it and writes it there."""
 
     def __init__(self, plan, workpiece) -> None:
-        import vpdrake
+        from vpdrake.util.folders import child_env
 
         fd, name = tempfile.mkstemp(prefix="vpdrake-report-", suffix=".png")
         os.close(fd)
         self._png = Path(name)
-        root = os.path.dirname(os.path.dirname(os.path.abspath(vpdrake.__file__)))  # this very vpdrake
-        env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")]))}
         self._proc = subprocess.Popen([sys.executable, "-m", "vpdrake.exports.report_png", str(self._png)],
                                       stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                      env=env)
+                                      env=child_env())
         try:
             self._proc.stdin.write(pickle.dumps(report_data(plan, workpiece)))
             self._proc.stdin.close()

@@ -22,7 +22,8 @@ import scipy.sparse as sp
 from vpdrake.planning.bounds import CoverageDual, core_views, set_cover_dual
 from vpdrake.planning.cover_plan import merge_identical_rows, union_mask
 from vpdrake.planning.greedy import CoverSearch, lazy_greedy, shrink_cover
-from vpdrake.planning.mip import MIP_MAX_NNZ, MipTask, cpu_threads, solve_in_subprocess
+from vpdrake.planning.mip import MIP_MAX_NNZ, MipTask, solve_in_subprocess
+from vpdrake.util.machine import available_cores
 
 # Share of the time left that the Lagrangian gets before the core MIP takes the rest.
 LAGRANGIAN_SHARE = 0.5
@@ -213,7 +214,7 @@ def _core_mip(t: int, core: np.ndarray, Mc: sp.csc_matrix, wc: np.ndarray, targe
     # the Lagrangian and the search go on here, in short turns, on a core of their own (HiGHS's branching is
     # mostly serial); the worker is stopped once they settle its question.
     side = _turns(lag, search, _SIDE_TURN_S, deadline, deadline)
-    res = solve_in_subprocess(replace(task, threads=max(1, cpu_threads() - 1)), side,
+    res = solve_in_subprocess(replace(task, threads=max(1, available_cores() - 1)), side,
                               lambda: lag.bound > t or lag.n <= t)
     if res.infeasible:  # no t views of the core, hence none at all, reach the target
         lag.raise_bound(t + 1, "core mip")

@@ -18,13 +18,13 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
-from pathlib import Path
 
 import highspy
 import numpy as np
 import scipy.sparse as sp
 
 from vpdrake.planning.cover_plan import union_mask
+from vpdrake.util.machine import available_cores
 
 MIP_REL_GAP = 1e-4  # HiGHS stops (and calls the plan optimal) once the proven relative gap is below this
 SUBPROCESS_MIN_NNZ = 20_000  # merged-matrix nonzeros from which the MIP runs in a worker process
@@ -98,16 +98,8 @@ def _new_highs(threads: int | None = None) -> highspy.Highs:
     h.setOptionValue("output_flag", False)
     h.setOptionValue("random_seed", _SEED)
     h.setOptionValue("mip_rel_gap", MIP_REL_GAP)
-    h.setOptionValue("threads", threads or cpu_threads())
+    h.setOptionValue("threads", threads or available_cores())
     return h
-
-
-def cpu_threads() -> int:
-    """CPU cores this process may use."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:
-        return max(1, os.cpu_count() or 1)
 
 
 def _mip_lp(task: MipTask) -> highspy.HighsLp:
@@ -211,12 +203,11 @@ def solve_in_subprocess(task: MipTask, side: Iterator, done: Callable[[], bool] 
 
     The worker is killed early too once `done()` (checked after each side step) says nothing is left to prove.
     """
-    env = dict(os.environ)
-    root = str(Path(__file__).resolve().parents[2])  # so the worker imports this very vpdrake
-    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    from vpdrake.util.folders import child_env
+
     try:
         proc = subprocess.Popen([sys.executable, "-c", _WORKER_CMD], stdin=subprocess.PIPE,
-                                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env)
+                                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=child_env())
     except OSError:  # no interpreter to start (embedded Python): solve here, time limit as HiGHS keeps it
         return solve_in_process(task)
     state: dict = {"views": None, "bound": math.nan, "done": None}
@@ -286,7 +277,7 @@ def solve_mip(task: MipTask, side: Iterator, done: Callable[[], bool] = lambda: 
         return MipResult(views=None, dual_bound=math.nan, optimal=False)
     if len(task.indices) >= SUBPROCESS_MIN_NNZ:
         # leave a core to the Lagrangian bound computed here meanwhile (HiGHS's MIP is mostly serial)
-        return solve_in_subprocess(replace(task, threads=max(1, cpu_threads() - 1)), side, done)
+        return solve_in_subprocess(replace(task, threads=max(1, available_cores() - 1)), side, done)
     res = solve_in_process(task)
     if not res.optimal:
         _step_until(side, task.deadline, done)

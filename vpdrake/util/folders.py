@@ -55,3 +55,12 @@ def cache_dir() -> Path:
     root = Path(os.environ.get("VPDRAKE_CACHE", Path.home() / ".cache" / "vpdrake"))
     root.mkdir(parents=True, exist_ok=True)
     return root
+
+
+def child_env() -> dict[str, str]:
+    """This process's environment for a Python child that must import this very vpdrake (from a checkout, or
+    another on PYTHONPATH): the folder holding the package first on the child's PYTHONPATH."""
+    import os
+
+    path = os.pathsep.join(filter(None, [str(_PACKAGE_PARENT), os.environ.get("PYTHONPATH")]))
+    return {**os.environ, "PYTHONPATH": path}
