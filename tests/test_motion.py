@@ -292,6 +292,22 @@ def _colliding_pair(checker, seed: int) -> tuple[np.ndarray, np.ndarray]:
             return qa, qb
 
 
+def test_edge_check_is_the_configurations_along_the_edge(bracket_checker):
+    """edge_free (split over Drake's threads) answers as checking each configuration on the edge one by one
+    would, at the checker's step (0.02 rad of joint distance), on free and colliding moves near home."""
+    from vpdrake.robot.ur_kinematics import Q_HOME
+
+    rng = np.random.default_rng(3)
+    answers = []
+    for _ in range(30):
+        qa, qb = Q_HOME + rng.normal(0, 0.8, 6), Q_HOME + rng.normal(0, 0.8, 6)
+        n = max(1, int(np.ceil(np.linalg.norm(qb - qa) / 0.02)))
+        one_by_one = all(bracket_checker.is_free(qa + s * (qb - qa)) for s in np.linspace(0.0, 1.0, n + 1))
+        assert bracket_checker.edge_free(qa, qb) == one_by_one
+        answers.append(one_by_one)
+    assert 5 <= sum(answers) <= 25  # both kinds of move were checked
+
+
 @pytest.mark.parametrize("seed", [0, 1])
 def test_planned_moves_are_collision_free_densely(bracket_checker, seed):
     from vpdrake.planning.motion import connect

@@ -118,8 +118,11 @@ class ReachabilityChecker:
         return float(d[env].min()) + self.margin if env.any() else float("inf")
 
     def edge_free(self, q0: np.ndarray, q1: np.ndarray) -> bool:
-        """The straight joint-space segment q0 -> q1 is collision free (checked every edge_step_size rad)."""
-        return bool(self.checker.CheckEdgeCollisionFree(np.asarray(q0, float), np.asarray(q1, float)))
+        """The straight joint-space segment q0 -> q1 is collision free (checked every edge_step_size rad).
+
+        The edge's configurations are split over Drake's threads: the same ones as the serial check, so
+        the same answer (the ordering's motion planning was ~1.5 s of the default plan on one core)."""
+        return bool(self.checker.CheckEdgeCollisionFreeParallel(np.asarray(q0, float), np.asarray(q1, float)))
 
     def check(self, X_WS: np.ndarray, q_ref: np.ndarray | None = None) -> Reach:
         """All IK branches for sensor pose X_WS, filtered by joint limits and collisions."""
