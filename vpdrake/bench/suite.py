@@ -87,7 +87,7 @@ def visibility_figures(n_views: int) -> dict:
 
 
 PLAN_TIME_LIMIT_S = 10.0  # `vpdrake plan`'s default --time-limit
-LARGE_PART = ("abc_mesh_1_scale_4", (1.3, -1.1, 1.13, 0.0, 0.0, 0.0))  # the seed's mesh at its pose (#16)
+LARGE_PART = "abc_mesh_1_scale_4"  # the seed's mesh, at its pose (#16)
 HUGE_TRIANGLES = 1_300_000  # the size of #17's case: the default part subdivided to 1.39 M triangles
 
 
@@ -127,16 +127,16 @@ def run_plan_case(part: str | None, pose: tuple | None) -> dict:
 def plan_figure(large: bool = True) -> dict:
     """`vpdrake plan` with an empty cache on the default part and (where present, `large`) the seed's
     abc_mesh_1_scale_4 at its pose: seconds, peak memory, views and their proven bound."""
-    from vpdrake.util.folders import SEED_MESHES_DIR
+    from vpdrake.mesh.workpieces import seed_mesh
 
     d = run_plan_case(None, None)
     out = {"plan_seconds_default": d["seconds"], "plan_peak_rss_mb_default": d["peak_rss_mb"],
            "plan_views_default": d["views"], "plan_bound_default": d["bound"],
            "plan_coverage_default": d["coverage"], "cycle_seconds_default": d["cycle"]["total_s"],
            "cycle_default": d["cycle"], "plan_default": d}
-    mesh = SEED_MESHES_DIR / f"{LARGE_PART[0]}.STL"
-    if large and mesh.is_file():
-        g = run_plan_case(str(mesh), LARGE_PART[1])
+    mesh, pose = seed_mesh(LARGE_PART)
+    if large and Path(mesh).is_file():
+        g = run_plan_case(mesh, pose)
         out.update({"plan_seconds_large": g["seconds"], "plan_peak_rss_mb_large": g["peak_rss_mb"],
                     "plan_views_large": g["views"], "plan_bound_large": g["bound"],
                     "plan_large": g})
@@ -371,16 +371,12 @@ def _growth(cases: list[dict]) -> dict:
 
 def bench_parts(quick: bool) -> list[tuple[str, tuple | None]]:
     """The bundled parts, and the seed's two meshes at its poses where they are present."""
-    from vpdrake.util.folders import SEED_MESHES_DIR
+    from vpdrake.mesh.workpieces import SEED_MESH_POSES, bundled_names, seed_mesh
 
     if quick:
         return [("flange", None)]
-    parts: list[tuple[str, tuple | None]] = [("bracket", None), ("ribbed_housing", None), ("welded_frame", None),
-                                             ("flange", None)]
-    for stem, pose in (("workpiece_1", (1.29, -1.03, 1.06, 0, 0, 0)), ("abc_mesh_1_scale_4", (1.3, -1.1, 1.13, 0, 0, 0))):
-        if (SEED_MESHES_DIR / f"{stem}.STL").is_file():
-            parts.append((str(SEED_MESHES_DIR / f"{stem}.STL"), pose))
-    return parts
+    bundled: list[tuple[str, tuple | None]] = [(name, None) for name in bundled_names()]
+    return bundled + [seed_mesh(stem) for stem in SEED_MESH_POSES if Path(seed_mesh(stem)[0]).is_file()]
 
 
 STAGES = ("env", "coverage", "visibility", "plan", "quality", "dqn", "scaling")

@@ -15,7 +15,7 @@ import yaml
 
 from vpdrake.util.errors import VpdrakeError
 from vpdrake.mesh.loading import body_count, cached_obj, load_mesh, mesh_sha256
-from vpdrake.util.folders import IN_CHECKOUT, WORKPIECES_DIR, cache_dir
+from vpdrake.util.folders import IN_CHECKOUT, SEED_MESHES_DIR, WORKPIECES_DIR, cache_dir
 
 log = logging.getLogger(__name__)
 
@@ -24,6 +24,15 @@ TABLE_Z = 1.02  # table top height the catalog poses assume, m
 PART_XY = (1.25, -0.6)  # where a user part's bbox centre goes on the table, m
 
 Pose = tuple[float, float, float, float, float, float]
+
+# The seed's two shared meshes (../shared/reference/workpieces) at the poses of its experiments, m and rad.
+SEED_MESH_POSES: dict[str, Pose] = {"workpiece_1": (1.29, -1.03, 1.06, 0.0, 0.0, 0.0),
+                                    "abc_mesh_1_scale_4": (1.3, -1.1, 1.13, 0.0, 0.0, 0.0)}
+
+
+def seed_mesh(stem: str) -> tuple[str, Pose]:
+    """(path, pose) of one of the seed's meshes (SEED_MESH_POSES), whether or not the shared folder holds it."""
+    return str(SEED_MESHES_DIR / f"{stem}.STL"), SEED_MESH_POSES[stem]
 
 
 def rpy_to_rotation(roll: float, pitch: float, yaw: float) -> np.ndarray:

@@ -12,14 +12,11 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from vpdrake.util.folders import SEED_MESHES_DIR
+from vpdrake.mesh.workpieces import SEED_MESH_POSES, bundled_names, seed_mesh
 
 # The held-out parts: the bundled catalog at its poses, the seed's meshes at the seed's poses (docs/planning.md).
 HELD_OUT: tuple[tuple[str, tuple[float, ...] | None], ...] = (
-    ("bracket", None), ("ribbed_housing", None), ("welded_frame", None), ("flange", None),
-    (str(SEED_MESHES_DIR / "workpiece_1.STL"), (1.29, -1.03, 1.06, 0.0, 0.0, 0.0)),
-    (str(SEED_MESHES_DIR / "abc_mesh_1_scale_4.STL"), (1.3, -1.1, 1.13, 0.0, 0.0, 0.0)),
-)
+    *((name, None) for name in bundled_names()), *(seed_mesh(stem) for stem in SEED_MESH_POSES))
 
 
 def evaluate_parts(model: str, budgets: Sequence[int], parts=HELD_OUT, out: Path | None = None) -> list[dict]:
