@@ -43,3 +43,12 @@ def test_bench_quick(tmp_path):
         else:
             assert isinstance(v, (int, float)) and v > 0, (name, v)
     assert res["env_discrete_steps_per_s"] > 3.0  # the seed's 3 steps/s
+
+
+def test_markdown_tables_have_a_rule_and_a_cell_per_column():
+    from vpdrake.util.markdown import markdown_table
+
+    text = markdown_table(["part", "views", "gap"], [["bracket", 7, "0 %"], ["flange", 8, ""]])
+    assert text == "| part | views | gap |\n|---|---|---|\n| bracket | 7 | 0 % |\n| flange | 8 |  |"
+    # every line splits into the header's three cells (a renderer reads the empty one as empty)
+    assert all(len(line.split("|")) == 5 for line in text.splitlines())

@@ -15,6 +15,8 @@ import json
 import sys
 from pathlib import Path
 
+from vpdrake.util.markdown import markdown_table
+
 DEFAULT_CONFIGS = (
     "seed-run01", "seed-run03", "seed-run04", "seed-run05", "seed-run06",
     "seed-run10", "ours-run10-maskableppo", "seed-run11", "ours-run11-maskableppo",
@@ -89,31 +91,32 @@ def markdown(rows: list[dict]) -> str:
 
 
 def _continuous_table(rows: list[dict]) -> str:
-    lines = ["| config | agent | actions | views | steps (seed's) | train time | agent | greedy (grid) | agent / greedy "
-             "| random views | sensor alone: grid ILP (all the grid sees) | seed's final mean |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    columns = ["config", "agent", "actions", "views", "steps (seed's)", "train time", "agent", "greedy (grid)",
+               "agent / greedy", "random views", "sensor alone: grid ILP (all the grid sees)", "seed's final mean"]
+    cells = []
     for r in rows:
-        ratio = f"{100 * r['agent'] / r['greedy']:.0f} %" if r["greedy"] else ""
         alone = f"{_f(r.get('sensor_alone_bound'))} ({_f(r.get('sensor_alone_union'))})" \
             if r.get("sensor_alone_bound") is not None else ""
-        lines.append(f"| {r['config']} | {r['algorithm']} | {r['actions']} | {r['views']} | {_steps(r)} | "
-                     f"{r['train_s']:.0f} s | {_f(r['agent'])} | {_f(r['greedy'])} ({r['greedy_note']}) | {ratio} | "
-                     f"{_f(r.get('random'))} | {alone} | {_f(r['seed_final_mean'])} |")
-    return "\n".join(lines)
+        cells.append([r["config"], r["algorithm"], r["actions"], r["views"], _steps(r), f"{r['train_s']:.0f} s",
+                      _f(r["agent"]), f"{_f(r['greedy'])} ({r['greedy_note']})", _ratio(r), _f(r.get("random")),
+                      alone, _f(r["seed_final_mean"])])
+    return markdown_table(columns, cells)
 
 
 def _discrete_table(rows: list[dict]) -> str:
-    f = _f
-    lines = ["| config | agent | actions | views | steps (seed's) | train time | agent | greedy | ILP (bound) "
-             "| agent / greedy | bound, sensor alone | seed's final mean |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    columns = ["config", "agent", "actions", "views", "steps (seed's)", "train time", "agent", "greedy",
+               "ILP (bound)", "agent / greedy", "bound, sensor alone", "seed's final mean"]
+    cells = []
     for r in rows:
-        steps = _steps(r)
-        ilp = f"{f(r['ilp'])} ({f(r['ilp_bound'])})" if r["ilp"] is not None else ""
-        ratio = f"{100 * r['agent'] / r['greedy']:.0f} %" if r["greedy"] else ""
-        lines.append(f"| {r['config']} | {r['algorithm']} | {r['actions']} | {r['views']} | {steps} | "
-                     f"{r['train_s']:.0f} s | {f(r['agent'])} | {f(r['greedy'])} | {ilp} | {ratio} | "
-                     f"{f(r.get('sensor_alone_bound'))} | {f(r['seed_final_mean'])} |")
-    return "\n".join(lines)
+        ilp = f"{_f(r['ilp'])} ({_f(r['ilp_bound'])})" if r["ilp"] is not None else ""
+        cells.append([r["config"], r["algorithm"], r["actions"], r["views"], _steps(r), f"{r['train_s']:.0f} s",
+                      _f(r["agent"]), _f(r["greedy"]), ilp, _ratio(r), _f(r.get("sensor_alone_bound")),
+                      _f(r["seed_final_mean"])])
+    return markdown_table(columns, cells)
+
+
+def _ratio(r: dict) -> str:
+    return f"{100 * r['agent'] / r['greedy']:.0f} %" if r["greedy"] else ""
 
 
 def main(argv: list[str] | None = None) -> int:

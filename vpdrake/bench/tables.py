@@ -30,9 +30,10 @@ def part_arguments(prog: str, doc: str, argv: Sequence[str] | None,
 
 def print_header(columns: Sequence[str]) -> None:
     """The machine, then a markdown table's header (printed at once: rows follow as they are measured)."""
+    from vpdrake.util.markdown import table_header
+
     print(f"machine: {platform.machine()} {platform.processor() or ''}, {os.cpu_count()} cores")
-    print("| " + " | ".join(columns) + " |")
-    print("|" + "---|" * len(columns), flush=True)
+    print(table_header(columns), flush=True)
 
 
 def save_rows(path: str | None, rows: list[dict]) -> None:

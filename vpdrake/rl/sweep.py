@@ -234,15 +234,17 @@ def run_sweep(runs: list[SweepRun], out: str | Path, *, steps: int | None = None
 
 def table(rows: list[dict]) -> str:
     """The sweep's rows as a Markdown table (coverage of the inspectable area; greedy at the same budget)."""
-    lines = ["| run | seed | overrides | steps | train s | agent (mean +- std) | max | greedy | agent / greedy |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    from vpdrake.util.markdown import markdown_table
+
+    columns = ["run", "seed", "overrides", "steps", "train s", "agent (mean +- std)", "max", "greedy", "agent / greedy"]
+    cells = []
     for r in rows:
         over = ", ".join(f"{k}={json.dumps(v)}" for k, v in r["overrides"].items()) or "-"
         if not r["ok"]:
-            lines.append(f"| {r['run']} | {r['seed']} | {over} | failed: {r['error']} | | | | | |")
+            cells.append([r["run"], r["seed"], over, f"failed: {r['error']}", "", "", "", "", ""])
             continue
         ratio = f"{100 * r['agent_over_greedy']:.0f} %" if r["agent_over_greedy"] is not None else "-"
-        lines.append(f"| {r['run']} | {r['seed']} | {over} | {r['steps']:,} | {r['train_s']:.1f} | "
-                     f"{r['agent_mean']:.4f} +- {r['agent_std']:.4f} | {r['agent_max']:.4f} | {r['greedy']:.4f} | "
-                     f"{ratio} |")
-    return "\n".join(lines) + "\n"
+        cells.append([r["run"], r["seed"], over, f"{r['steps']:,}", f"{r['train_s']:.1f}",
+                      f"{r['agent_mean']:.4f} +- {r['agent_std']:.4f}", f"{r['agent_max']:.4f}", f"{r['greedy']:.4f}",
+                      ratio])
+    return markdown_table(columns, cells) + "\n"

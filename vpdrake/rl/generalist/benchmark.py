@@ -12,6 +12,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from vpdrake.util.markdown import markdown_table
 from vpdrake.mesh.workpieces import SEED_MESH_POSES, bundled_names, seed_mesh
 
 # The held-out parts: the bundled catalog at its poses, the seed's meshes at the seed's poses (docs/planning.md).
@@ -50,15 +51,16 @@ def evaluate_parts(model: str, budgets: Sequence[int], parts=HELD_OUT, out: Path
 
 def table_markdown(rows: list[dict]) -> str:
     """The docs table: coverage of the inspectable area per planner, the policy's share of greedy, seconds."""
-    lines = ["| part | K | reachable actions | policy | greedy | uniform | random | policy / greedy | "
-             "policy - uniform | policy s | greedy s |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    columns = ["part", "K", "reachable actions", "policy", "greedy", "uniform", "random", "policy / greedy",
+               "policy - uniform", "policy s", "greedy s"]
+    cells = []
     for r in rows:
         p, g, u, x = r["policy"], r["greedy"], r["uniform"], r["random"]
         share = p["coverage"] / g["coverage"] if g["coverage"] > 0 else float("nan")
-        lines.append(f"| {r['part']} | {r['budget']} | {r['reachable_actions']} / {r['actions']} | {p['coverage']:.3f} | "
-                     f"{g['coverage']:.3f} | {u['coverage']:.3f} | {x['coverage']:.3f} | {share:.1%} | "
-                     f"{100 * (p['coverage'] - u['coverage']):+.1f} pt | {p['seconds']:.1f} | {g['seconds']:.1f} |")
-    return "\n".join(lines)
+        cells.append([r["part"], r["budget"], f"{r['reachable_actions']} / {r['actions']}", f"{p['coverage']:.3f}",
+                      f"{g['coverage']:.3f}", f"{u['coverage']:.3f}", f"{x['coverage']:.3f}", f"{share:.1%}",
+                      f"{100 * (p['coverage'] - u['coverage']):+.1f} pt", f"{p['seconds']:.1f}", f"{g['seconds']:.1f}"])
+    return markdown_table(columns, cells)
 
 
 def summary_markdown(rows: list[dict]) -> str:
@@ -66,18 +68,20 @@ def summary_markdown(rows: list[dict]) -> str:
     the policy's plan time as a share of greedy's (mean and range; parts at <= 1/4)."""
     import numpy as np
 
-    lines = ["| K | policy / greedy, mean (range) | uniform / greedy, mean | policy - uniform, mean (range) | "
-             "policy s / greedy s, mean (max) | parts at <= 1/4 |", "|---|---|---|---|---|---|"]
+    columns = ["K", "policy / greedy, mean (range)", "uniform / greedy, mean", "policy - uniform, mean (range)",
+               "policy s / greedy s, mean (max)", "parts at <= 1/4"]
+    cells = []
     for k in sorted({r["budget"] for r in rows}):
         rs = [r for r in rows if r["budget"] == k]
         share = np.array([r["policy"]["coverage"] / r["greedy"]["coverage"] for r in rs])
         uni = np.array([r["uniform"]["coverage"] / r["greedy"]["coverage"] for r in rs])
         lead = 100 * np.array([r["policy"]["coverage"] - r["uniform"]["coverage"] for r in rs])
         time_share = np.array([r["policy"]["seconds"] / r["greedy"]["seconds"] for r in rs])
-        lines.append(f"| {k} | {share.mean():.1%} ({share.min():.1%} - {share.max():.1%}) | {uni.mean():.1%} | "
-                     f"{lead.mean():+.1f} pt ({lead.min():+.1f} to {lead.max():+.1f}) | {time_share.mean():.2f} "
-                     f"({time_share.max():.2f}) | {int((time_share <= 0.25).sum())} of {len(rs)} |")
-    return "\n".join(lines)
+        cells.append([k, f"{share.mean():.1%} ({share.min():.1%} - {share.max():.1%})", f"{uni.mean():.1%}",
+                      f"{lead.mean():+.1f} pt ({lead.min():+.1f} to {lead.max():+.1f})",
+                      f"{time_share.mean():.2f} ({time_share.max():.2f})",
+                      f"{int((time_share <= 0.25).sum())} of {len(rs)}"])
+    return markdown_table(columns, cells)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
