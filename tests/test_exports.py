@@ -552,13 +552,15 @@ def test_report_drawn_beside_the_plan_is_the_one_drawn_here(tmp_path: Path) -> N
 
     plan, part = _report_inputs()
     write_report_png(tmp_path / "here.png", plan, part)
-    job = ReportJob(plan, part)
+    job = ReportJob()
+    job.draw(plan, part)
     job.write(tmp_path / "beside.png")
     assert (tmp_path / "beside.png").read_bytes() == (tmp_path / "here.png").read_bytes()
     assert (tmp_path / "here.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert not job._png.exists()
-    job = ReportJob(plan, part)
+    job = ReportJob()
     job._proc.kill()
+    job.draw(plan, part)
     with pytest.raises(VpdrakeError, match="drawing report.png failed"):
         job.write(tmp_path / "never.png")
     assert not (tmp_path / "never.png").exists() and not job._png.exists()

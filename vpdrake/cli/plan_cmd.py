@@ -42,6 +42,18 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from vpdrake.exports.report_png import ReportJob
+
+    # Started first: it imports matplotlib while this process imports the rest and plans.
+    report = ReportJob()
+    try:
+        return _plan(args, report)
+    finally:
+        report.close()
+
+
+def _plan(args: argparse.Namespace, report) -> int:
+    """`run` with report.png's drawing process started."""
     from vpdrake.cli.progress import stage_progress
     from vpdrake.util.cluster import backend_for
     from vpdrake.coverage.scoring import seed_voxel_coverage
@@ -77,7 +89,6 @@ def run(args: argparse.Namespace) -> int:
     # On Ray the build's processes are its actors; here, this one and its helpers.
     progress = with_build_estimate(progress, len(workpiece.mesh.faces), args.occlusion,
                                    workers=1 if args.ray else args.workers)
-    report = None
     try:
         with backend_for(args.ray) as backend:
             plan = plan_inspection(config, workpiece, spec, views=args.views, coverage=coverage,
@@ -95,9 +106,7 @@ def run(args: argparse.Namespace) -> int:
                                "Try another --pose or --candidates")
         import numpy as np
 
-        from vpdrake.exports.report_png import ReportJob
-
-        report = ReportJob(plan, workpiece)  # drawn in its own process while the rest is computed
+        report.draw(plan, workpiece)  # drawn in its own process while the rest is computed
         poses = np.array([v.X_WS for v in plan.views])
         joints = np.array([v.joints for v in plan.views])
         progress("seed voxel", 0, len(poses))
@@ -111,8 +120,6 @@ def run(args: argparse.Namespace) -> int:
                                    seed_voxel=seed_voxel, view_points=points, progress=progress,
                                    planner_info=planner_info, report_job=report)
     finally:
-        if report is not None:
-            report.close()
         close()
     if args.meshcat:
         _show(plan, workpiece, spec, config, out)

@@ -201,19 +201,27 @@ def _robot_update(ns: int, tree: UrdfTree, sensor: SensorSpec) -> Any:
                                                    frame_locked=True, **prims) for link, prims in by_link.items()])
 
 
-def _tf_message(ns: int, joint_X: dict[str, np.ndarray], j: int, tree: UrdfTree, motion: RobotMotion,
-                camera_offsets: Sequence[np.ndarray], joint_quat: dict[str, np.ndarray] | None = None) -> Any:
-    """FrameTransforms of the whole tree at sample j: world -> base -> ... -> tool0 -> sensor -> cameras.
-
-    `joint_quat`: each joint's rotations as quaternions (x, y, z, w) per sample, converted once for all samples."""
-    tfs = [_transform(ns, WORLD_FRAME, tree.root, motion.X_WB)]
-    tfs += [_transform(ns, jt.parent, jt.child, joint_X[jt.child][j],
-                       None if joint_quat is None else joint_quat[jt.child][j]) for jt in tree.joints]
-    tfs.append(_transform(ns, "tool0", SENSOR_FRAME, motion.X_FS))
+def _fixed_frames(root: str, motion: RobotMotion, camera_offsets: Sequence[np.ndarray]
+                  ) -> list[tuple[str, str, np.ndarray, np.ndarray]]:
+    """(parent, child, X_PC, its rotation as x, y, z, w) of the transforms that do not move: world -> the
+    tree's root, tool0 -> sensor, sensor -> each camera; converted once, not once a sample."""
+    frames = [(WORLD_FRAME, root, motion.X_WB), ("tool0", SENSOR_FRAME, motion.X_FS)]
     for i, p in enumerate(camera_offsets):
         X = np.eye(4)
         X[:3, 3] = p
-        tfs.append(_transform(ns, SENSOR_FRAME, camera_frame(i), X))
+        frames.append((SENSOR_FRAME, camera_frame(i), X))
+    return [(a, b, X, Rotation.from_matrix(X[:3, :3]).as_quat(canonical=True)) for a, b, X in frames]
+
+
+def _tf_message(ns: int, joint_X: dict[str, np.ndarray], j: int, tree: UrdfTree, fixed: list,
+                joint_quat: dict[str, np.ndarray]) -> Any:
+    """FrameTransforms of the whole tree at sample j: world -> base -> ... -> tool0 -> sensor -> cameras.
+
+    `fixed`: `_fixed_frames`; `joint_quat`: each joint's rotations as quaternions (x, y, z, w) per sample."""
+    base, *after = fixed
+    tfs = [_transform(ns, *base)]
+    tfs += [_transform(ns, jt.parent, jt.child, joint_X[jt.child][j], joint_quat[jt.child][j]) for jt in tree.joints]
+    tfs += [_transform(ns, *f) for f in after]
     return fm.FrameTransforms(transforms=tfs)
 
 
@@ -312,6 +320,7 @@ def write_mcap_log(path: str | Path, *, workpiece_mesh_W: trimesh.Trimesh,
     # One conversion per joint for all samples: scipy's per-matrix call was most of the log's time.
     joint_quat = {c: Rotation.from_matrix(np.asarray(X)[:, :3, :3]).as_quat(canonical=True) for c, X in joint_X.items()}
     frusta_W = [frustum_lines_W(sensor, camera_offsets, X) for X in views_X_WS]
+    fixed = _fixed_frames(tree.root, motion, camera_offsets)
 
     # Each event: (time ns, order within a time, topic, message factory); logged in time order so the
     # file is log-time ordered for any reader. Factories defer building big messages until logging.
@@ -322,8 +331,7 @@ def write_mcap_log(path: str | Path, *, workpiece_mesh_W: trimesh.Trimesh,
     ]
     for j, t in enumerate(motion.times):
         ns = _ns(t, start_ns)
-        events.append((ns, 1, TOPIC_TF, lambda ns=ns, j=j: _tf_message(ns, joint_X, j, tree, motion, camera_offsets,
-                                                                   joint_quat)))
+        events.append((ns, 1, TOPIC_TF, lambda ns=ns, j=j: _tf_message(ns, joint_X, j, tree, fixed, joint_quat)))
         events.append((ns, 2, TOPIC_JOINTS, lambda ns=ns, j=j: _joint_states(ns, tree.movable, motion.joints[j])))
     for i in range(k):
         ns = _ns(capture_times[i], start_ns)

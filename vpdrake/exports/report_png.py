@@ -3,22 +3,28 @@
 Drawing it costs the plan command ~1.7 s of matplotlib (its import and two 3-D scatters) on one core
 while the other idles, so `ReportJob` draws it in a process of its own (`python -m
 vpdrake.exports.report_png`, which imports numpy and matplotlib only) from the few arrays it needs, while
-the plan goes on with the seed voxel figure, the view clouds and the other exports.
+the plan goes on with the seed voxel figure, the view clouds and the other exports. The process starts
+with the plan, at the lowest CPU priority: it imports matplotlib on whatever core the plan leaves idle
+and waits for the figure's data, so after verification only the drawing is left.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import pickle
 import subprocess
 import sys
 import tempfile
+import threading
 from pathlib import Path
 
 import numpy as np
 
 from vpdrake.util.errors import VpdrakeError
 
+# The drawing process's CPU priority: the lowest, so its early imports take only a core the plan leaves idle.
+NICENESS = 19
 # Inspectable samples drawn in the 3-D views (a seeded subset: enough to show the uncovered patches).
 POINTS_DRAWN = 12000
 
@@ -74,9 +80,10 @@ def write_report_png(path: Path, plan, workpiece) -> None:
 
 
 class ReportJob:
-    """report.png drawn by a process of its own, started at once; `write(path)` waits for it and writes it there."""
+    """report.png drawn by a process of its own: started early (it imports matplotlib meanwhile), handed the
+    plan by `draw`, written out by `write(path)`."""
 
-    def __init__(self, plan, workpiece) -> None:
+    def __init__(self) -> None:
         from vpdrake.util.folders import child_env
 
         fd, name = tempfile.mkstemp(prefix="vpdrake-report-", suffix=".png")
@@ -85,15 +92,30 @@ class ReportJob:
         self._proc = subprocess.Popen([sys.executable, "-m", "vpdrake.exports.report_png", str(self._png)],
                                       stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                                       env=child_env())
+        with contextlib.suppress(OSError):  # where not allowed, it shares the cores evenly: still correct
+            os.setpriority(os.PRIO_PROCESS, self._proc.pid, NICENESS)
+        self._sending: threading.Thread | None = None
+
+    def draw(self, plan, workpiece) -> None:
+        """Hand the process the plan's figure; it draws while this process goes on."""
+        data = pickle.dumps(report_data(plan, workpiece))
+        # Written by a thread: the pipe holds 64 kB, and the rest waits until the child reads it.
+        self._sending = threading.Thread(target=self._send, args=(data,), daemon=True)
+        self._sending.start()
+
+    def _send(self, data: bytes) -> None:
         try:
-            self._proc.stdin.write(pickle.dumps(report_data(plan, workpiece)))
-            self._proc.stdin.close()
-        except BaseException:
-            self.close()
-            raise
+            with contextlib.suppress(OSError, ValueError):  # the child died: `write` reports its status
+                self._proc.stdin.write(data)
+        finally:
+            with contextlib.suppress(OSError):
+                self._proc.stdin.close()
 
     def write(self, path: Path) -> None:
         """Wait for the drawing, then write it to `path`; VpdrakeError where the drawing process failed."""
+        if self._sending is None:
+            raise RuntimeError("ReportJob.write before draw: there is no figure to wait for")
+        self._sending.join()
         err = self._proc.stderr.read().decode(errors="replace").strip()
         if self._proc.wait() != 0:
             self.close()
@@ -108,8 +130,24 @@ class ReportJob:
         if self._proc.poll() is None:
             self._proc.kill()
             self._proc.wait()
+        for f in (self._proc.stdin, self._proc.stderr):
+            with contextlib.suppress(OSError):
+                f.close()
         self._png.unlink(missing_ok=True)
 
 
+def _serve(path: Path) -> None:
+    """The drawing process: matplotlib imported before the data comes; nothing drawn if none comes."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot  # noqa: F401
+    from mpl_toolkits.mplot3d import Axes3D  # noqa: F401
+
+    data = sys.stdin.buffer.read()
+    if data:
+        draw_report(path, pickle.loads(data))
+
+
 if __name__ == "__main__":
-    draw_report(Path(sys.argv[1]), pickle.loads(sys.stdin.buffer.read()))
+    _serve(Path(sys.argv[1]))
