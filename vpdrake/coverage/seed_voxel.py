@@ -45,7 +45,8 @@ def mls_smooth(points: np.ndarray, radius: float = SEED_MLS_RADIUS_M, max_neighb
     if len(points) < 4:
         return points.copy()
     tree = cKDTree(points)
-    dist, idx = tree.query(points, k=min(max_neighbours, len(points)), distance_upper_bound=radius)
+    # Both cores: the plan command draws its report beside this, but the query is a third of the fit.
+    dist, idx = tree.query(points, k=min(max_neighbours, len(points)), distance_upper_bound=radius, workers=-1)
     valid = np.isfinite(dist)
     idx = np.where(valid, idx, np.arange(len(points))[:, None])  # pad with the point itself
     nbrs = points[idx]                                             # (n, k, 3)

@@ -94,11 +94,11 @@ def prepare(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, candidat
     check_cell(config, workpiece, spec)  # an impossible cell is refused before any work
     engine = CoverageEngine(replace(config, noise=False), workpiece, spec)
     checker = ReachabilityChecker(config, workpiece, spec)
-    ref = reference_views(engine)
     surface = make_candidates("surface", engine)
     local_rays = occlusion == "rays" and visibility_backend == "local"
-    # Started now, the helpers build their cells while the roll search runs here.
+    # Started now, the helpers build their cells while the reference views and the roll search are made here.
     with RayHelpers.start(engine, len(surface) if local_rays else 0, visibility_workers) as helpers:
+        ref = reference_views(engine)
         return _prepare(engine, checker, ref, surface, candidates, progress, roll_search,
                         dict(backend=visibility_backend, workers=visibility_workers, method=occlusion, helpers=helpers),
                         t0)
