@@ -45,15 +45,16 @@ def run(args: argparse.Namespace) -> int:
     from vpdrake.exports.report_png import ReportJob
 
     # Started first: it imports matplotlib while this process imports the rest and plans.
-    report = ReportJob()
+    report = ReportJob.start()
     try:
         return _plan(args, report)
     finally:
-        report.close()
+        if report is not None:
+            report.close()
 
 
 def _plan(args: argparse.Namespace, report) -> int:
-    """`run` with report.png's drawing process started."""
+    """`run` with report.png's drawing process started (None: report.png is drawn here)."""
     from vpdrake.cli.progress import stage_progress
     from vpdrake.util.cluster import backend_for
     from vpdrake.coverage.scoring import seed_voxel_coverage
@@ -106,7 +107,8 @@ def _plan(args: argparse.Namespace, report) -> int:
                                "Try another --pose or --candidates")
         import numpy as np
 
-        report.draw(plan, workpiece)  # drawn in its own process while the rest is computed
+        if report is not None:
+            report.draw(plan, workpiece)  # drawn in its own process while the rest is computed
         poses = np.array([v.X_WS for v in plan.views])
         joints = np.array([v.joints for v in plan.views])
         progress("seed voxel", 0, len(poses))

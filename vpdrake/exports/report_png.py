@@ -11,6 +11,7 @@ and waits for the figure's data, so after verification only the drawing is left.
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import pickle
 import subprocess
@@ -22,6 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from vpdrake.util.errors import VpdrakeError
+
+log = logging.getLogger(__name__)
 
 # The drawing process's CPU priority: the lowest, so its early imports take only a core the plan leaves idle.
 NICENESS = 19
@@ -89,12 +92,26 @@ class ReportJob:
         fd, name = tempfile.mkstemp(prefix="vpdrake-report-", suffix=".png")
         os.close(fd)
         self._png = Path(name)
-        self._proc = subprocess.Popen([sys.executable, "-m", "vpdrake.exports.report_png", str(self._png)],
-                                      stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                      env=child_env())
+        try:
+            self._proc = subprocess.Popen([sys.executable, "-m", "vpdrake.exports.report_png", str(self._png)],
+                                          stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                          env=child_env())
+        except BaseException:
+            self._png.unlink(missing_ok=True)
+            raise
         with contextlib.suppress(OSError):  # where not allowed, it shares the cores evenly: still correct
             os.setpriority(os.PRIO_PROCESS, self._proc.pid, NICENESS)
         self._sending: threading.Thread | None = None
+
+    @classmethod
+    def start(cls) -> ReportJob | None:
+        """The drawing process, or None (with a warning: report.png is then drawn in the caller's process)
+        where no interpreter can be started."""
+        try:
+            return cls()
+        except OSError as e:
+            log.warning("report.png is drawn in this process: its own did not start (%s)", e)
+            return None
 
     def draw(self, plan, workpiece) -> None:
         """Hand the process the plan's figure; it draws while this process goes on."""
