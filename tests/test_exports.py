@@ -547,7 +547,7 @@ def _report_inputs():
 
 def test_report_drawn_beside_the_plan_is_the_one_drawn_here(tmp_path: Path) -> None:
     """ReportJob's process draws report.png byte for byte as this process does; a drawing process that dies
-    is a one-line VpdrakeError, and neither leaves its temporary file behind."""
+    is a one-line VpdrakeError and writes nothing."""
     from vpdrake.exports.report_png import ReportJob, write_report_png
     from vpdrake.util.errors import VpdrakeError
 
@@ -556,35 +556,32 @@ def test_report_drawn_beside_the_plan_is_the_one_drawn_here(tmp_path: Path) -> N
     job = ReportJob()
     job.draw(plan, part)
     job.write(tmp_path / "beside.png")
+    job.close()
     assert (tmp_path / "beside.png").read_bytes() == (tmp_path / "here.png").read_bytes()
     assert (tmp_path / "here.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert not job._png.exists()
     job = ReportJob()
     job._proc.kill()
     job.draw(plan, part)
     with pytest.raises(VpdrakeError, match="drawing report.png failed"):
         job.write(tmp_path / "never.png")
-    assert not (tmp_path / "never.png").exists() and not job._png.exists()
+    job.close()
+    assert not (tmp_path / "never.png").exists()
 
 
 def test_a_report_process_that_cannot_start_leaves_the_drawing_here(monkeypatch, caplog) -> None:
-    """No interpreter to start (an embedded Python): ReportJob.start says so in a warning and returns None, and
-    a job closed without a figure (a plan that failed) ends its process and leaves no file."""
+    """No interpreter to start (an embedded Python): ReportJob.start says so in a warning and returns None; a
+    job closed without a figure (a plan that failed) ends its process."""
     from vpdrake.exports import report_png
 
     job = report_png.ReportJob.start()
     assert job is not None and job._proc.poll() is None
     job.close()
-    assert job._proc.returncode is not None and not job._png.exists()
+    assert job._proc.returncode is not None
 
     def no_interpreter(*args, **kwargs):
         raise FileNotFoundError(2, "No such file or directory", sys.executable)
 
-    made = []
-    real_mkstemp = report_png.tempfile.mkstemp
-    monkeypatch.setattr(report_png.tempfile, "mkstemp", lambda **kw: made.append(real_mkstemp(**kw)) or made[-1])
     monkeypatch.setattr(report_png.subprocess, "Popen", no_interpreter)
     with caplog.at_level("WARNING"):
         assert report_png.ReportJob.start() is None
     assert "report.png is drawn in this process" in caplog.text
-    assert made and not Path(made[0][1]).exists()  # its temporary file went with it

@@ -16,9 +16,9 @@ import os
 import pickle
 import subprocess
 import sys
-import tempfile
 import threading
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 
@@ -45,8 +45,8 @@ def report_data(plan, workpiece) -> dict:
             "points": s.points[idx], "covered": plan.covered[idx]}
 
 
-def draw_report(path: Path, data: dict) -> None:
-    """Draw `report_data`'s figure into `path` (PNG)."""
+def draw_report(path: Path | BinaryIO, data: dict) -> None:
+    """Draw `report_data`'s figure into `path` (PNG; a path or a binary file)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -84,21 +84,14 @@ def write_report_png(path: Path, plan, workpiece) -> None:
 
 class ReportJob:
     """report.png drawn by a process of its own: started early (it imports matplotlib meanwhile), handed the
-    plan by `draw`, written out by `write(path)`."""
+    plan by `draw`, written out by `write(path)`. The PNG comes back on the process's stdout: no temporary
+    file to leave behind whatever ends the run."""
 
     def __init__(self) -> None:
         from vpdrake.util.folders import child_env
 
-        fd, name = tempfile.mkstemp(prefix="vpdrake-report-", suffix=".png")
-        os.close(fd)
-        self._png = Path(name)
-        try:
-            self._proc = subprocess.Popen([sys.executable, "-m", "vpdrake.exports.report_png", str(self._png)],
-                                          stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                          env=child_env())
-        except BaseException:
-            self._png.unlink(missing_ok=True)
-            raise
+        self._proc = subprocess.Popen([sys.executable, "-m", "vpdrake.exports.report_png"], stdin=subprocess.PIPE,
+                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=child_env())
         with contextlib.suppress(OSError):  # where not allowed, it shares the cores evenly: still correct
             os.setpriority(os.PRIO_PROCESS, self._proc.pid, NICENESS)
         self._sending: threading.Thread | None = None
@@ -127,34 +120,32 @@ class ReportJob:
         finally:
             with contextlib.suppress(OSError):
                 self._proc.stdin.close()
+            self._proc.stdin = None  # closed here: `communicate` reads the answers and leaves stdin alone
 
     def write(self, path: Path) -> None:
         """Wait for the drawing, then write it to `path`; VpdrakeError where the drawing process failed."""
         if self._sending is None:
             raise RuntimeError("ReportJob.write before draw: there is no figure to wait for")
         self._sending.join()
-        err = self._proc.stderr.read().decode(errors="replace").strip()
-        if self._proc.wait() != 0:
-            self.close()
-            last = err.splitlines()[-1] if err else f"exit status {self._proc.returncode}"
+        png, err = self._proc.communicate()
+        if self._proc.returncode != 0 or not png:
+            text = err.decode(errors="replace").strip()
+            last = text.splitlines()[-1] if text else f"exit status {self._proc.returncode}"
             raise VpdrakeError(f"drawing report.png failed ({last}); re-run the plan")
-        # Copied, not moved: the temporary file is private (0600); the folder's files get the umask's modes.
-        Path(path).write_bytes(self._png.read_bytes())
-        self.close()
+        Path(path).write_bytes(png)
 
     def close(self) -> None:
-        """End the drawing process if it still runs and remove its file."""
+        """End the drawing process if it still runs."""
         if self._proc.poll() is None:
             self._proc.kill()
-            self._proc.wait()
-        for f in (self._proc.stdin, self._proc.stderr):
-            with contextlib.suppress(OSError):
-                f.close()
-        self._png.unlink(missing_ok=True)
+        with contextlib.suppress(ValueError, OSError):  # pipes already closed by `write`
+            self._proc.communicate()
 
 
-def _serve(path: Path) -> None:
-    """The drawing process: matplotlib imported before the data comes; nothing drawn if none comes."""
+def _serve() -> None:
+    """The drawing process: matplotlib imported before the data comes; the PNG to stdout, nothing if no data came."""
+    import io
+
     import matplotlib
 
     matplotlib.use("Agg")
@@ -163,8 +154,10 @@ def _serve(path: Path) -> None:
 
     data = sys.stdin.buffer.read()
     if data:
-        draw_report(path, pickle.loads(data))
+        png = io.BytesIO()
+        draw_report(png, pickle.loads(data))
+        sys.stdout.buffer.write(png.getvalue())
 
 
 if __name__ == "__main__":
-    _serve(Path(sys.argv[1]))
+    _serve()
