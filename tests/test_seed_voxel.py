@@ -59,3 +59,41 @@ def test_a_plate_seen_from_above_counts_its_top_face_only(plate_engine):
 
 def test_a_pose_over_the_empty_table_counts_nothing(plate_engine):
     assert seed_voxel_coverage(plate_engine, np.array([_down(1.8, -0.6, TOP + 0.4)])) == 0.0
+
+
+def _open3d_voxel_keys(points: np.ndarray, voxel: float) -> set[tuple[int, int, int]]:
+    """The voxels Open3D's VoxelGrid puts the points in, as world-anchored integer indices."""
+    import open3d as o3d
+
+    lower = np.floor(points.min(axis=0) / voxel) * voxel - voxel
+    upper = np.ceil(points.max(axis=0) / voxel) * voxel + voxel
+    grid = o3d.geometry.VoxelGrid.create_from_point_cloud_within_bounds(
+        o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points)), voxel, lower, upper)
+    origin = np.round(np.asarray(grid.origin) / voxel).astype(np.int64)
+    return {tuple(int(c) for c in np.asarray(v.grid_index) + origin) for v in grid.get_voxels()}
+
+
+def test_voxels_are_the_ones_open3ds_voxel_grid_finds():
+    """voxel_keys against Open3D's own VoxelGrid on seeded clouds, points on voxel faces and a hair off them
+    included; and each scan's new area is what the union of those voxel sets grows by."""
+    from vpdrake.coverage.seed_voxel import SeedVoxelCoverage, voxel_keys
+
+    rng = np.random.default_rng(7)
+    voxel = 0.002
+    union: set = set()
+    acc = SeedVoxelCoverage(voxel=voxel, smooth=False)
+    for t in range(40):
+        pts = rng.uniform(-0.05, 0.05, (int(rng.integers(1, 3000)), 3)) + rng.uniform(-2, 2, 3)
+        if t % 3 == 0:
+            pts = np.round(pts / voxel) * voxel
+        elif t % 3 == 1:
+            pts = np.round(pts / voxel) * voxel + rng.choice([-1e-12, 0.0, 1e-12], pts.shape)
+        expected = _open3d_voxel_keys(pts, voxel)
+        keys = voxel_keys(pts, voxel)
+        idx = np.stack([(keys >> 42) - (1 << 20), ((keys >> 21) & ((1 << 21) - 1)) - (1 << 20),
+                        (keys & ((1 << 21) - 1)) - (1 << 20)], axis=1)
+        assert {tuple(int(c) for c in r) for r in idx} == expected and np.all(np.diff(keys) > 0)
+        new = acc.add(pts)
+        assert new == pytest.approx(len(expected - union) * voxel**2, abs=1e-15)
+        union |= expected
+    assert acc.area == pytest.approx(len(union) * voxel**2)

@@ -1,8 +1,8 @@
 """The seed paper's coverage measure, for comparison: smoothed point clouds merged into a 2 mm voxel grid.
 
 Each scan is smoothed by moving least squares (radius 3.5 mm, first order: each point is projected
-onto the plane fitted to its neighbours), the cumulative cloud is voxelised with Open3D, and the
-covered area is voxels x voxel^2 (SEED_SETUP.md). It is not vpdrake's measure: voxel counting
+onto the plane fitted to its neighbours), the cumulative cloud is voxelised as Open3D's VoxelGrid
+indexes it, and the covered area is voxels x voxel^2 (SEED_SETUP.md). It is not vpdrake's measure: voxel counting
 over-counts slanted and noisy surfaces and under-counts thin ones. Given the part's surface, only
 points on it count (a comparison figure must not count the table).
 """
@@ -64,6 +64,20 @@ def mls_smooth(points: np.ndarray, radius: float = SEED_MLS_RADIUS_M, max_neighb
     return out
 
 
+def voxel_keys(points: np.ndarray, voxel: float) -> np.ndarray:
+    """Sorted unique int64 keys of the voxels holding `points` (n, 3), on a grid anchored at the world origin.
+
+    The index arithmetic of Open3D's `VoxelGrid.create_from_point_cloud_within_bounds` (floor of the offset
+    from the grid's lower corner over the voxel size, that corner a whole number of voxels below the
+    points) without building the grid and reading its voxels back one Python object at a time.
+    """
+    lower = np.floor(points.min(axis=0) / voxel) * voxel - voxel
+    idx = np.floor((points - lower) / voxel).astype(np.int64) + np.round(lower / voxel).astype(np.int64)
+    # One int64 per voxel (21 bits an axis: +-4 km at 2 mm) so merging is a sorted union.
+    keys = ((idx[:, 0] + (1 << 20)) << 42) | ((idx[:, 1] + (1 << 20)) << 21) | (idx[:, 2] + (1 << 20))
+    return np.unique(keys)
+
+
 class SeedVoxelCoverage:
     """Cumulative voxel-grid area of the measured clouds, as the seed computes its reward."""
 
@@ -77,25 +91,17 @@ class SeedVoxelCoverage:
 
     def add(self, points: np.ndarray) -> float:
         """Merge one scan (n, 3 world points; with a surface, only those on it); returns the newly covered area (m^2)."""
-        import open3d as o3d
-
         if self.surface is not None and len(points):
             points = points[self.surface(points) <= self.tolerance]
         if len(points) == 0:
             return 0.0
-        pts = mls_smooth(points) if self.smooth else points
-        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
-        # A grid anchored at the world origin, so voxels of different scans line up.
-        grid = o3d.geometry.VoxelGrid.create_from_point_cloud_within_bounds(
-            pcd, self.voxel, np.floor(pts.min(axis=0) / self.voxel) * self.voxel - self.voxel,
-            np.ceil(pts.max(axis=0) / self.voxel) * self.voxel + self.voxel)
-        origin = np.round(np.asarray(grid.origin) / self.voxel).astype(np.int64)
-        idx = np.array([v.grid_index for v in grid.get_voxels()], dtype=np.int64).reshape(-1, 3) + origin
-        # One int64 per voxel (21 bits an axis: +-4 km at 2 mm) so merging is a sorted union.
-        keys = ((idx[:, 0] + (1 << 20)) << 42) | ((idx[:, 1] + (1 << 20)) << 21) | (idx[:, 2] + (1 << 20))
-        before = len(self._keys)
-        self._keys = np.union1d(self._keys, keys)
-        return (len(self._keys) - before) * self.voxel**2
+        keys = voxel_keys(mls_smooth(points) if self.smooth else points, self.voxel)
+        # Sorted keys: the scan's new ones are those a binary search does not find, inserted in place.
+        at = np.searchsorted(self._keys, keys)
+        known = at < len(self._keys)
+        known[known] = self._keys[at[known]] == keys[known]
+        self._keys = np.insert(self._keys, at[~known], keys[~known])
+        return int((~known).sum()) * self.voxel**2
 
     @property
     def area(self) -> float:
