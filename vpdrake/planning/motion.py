@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import functools
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -282,23 +282,33 @@ def order_and_connect(checker, q_home: np.ndarray, branches: list[np.ndarray], p
     detours: dict[tuple[int, int, int, int], float] = {}
     cache: dict = {}
     left = _REORDER_BUDGET * time_limit
+    best: tuple[float, Sequence] | None = None  # the tour of least movej time with every move planned
     for r in range(max_rounds):
         limit = time_limit if r == 0 else max(_MIN_REORDER_S, left / 2)
         left -= 0.0 if r == 0 else limit
         seq = order_views(q_home, branches, params, time_limit=limit, seed=seed, detours=detours)
         nodes = [(-1, -1)] + [(int(v), int(b)) for v, b in zip(seq.order, seq.branches)] + [(-1, -1)]
         qs = [q_home, *seq.joints, q_home]
-        priced = True
+        priced, seen, total = True, 0.0, 0.0  # movej time of the tour as the graph priced it, and as planned
         for a, b, qa, qb in zip(nodes[:-1], nodes[1:], qs[:-1], qs[1:]):
-            if (*a, *b) in detours or (*b, *a) in detours:
-                continue
-            found = _cached_connect(cache, checker, qa, qb, params, seed)
-            if found:
-                detours[(*a, *b)] = _chain_time([qa, *found, qb], params)
-                priced = False
-            elif found is None:
-                detours[(*a, *b)] = _NO_PATH_S
-                priced = False
+            straight = movej_time(qa, qb, params.speed, params.accel)
+            known = detours.get((*a, *b), detours.get((*b, *a)))
+            if known is None:
+                found = _cached_connect(cache, checker, qa, qb, params, seed)
+                if found:
+                    detours[(*a, *b)] = _chain_time([qa, *found, qb], params)
+                    priced = False
+                elif found is None:
+                    detours[(*a, *b)] = _NO_PATH_S
+                    priced = False
+            seen += straight if known is None else known
+            total += detours.get((*a, *b), straight) if known is None else known
+        # A later round searches a shorter time on a graph with more moves priced: its tour can come out
+        # slower than an earlier one (welded frame: 56.4 s first, 57.0-60.3 s in the last rounds), so the
+        # fastest is kept, its duration with its moves as planned (ties: the later round's).
+        if best is None or total <= best[0]:
+            best = (total, replace(seq, duration=seq.duration - seen + total))
         if priced:
             break
+    seq = best[1]
     return seq, plan_joint_path(checker, q_home, seq.joints, params, seed=seed, vias=cache)
