@@ -408,6 +408,50 @@ def test_order_and_connect_matches_brute_force(bracket_checker):
     assert seq.duration == pytest.approx(best, rel=1e-9)
 
 
+def test_the_ordering_keeps_its_fastest_rounds_tour(bracket_checker, monkeypatch):
+    """A re-ordering round that returns a slower tour than an earlier round (as OR-Tools on a shorter time
+    share can) does not replace it: the kept tour is the fastest by its moves' planned times, and its
+    duration is the path's cycle."""
+    from vpdrake.planning import motion
+    from vpdrake.planning import sequencing as sq
+    from vpdrake.robot.ur_kinematics import Q_HOME
+
+    qa, qb = _colliding_pair(bracket_checker, 0)
+    rng = np.random.default_rng(5)
+    extra = Q_HOME + rng.normal(0, 0.3, 6)
+    while not bracket_checker.is_free(extra):
+        extra = Q_HOME + rng.normal(0, 0.3, 6)
+    params = MotionParams.from_cell(CellConfig())
+    views = [qa[None], qb[None], extra[None]]
+    orders = [[0, 1, 2], [0, 2, 1], [2, 0, 1]]  # round by round; the last one repeats until its moves are priced
+    given = []
+
+    def rounds(q_home, branches, params_, *, time_limit, seed, detours):
+        g = sq._graph(q_home, branches, params_, detours)
+        order = orders[min(len(given), len(orders) - 1)]
+        given.append(order)
+        nodes = np.array([g.nodes_of[v][0] for v in order])  # each view's own configuration (branch 0)
+        return sq._sequence(g, nodes, optimal=False, method="ortools")
+
+    monkeypatch.setattr(motion, "order_views", rounds)
+    seq, path = motion.order_and_connect(bracket_checker, Q_HOME, views, params)
+    assert len(given) >= 2 and path.collision_free
+
+    def planned(order) -> float:  # movej time with every colliding move at its via chain's time
+        qs = [Q_HOME, *(views[v][0] for v in order), Q_HOME]
+        t = 0.0
+        for a, b in zip(qs[:-1], qs[1:]):
+            chain = [a, *motion.connect(bracket_checker, a, b, params), b]
+            t += sum(movej_time(x, y, params.speed, params.accel) for x, y in zip(chain[:-1], chain[1:]))
+        return t
+
+    times = {tuple(o): planned(o) for o in given}
+    fastest = min(times, key=times.get)
+    assert tuple(seq.order) == fastest
+    assert seq.duration == pytest.approx(times[fastest] + 3 * (params.settle_s + params.capture_s), rel=1e-9)
+    assert path.timeline.cycle["total_s"] == pytest.approx(seq.duration, rel=1e-12)
+
+
 def test_turn_variants_are_the_same_pose():
     from vpdrake.planning.sequencing import turn_variants
     from vpdrake.robot.ur_kinematics import UR10E, fk
