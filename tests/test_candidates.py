@@ -7,6 +7,7 @@ import pytest
 
 from vpdrake.views.candidates import (
     SeedGridParams,
+    SurfaceCandidateParams,
     action_box,
     seed_angles_to_rotation,
     seed_continuous_bounds,
@@ -72,6 +73,52 @@ def test_random_poses_point_at_the_part_inside_the_box():
     assert np.allclose(np.einsum("ij,ij->i", c.poses[:, :3, 2], to_centre), 1.0)
     low, high = seed_continuous_bounds(BOUNDS)
     assert np.allclose(low[3:], [0, 210, 0]) and np.allclose(high[3:], [360, 330, 360])
+
+
+def _surface_views_one_by_one(samples, depth_range, params):
+    """The surface views built anchor by anchor, each direction in turn (the definition, written plainly)."""
+    from vpdrake.views.candidates import _anchors, look_at_rotation
+
+    standoff = params.standoff if params.standoff is not None else 0.5 * sum(depth_range)
+    up = np.array([0.0, 0.0, 1.0])
+    poses, labels = [], []
+    for i in _anchors(samples, params.anchor_spacing):
+        p, n = samples.points[i], samples.normals[i]
+        dirs = [-n]
+        t1 = np.cross(n, up if abs(n[2]) < 0.9 else np.array([1.0, 0.0, 0.0]))
+        t1 /= np.linalg.norm(t1)
+        t2 = np.cross(n, t1)
+        for tilt in np.radians(params.tilts_deg):
+            for k in range(params.tilt_directions):
+                a = 2 * np.pi * k / params.tilt_directions
+                dirs.append(-np.cos(tilt) * n + np.sin(tilt) * (np.cos(a) * t1 + np.sin(a) * t2))
+        n_h = n - up * n[2]
+        if np.linalg.norm(n_h) > 0.7:
+            n_h /= np.linalg.norm(n_h)
+            dirs += [-np.cos(el) * n_h - np.sin(el) * up for el in np.radians(params.side_elevations_deg)]
+        for d in dirs:
+            d = d / np.linalg.norm(d)
+            if d[2] > 0.2:
+                continue
+            for roll in np.radians(params.rolls_deg):
+                X = np.eye(4)
+                X[:3, :3], X[:3, 3] = look_at_rotation(d, roll), p - d * standoff
+                poses.append(X)
+                labels.append(f"surface sample {i}")
+    return np.array(poses), tuple(labels)
+
+
+@pytest.mark.parametrize("part", ["bracket", "welded_frame"])
+def test_surface_views_are_the_ones_built_anchor_by_anchor(part):
+    """The batched construction gives the views the per-anchor definition gives, in its order, bit for bit
+    (tilts, side faces seen from above, views looking up dropped, both rolls)."""
+    wp = load_workpiece(part)
+    samples = sample_surface(wp.mesh_in_world(), 0.01, table_z=CellConfig().table.top_z)
+    params = SurfaceCandidateParams(side_elevations_deg=(45.0, 65.0))
+    views = surface_views(samples, (0.312, 0.464), params)
+    poses, labels = _surface_views_one_by_one(samples, (0.312, 0.464), params)
+    assert views.labels == labels and np.array_equal(views.poses, poses)
+    assert len({lab for lab in labels}) < len(labels)  # several views per anchor
 
 
 def test_surface_views_look_at_their_anchor_from_the_middle_of_the_range():

@@ -187,37 +187,48 @@ def _anchors(samples: SurfaceSamples, spacing: float) -> np.ndarray:
 
 def surface_views(samples: SurfaceSamples, depth_range: tuple[float, float],
                   params: SurfaceCandidateParams = SurfaceCandidateParams()) -> CandidateSet:
-    """Views that look at anchor samples along their normals, tilted, and from above for side faces."""
+    """Views that look at anchor samples along their normals, tilted, and from above for side faces.
+
+    Per anchor, in order: the axis along -normal, its tilts, then (side faces) the views from above; each
+    at every roll. Computed for all anchors at once (abc_mesh_1_scale_4's 9,600 anchors took 4 s one by one).
+    """
     standoff = params.standoff if params.standoff is not None else 0.5 * (depth_range[0] + depth_range[1])
-    points, directions, rolls, labels = [], [], [], []
+    anchors = _anchors(samples, params.anchor_spacing)
+    p, n = samples.points[anchors], samples.normals[anchors]
     up = np.array([0.0, 0.0, 1.0])
-    for i in _anchors(samples, params.anchor_spacing):
-        p, n = samples.points[i], samples.normals[i]
-        dirs = [-n]
-        # Tilts: rotate the axis away from -n in `tilt_directions` directions.
-        t1 = np.cross(n, up if abs(n[2]) < 0.9 else np.array([1.0, 0.0, 0.0]))
-        t1 /= np.linalg.norm(t1)
-        t2 = np.cross(n, t1)
-        for tilt in np.radians(params.tilts_deg):
-            for k in range(params.tilt_directions):
-                a = 2 * np.pi * k / params.tilt_directions
-                dirs.append(-np.cos(tilt) * n + np.sin(tilt) * (np.cos(a) * t1 + np.sin(a) * t2))
-        n_h = n - up * n[2]
-        if np.linalg.norm(n_h) > 0.7:  # a side face: look at it from above as well
-            n_h /= np.linalg.norm(n_h)
-            for el in np.radians(params.side_elevations_deg):
-                dirs.append(-np.cos(el) * n_h - np.sin(el) * up)
-        for d in dirs:
-            d = d / np.linalg.norm(d)
-            if d[2] > 0.2:  # the sensor cannot look up from below the table
-                continue
-            for roll in np.radians(params.rolls_deg):
-                points.append(p - d * standoff)
-                directions.append(d)
-                rolls.append(roll)
-                labels.append(f"surface sample {i}")
-    poses = np.tile(np.eye(4), (len(points), 1, 1))
-    if points:
-        poses[:, :3, :3] = look_at_rotations(np.array(directions), np.array(rolls))
+    # Tilts: the axis rotated away from -n in `tilt_directions` directions, about two axes across n.
+    t1 = np.cross(n, np.where((np.abs(n[:, 2]) < 0.9)[:, None], up, [1.0, 0.0, 0.0]))
+    t1 /= _norms(t1)
+    t2 = np.cross(n, t1)
+    dirs, valid = [-n], [np.ones(len(n), dtype=bool)]
+    for tilt in np.radians(params.tilts_deg):
+        for k in range(params.tilt_directions):
+            a = 2 * np.pi * k / params.tilt_directions
+            dirs.append(-np.cos(tilt) * n + np.sin(tilt) * (np.cos(a) * t1 + np.sin(a) * t2))
+            valid.append(valid[0])
+    n_h = n - up * n[:, 2:3]
+    side = _norms(n_h)[:, 0] > 0.7  # a side face: look at it from above as well
+    n_h = n_h / np.where(side, _norms(n_h)[:, 0], 1.0)[:, None]
+    for el in np.radians(params.side_elevations_deg):
+        dirs.append(-np.cos(el) * n_h - np.sin(el) * up)
+        valid.append(side)
+    d = np.stack(dirs, axis=1)                        # (anchors, slots, 3)
+    d = d / _norms(d.reshape(-1, 3)).reshape(d.shape[0], d.shape[1], 1)
+    keep = np.stack(valid, axis=1) & (d[..., 2] <= 0.2)  # the sensor cannot look up from below the table
+    a_idx, s_idx = np.nonzero(keep)                  # anchor-major, then slot: the order of the views
+    rolls = np.radians(params.rolls_deg)
+    n_rolls = len(rolls)
+    d = np.repeat(d[a_idx, s_idx], n_rolls, axis=0)
+    points = np.repeat(p[a_idx], n_rolls, axis=0) - d * standoff
+    poses = np.tile(np.eye(4), (len(d), 1, 1))
+    if len(d):
+        poses[:, :3, :3] = look_at_rotations(d, np.tile(rolls, len(a_idx)))
         poses[:, :3, 3] = points
-    return CandidateSet("surface", poses, tuple(labels))
+    labels = tuple(f"surface sample {i}" for i in np.repeat(anchors[a_idx], n_rolls))
+    return CandidateSet("surface", poses, labels)
+
+
+def _norms(v: np.ndarray) -> np.ndarray:
+    """(n, 1) Euclidean norms of the rows of v (n, 3): bit for bit np.linalg.norm's of each row alone (an
+    einsum's differ in the last bits, and so would the candidates)."""
+    return np.linalg.norm(v, axis=1, keepdims=True)
