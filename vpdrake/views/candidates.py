@@ -180,8 +180,16 @@ def _anchors(samples: SurfaceSamples, spacing: float) -> np.ndarray:
         return idx
     key_p = np.floor(samples.points[idx] / spacing).astype(np.int64)
     key_n = np.round(samples.normals[idx] * 2).astype(np.int64)  # split opposite faces of thin walls
-    keys = np.concatenate([key_p, key_n], axis=1)
-    _, first = np.unique(keys, axis=0, return_index=True)
+    # The six small integers packed into one int64 (17 bits a cell index, 3 a normal's): a 1-D unique is
+    # many times faster than one over rows (abc_mesh_1_scale_4: 0.26 s a call). np.unique keeps each key's
+    # first occurrence either way, so the anchors are the same.
+    cell = key_p - key_p.min(axis=0)
+    if cell.max() < (1 << 17):
+        packed = (cell[:, 0] << 43) | (cell[:, 1] << 26) | (cell[:, 2] << 9) | \
+            ((key_n[:, 0] + 2) << 6) | ((key_n[:, 1] + 2) << 3) | (key_n[:, 2] + 2)
+        _, first = np.unique(packed, return_index=True)
+    else:  # a part thousands of anchor spacings across: unique over the rows themselves
+        _, first = np.unique(np.concatenate([key_p, key_n], axis=1), axis=0, return_index=True)
     return idx[np.sort(first)]
 
 
