@@ -369,17 +369,25 @@ def test_blended_corners_keep_the_margin_or_get_no_blend(bracket_checker):
     assert all(w.blend_m == 0.0 for w in out) and tl.total_s == pytest.approx(flat.total_s, rel=1e-15)
 
 
+def _three_views(checker) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Two free configurations whose straight move collides, and a third free one near home (seeded)."""
+    from vpdrake.robot.ur_kinematics import Q_HOME
+
+    qa, qb = _colliding_pair(checker, 0)
+    rng = np.random.default_rng(5)
+    extra = Q_HOME + rng.normal(0, 0.3, 6)
+    while not checker.is_free(extra):
+        extra = Q_HOME + rng.normal(0, 0.3, 6)
+    return qa, qb, extra
+
+
 def test_order_and_connect_matches_brute_force(bracket_checker):
     """Small case: the tour's cycle is the best over all orders and turn copies of the planned moves' times."""
     from vpdrake.planning.motion import _cached_connect, order_and_connect
     from vpdrake.planning.sequencing import turn_variants
     from vpdrake.robot.ur_kinematics import Q_HOME, UR10E
 
-    qa, qb = _colliding_pair(bracket_checker, 0)
-    rng = np.random.default_rng(5)
-    extra = Q_HOME + rng.normal(0, 0.3, 6)
-    while not bracket_checker.is_free(extra):
-        extra = Q_HOME + rng.normal(0, 0.3, 6)
+    qa, qb, extra = _three_views(bracket_checker)
     params = MotionParams.from_cell(CellConfig())
     seq, path = order_and_connect(bracket_checker, Q_HOME, [qa[None], qb[None], extra[None]], params)
     assert path.collision_free and seq.optimal
@@ -416,11 +424,7 @@ def test_the_ordering_keeps_its_fastest_rounds_tour(bracket_checker, monkeypatch
     from vpdrake.planning import sequencing as sq
     from vpdrake.robot.ur_kinematics import Q_HOME
 
-    qa, qb = _colliding_pair(bracket_checker, 0)
-    rng = np.random.default_rng(5)
-    extra = Q_HOME + rng.normal(0, 0.3, 6)
-    while not bracket_checker.is_free(extra):
-        extra = Q_HOME + rng.normal(0, 0.3, 6)
+    qa, qb, extra = _three_views(bracket_checker)
     params = MotionParams.from_cell(CellConfig())
     views = [qa[None], qb[None], extra[None]]
     orders = [[0, 1, 2], [0, 2, 1], [2, 0, 1]]  # round by round; the last one repeats until its moves are priced
