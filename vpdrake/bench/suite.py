@@ -376,7 +376,7 @@ def bench_parts(quick: bool) -> list[tuple[str, tuple | None]]:
     if quick:
         return [("flange", None)]
     bundled: list[tuple[str, tuple | None]] = [(name, None) for name in bundled_names()]
-    return bundled + [seed_mesh(stem) for stem in SEED_MESH_POSES if Path(seed_mesh(stem)[0]).is_file()]
+    return bundled + [part for part in map(seed_mesh, SEED_MESH_POSES) if Path(part[0]).is_file()]
 
 
 STAGES = ("env", "coverage", "visibility", "plan", "quality", "dqn", "scaling")

@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from vpdrake.cli.common import (add_cell_args, add_workpiece_args, load_setup, positive_int, positive_seconds,
                                 unit_fraction, with_build_estimate)
 from vpdrake.cli.escape import printable
 from vpdrake.util.errors import VpdrakeError
+
+if TYPE_CHECKING:
+    from vpdrake.exports.report_png import ReportJob
 
 GENERALIST_VIEWS = 10  # --planner generalist without --views
 
@@ -53,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
             report.close()
 
 
-def _plan(args: argparse.Namespace, report) -> int:
+def _plan(args: argparse.Namespace, report: ReportJob | None) -> int:
     """`run` with report.png's drawing process started (None: report.png is drawn here)."""
     from vpdrake.cli.progress import stage_progress
     from vpdrake.util.cluster import backend_for

@@ -45,7 +45,7 @@ def mls_smooth(points: np.ndarray, radius: float = SEED_MLS_RADIUS_M, max_neighb
     if len(points) < 4:
         return points.copy()
     tree = cKDTree(points)
-    # Both cores: the plan command draws its report beside this, but the query is a third of the fit.
+    # The neighbour query is a third of the fit and splits over the cores (workers=-1): the same neighbours.
     dist, idx = tree.query(points, k=min(max_neighbours, len(points)), distance_upper_bound=radius, workers=-1)
     valid = np.isfinite(dist)
     idx = np.where(valid, idx, np.arange(len(points))[:, None])  # pad with the point itself

@@ -94,7 +94,8 @@ class ReportJob:
                                       stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=child_env())
         with contextlib.suppress(OSError):  # where not allowed, it shares the cores evenly: still correct
             os.setpriority(os.PRIO_PROCESS, self._proc.pid, NICENESS)
-        self._sending: threading.Thread | None = None
+        self._drawing: threading.Thread | None = None
+        self._answer: tuple[bytes, bytes] = (b"", b"")
 
     @classmethod
     def start(cls) -> ReportJob | None:
@@ -109,26 +110,22 @@ class ReportJob:
     def draw(self, plan, workpiece) -> None:
         """Hand the process the plan's figure; it draws while this process goes on."""
         data = pickle.dumps(report_data(plan, workpiece))
-        # Written by a thread: the pipe holds 64 kB, and the rest waits until the child reads it.
-        self._sending = threading.Thread(target=self._send, args=(data,), daemon=True)
-        self._sending.start()
+        # A thread hands the data over and collects the PNG: the pipe holds 64 kB, and the rest waits until
+        # the child reads it.
+        self._drawing = threading.Thread(target=self._communicate, args=(data,), daemon=True)
+        self._drawing.start()
 
-    def _send(self, data: bytes) -> None:
-        try:
-            with contextlib.suppress(OSError, ValueError):  # the child died: `write` reports its status
-                self._proc.stdin.write(data)
-        finally:
-            with contextlib.suppress(OSError):
-                self._proc.stdin.close()
-            self._proc.stdin = None  # closed here: `communicate` reads the answers and leaves stdin alone
+    def _communicate(self, data: bytes) -> None:
+        with contextlib.suppress(OSError, ValueError):  # the child died or was closed: `write` says so
+            self._answer = self._proc.communicate(data)
 
     def write(self, path: Path) -> None:
         """Wait for the drawing, then write it to `path`; VpdrakeError where the drawing process failed."""
-        if self._sending is None:
+        if self._drawing is None:
             raise RuntimeError("ReportJob.write before draw: there is no figure to wait for")
-        self._sending.join()
-        png, err = self._proc.communicate()
-        if self._proc.returncode != 0 or not png:
+        self._drawing.join()
+        png, err = self._answer
+        if self._proc.wait() != 0 or not png:
             text = err.decode(errors="replace").strip()
             last = text.splitlines()[-1] if text else f"exit status {self._proc.returncode}"
             raise VpdrakeError(f"drawing report.png failed ({last}); re-run the plan")
@@ -138,8 +135,10 @@ class ReportJob:
         """End the drawing process if it still runs."""
         if self._proc.poll() is None:
             self._proc.kill()
-        with contextlib.suppress(ValueError, OSError):  # pipes already closed by `write`
-            self._proc.communicate()
+        if self._drawing is not None:
+            self._drawing.join()
+        else:  # never handed a figure: close its pipes
+            self._communicate(b"")
 
 
 def _serve() -> None:

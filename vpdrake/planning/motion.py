@@ -291,18 +291,19 @@ def order_and_connect(checker, q_home: np.ndarray, branches: list[np.ndarray], p
         qs = [q_home, *seq.joints, q_home]
         priced, seen, total = True, 0.0, 0.0  # movej time of the tour as the graph priced it, and as planned
         for a, b, qa, qb in zip(nodes[:-1], nodes[1:], qs[:-1], qs[1:]):
-            straight = movej_time(qa, qb, params.speed, params.accel)
             known = detours.get((*a, *b), detours.get((*b, *a)))
-            if known is None:
-                found = _cached_connect(cache, checker, qa, qb, params, seed)
-                if found:
-                    detours[(*a, *b)] = _chain_time([qa, *found, qb], params)
-                    priced = False
-                elif found is None:
-                    detours[(*a, *b)] = _NO_PATH_S
-                    priced = False
-            seen += straight if known is None else known
-            total += detours.get((*a, *b), straight) if known is None else known
+            if known is not None:  # priced before this round: the graph knew its time
+                seen, total = seen + known, total + known
+                continue
+            straight = movej_time(qa, qb, params.speed, params.accel)
+            found = _cached_connect(cache, checker, qa, qb, params, seed)
+            if found:
+                detours[(*a, *b)] = _chain_time([qa, *found, qb], params)
+                priced = False
+            elif found is None:
+                detours[(*a, *b)] = _NO_PATH_S
+                priced = False
+            seen, total = seen + straight, total + detours.get((*a, *b), straight)
         # A later round searches a shorter time on a graph with more moves priced: its tour can come out
         # slower than an earlier one (welded frame: 56.4 s first, 57.0-60.3 s in the last rounds), so the
         # fastest is kept, its duration with its moves as planned (ties: the later round's).

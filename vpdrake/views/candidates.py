@@ -181,7 +181,7 @@ def _anchors(samples: SurfaceSamples, spacing: float) -> np.ndarray:
     key_p = np.floor(samples.points[idx] / spacing).astype(np.int64)
     key_n = np.round(samples.normals[idx] * 2).astype(np.int64)  # split opposite faces of thin walls
     # The six small integers packed into one int64 (17 bits a cell index, 3 a normal's): a 1-D unique is
-    # many times faster than one over rows (abc_mesh_1_scale_4: 0.26 s a call). np.unique keeps each key's
+    # many times faster than one over rows (abc_mesh_1_scale_4: 0.17-0.29 s -> 0.02 s a call). np.unique keeps each key's
     # first occurrence either way, so the anchors are the same.
     cell = key_p - key_p.min(axis=0)
     if cell.max() < (1 << 17):
@@ -198,7 +198,8 @@ def surface_views(samples: SurfaceSamples, depth_range: tuple[float, float],
     """Views that look at anchor samples along their normals, tilted, and from above for side faces.
 
     Per anchor, in order: the axis along -normal, its tilts, then (side faces) the views from above; each
-    at every roll. Computed for all anchors at once (abc_mesh_1_scale_4's 9,600 anchors took 4 s one by one).
+    at every roll. Computed for all anchors at once: the plan's four calls on abc_mesh_1_scale_4 (its
+    surface set and the reference set's three stand-offs) took 2.2-3.5 s one anchor at a time, 0.11-0.13 s so.
     """
     standoff = params.standoff if params.standoff is not None else 0.5 * (depth_range[0] + depth_range[1])
     anchors = _anchors(samples, params.anchor_spacing)
@@ -215,8 +216,9 @@ def surface_views(samples: SurfaceSamples, depth_range: tuple[float, float],
             dirs.append(-np.cos(tilt) * n + np.sin(tilt) * (np.cos(a) * t1 + np.sin(a) * t2))
             valid.append(valid[0])
     n_h = n - up * n[:, 2:3]
-    side = _norms(n_h)[:, 0] > 0.7  # a side face: look at it from above as well
-    n_h = n_h / np.where(side, _norms(n_h)[:, 0], 1.0)[:, None]
+    h = _norms(n_h)[:, 0]
+    side = h > 0.7  # a side face: look at it from above as well
+    n_h = n_h / np.where(side, h, 1.0)[:, None]
     for el in np.radians(params.side_elevations_deg):
         dirs.append(-np.cos(el) * n_h - np.sin(el) * up)
         valid.append(side)
