@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+import signal
 import sys
 from pathlib import Path
 
@@ -575,8 +576,8 @@ def test_a_report_process_that_cannot_start_leaves_the_drawing_here(monkeypatch,
 
     job = report_png.ReportJob.start()
     assert job is not None and job._proc.poll() is None
-    job.close()
-    assert job._proc.returncode is not None
+    job.close()  # kills it and returns at once: the process goes in its own time
+    assert job._proc.wait(timeout=30) == -signal.SIGKILL
 
     def no_interpreter(*args, **kwargs):
         raise FileNotFoundError(2, "No such file or directory", sys.executable)

@@ -132,13 +132,15 @@ class ReportJob:
         Path(path).write_bytes(png)
 
     def close(self) -> None:
-        """End the drawing process if it still runs."""
+        """End the drawing process if it still runs, without waiting for it to go: killed at the lowest
+        priority on a loaded machine it takes up to ~0.3 s, and an interrupted command has 0.8 s to stop
+        (cli.interrupts.GRACE_S). Python's subprocess module reaps it later."""
         if self._proc.poll() is None:
             self._proc.kill()
-        if self._drawing is not None:
-            self._drawing.join()
-        else:  # never handed a figure: close its pipes
-            self._communicate(b"")
+        if self._drawing is None:  # never handed a figure: its pipes are ours to close (else the thread's)
+            for f in (self._proc.stdin, self._proc.stdout, self._proc.stderr):
+                with contextlib.suppress(OSError):
+                    f.close()
 
 
 def _serve() -> None:
