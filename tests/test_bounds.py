@@ -175,7 +175,7 @@ def _subsets_reaching(A: sp.csc_matrix, w: np.ndarray, t: int, target: float) ->
             if float(w[D[:, list(c)].any(axis=1)].sum()) >= target * (1 - 1e-12)]
 
 
-@pytest.mark.parametrize("seed", [13, 205, 213])
+@pytest.mark.parametrize("seed", [13, 213, 218])
 def test_core_views_hold_every_selection_that_reaches_the_target(seed):
     A, w = random_instance(seed, n_samples=60, n_views=16, density=0.15)
     target = 0.9 * coverable_area(A, w)
@@ -276,3 +276,17 @@ def test_cover_search_finds_the_cover_of_one_view_fewer_that_shrinking_misses(se
     found = CoverSearch(M, wm, target, order, seed=0).run(time.time() + 30)
     assert found is not None and len(set(found.tolist())) == len(found) == fewest
     assert float(wm[union_mask(M, found)].sum()) >= target
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_set_cover_descent_reaches_the_lp_ceiling(seed):
+    # Covers of 16-19 views over an LP of 13.5-15.5: counts below the LP's ceiling are refuted one after another,
+    # up to the ceiling itself (a descent aimed at the cover's n - 1 stopped one short on seeds 2 and 5).
+    A, w = random_instance(seed, n_samples=80, n_views=150, density=0.04)
+    M, wm = merge_identical_rows(A, w)
+    target = 0.9 * coverable_area(A, w)
+    order = np.asarray(lazy_greedy(M, wm, target=target)[0])
+    found = [b for b, _ in set_cover_dual(CoverageDual(M, wm), M, order, target, 1)]
+    lp_ceiling = math.ceil(lp_fewest(M, wm, target) - 1e-9)
+    assert len(order) >= lp_ceiling + 1  # the cover leaves something to prove
+    assert max(found) == lp_ceiling

@@ -21,6 +21,14 @@ _STALL_ITERATIONS = 40
 _STEP_MIN = 1e-3
 # A bound must improve by this relative amount to count as progress (below it is float noise).
 _PROGRESS_RTOL = 1e-9
+# Polyak's step is (value - estimate) / |g|^2: with the target itself as the estimate the steps shrink to nothing
+# as the bound nears it, and the last 1e-4 takes thousands of steps (the welded frame's 41 views refuted after
+# 5,500 steps aimed at the target, 1,800 aimed 2 % below). Any estimate gives valid bounds; one below the
+# optimum makes steps too long, which the halving after stalls corrects.
+_AIM_BELOW = 2e-2
+# A descent that ends short of refuting its aim starts afresh from its best multipliers while the previous
+# fresh start lowered the bound by more than this share (a step length that halved too soon).
+_RESTART_RTOL = 1e-4
 # Deflection factor of the Camerini-Fratta-Maffioli direction (1.5 is their recommended value).
 _DEFLECTION = 1.5
 # Slack (relative to the target) keeping float rounding of the reduced costs from dropping a view.
@@ -194,28 +202,35 @@ def set_cover_dual(dual: CoverageDual, M: sp.csc_matrix, order: np.ndarray, targ
     """(lower bound on #views, the multiplier u behind the latest) per step; bounds non-decreasing from lb.
 
     t is refuted once some u bounds every t-view coverage below target, and one u bounds every t at
-    once. `order` is a cover in greedy order. The descent aims straight at len(order) - 1 views
-    (refuting it proves the cover optimal) and, where that does not go below the target, at one view
-    fewer, warm. `u0`: multipliers to start from (a descent resumed for a better cover), else the rows
-    the cover's first len(order) - 1 views leave uncovered.
+    once. `order` is a cover in greedy order; refuting len(order) - 1 views proves it optimal. The
+    descent aims at the fewest views not yet refuted and, once they are, at the next count, warm; it ends
+    where a descent ends without refuting its aim (about the LP bound). Counts below the LP bound fall in
+    a few steps each, where a descent aimed straight at len(order) - 1 views spends itself on a count the
+    LP may never refute (abc_mesh_1_scale_4: 20 in 6 s upwards; aimed at 23 and down, 19 after 35 s).
+    `u0`: multipliers to start from (a descent resumed past a bound proven elsewhere), else the rows the
+    cover's first lb views leave uncovered.
     """
+    n = len(order)
     best = lb
-    aim = len(order) - 1
     if u0 is not None:
         u = np.clip(u0, 0.0, dual.w)
     else:
-        u = np.where(union_mask(M, order[:aim]), 0.0, dual.w) if aim > 0 else dual.w.copy()
-    while aim >= best:
-        seen = None
-        # Polyak steps aim a little below the target: the bound must fall under it, not onto it.
-        for _, u in dual.descend(u, aim, target * (1.0 - 2 * _PROGRESS_RTOL)):
-            if u is not seen:  # a new best multiplier: what it refutes for every count at once
-                seen = u
-                best = max(best, refuted_counts(dual.values(u, aim), target) + 1)
-            yield best, u
-            if best > aim:
-                return
-        aim -= 1
+        u = np.where(union_mask(M, order[:lb]), 0.0, dual.w) if lb > 0 else dual.w.copy()
+    while best < n:
+        aim, seen, last = max(best, 1), None, math.inf
+        while best <= aim:
+            for value, u in dual.descend(u, aim, target * (1.0 - _AIM_BELOW)):
+                if u is not seen:  # a new best multiplier: what it refutes for every count at once
+                    seen = u
+                    best = max(best, refuted_counts(dual.values(u, max(1, n - 1)), target) + 1)
+                yield best, u
+                if best > aim:
+                    break
+            if best <= aim:
+                # Ended short of its aim: a fresh descent from its best multipliers, while one still gains.
+                if value >= last * (1.0 - _RESTART_RTOL):
+                    return
+                last = value
 
 
 def core_views(dual: CoverageDual, u: np.ndarray, t: int, target: float) -> np.ndarray:

@@ -51,7 +51,7 @@ class CoverProof:
 
 
 class _Descent:
-    """The set-cover Lagrangian, resumable, with the incumbent cover it aims below and the proven bound."""
+    """The set-cover Lagrangian, resumable, with the incumbent cover (what is left to prove) and the proven bound."""
 
     def __init__(self, dual: CoverageDual, M: sp.csc_matrix, start: np.ndarray, target: float, lb: int,
                  lb_method: str, R: sp.csr_matrix | None = None) -> None:
@@ -85,16 +85,16 @@ class _Descent:
                 self._restart()
 
     def offer(self, views: np.ndarray | None) -> None:
-        """Take `views` as the incumbent where it is a cover of fewer views; the descent then aims below it."""
+        """Take `views` as the incumbent where it is a cover of fewer views. The descent goes on as it was: it aims
+        at the fewest views not yet refuted, whatever the cover; a smaller cover only leaves less to prove."""
         if views is None or len(views) >= self.n:
             return
         if float(self.dual.w[union_mask(self.M, views)].sum()) < self.target:
             return
         self.cover = np.asarray(views, dtype=np.int64)
-        self._restart()
 
     def _restart(self) -> None:
-        """A descent from the latest multipliers, aimed at one view fewer than the incumbent."""
+        """A descent from the latest multipliers, aimed at the fewest views not yet refuted."""
         self._steps = set_cover_dual(self.dual, self.M, self.cover, self.target, self.bound, u0=self.u)
         self.running = True
 
@@ -130,34 +130,34 @@ def prove_cover(dual: CoverageDual, M: sp.csc_matrix, start: np.ndarray, target:
                 _core_mip(t, core, Mc, wc, target, time.time() + (deadline - time.time()) * LAGRANGIAN_SHARE, lag,
                           search)
         elif not lag.running:  # the descent has ended and no core fits: only a better cover can help now
+            n = lag.n
             _alternate(lag, search, deadline, deadline)
-            if not lag.running:
-                break
+            if lag.n == n:
+                break  # out of time: a smaller cover would have had its n - 1 tried on a core
     return CoverProof(lag.bound, lag.method, lag.cover, core_size)
 
 
 def _alternate(lag: _Descent, search: CoverSearch, until: float, deadline: float) -> None:
     """The Lagrangian and the cover search by turns of _TURN_S until `until`, the incumbent is proven optimal, or
-    the descent ends or starts again (a core MIP may go on from there), whichever comes first.
+    the descent ends (a core MIP may go on from there), whichever comes first; with the descent ended at the
+    call, until a smaller cover is found (its n - 1 may have a core that fits).
 
     One thread, two jobs that each need seconds on some part (the welded frame's bound 42 takes the
     Lagrangian ~3 s, its 42-view cover the search ~2 s; workpiece_1's bound the Lagrangian all it gets):
     turns give each its share without knowing which will finish first. With the descent ended, the search
     has the turns to itself.
     """
-    ended = not lag.running
+    ended, n = not lag.running, lag.n
     for _ in _turns(lag, search, _TURN_S, until, deadline):
-        # lag.running == ended: the descent has ended since the call (a core MIP may take over), or, ended at
-        # the call, a cover found has started it again
-        if lag.bound >= lag.n or time.time() >= until or lag.running == ended:
+        if lag.bound >= lag.n or time.time() >= until or (lag.n < n if ended else not lag.running):
             return
 
 
 def _turns(lag: _Descent, search: CoverSearch, turn: float, until: float, deadline: float) -> Iterator[None]:
     """Turns of `turn` s (to `until` at most), the Lagrangian's (while it runs) and the search's; one item each.
 
-    A search round begun may run on to `deadline`. A cover the search finds goes to the Lagrangian (it aims
-    below it, afresh) and back to the search.
+    A search round begun may run on to `deadline`. A cover the search finds becomes the incumbent, and the
+    search then looks for one view fewer.
     """
     search_turn = turn
     while lag.bound < lag.n:
