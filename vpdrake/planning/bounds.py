@@ -206,7 +206,8 @@ def set_cover_dual(dual: CoverageDual, M: sp.csc_matrix, order: np.ndarray, targ
     descent aims at the fewest views not yet refuted and, once they are, at the next count, warm; it ends
     where a descent ends without refuting its aim (about the LP bound). Counts below the LP bound fall in
     a few steps each, where a descent aimed straight at len(order) - 1 views spends itself on a count the
-    LP may never refute (abc_mesh_1_scale_4: 20 in 6 s upwards; aimed at 23 and down, 19 after 35 s).
+    LP may never refute (abc_mesh_1_scale_4's 24-view cover: 21 after 11 s upwards; aimed at 23 and down,
+    not past 20 in 40 s).
     `u0`: multipliers to start from (a descent resumed past a bound proven elsewhere), else the rows the
     cover's first lb views leave uncovered.
     """
