@@ -22,9 +22,9 @@ _STEP_MIN = 1e-3
 # A bound must improve by this relative amount to count as progress (below it is float noise).
 _PROGRESS_RTOL = 1e-9
 # Polyak's step is (value - estimate) / |g|^2: with the target itself as the estimate the steps shrink to nothing
-# as the bound nears it, and the last 1e-4 takes thousands of steps (the welded frame's 41 views refuted after
-# 5,500 steps aimed at the target, 1,800 aimed 2 % below). Any estimate gives valid bounds; one below the
-# optimum makes steps too long, which the halving after stalls corrects.
+# as the bound nears it, and the last 1e-4 takes thousands of steps (the welded frame's 41 views: not refuted in
+# 9,000 steps aimed at the target, refuted after 1,800 aimed 2 % below). Any estimate gives valid bounds; one
+# below the optimum makes steps too long, which the halving after stalls corrects.
 _AIM_BELOW = 2e-2
 # A descent that ends short of refuting its aim starts afresh from its best multipliers while the previous
 # fresh start lowered the bound by more than this share (a step length that halved too soon).
