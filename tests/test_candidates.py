@@ -118,7 +118,7 @@ def test_surface_views_are_the_ones_built_anchor_by_anchor(part):
     views = surface_views(samples, (0.312, 0.464), params)
     poses, labels = _surface_views_one_by_one(samples, (0.312, 0.464), params)
     assert views.labels == labels and np.array_equal(views.poses, poses)
-    assert len({lab for lab in labels}) < len(labels)  # several views per anchor
+    assert len(set(labels)) < len(labels)  # several views per anchor
 
 
 def test_surface_views_look_at_their_anchor_from_the_middle_of_the_range():

@@ -371,12 +371,12 @@ def _growth(cases: list[dict]) -> dict:
 
 def bench_parts(quick: bool) -> list[tuple[str, tuple | None]]:
     """The bundled parts, and the seed's two meshes at its poses where they are present."""
-    from vpdrake.mesh.workpieces import SEED_MESH_POSES, bundled_names, seed_mesh
+    from vpdrake.mesh.workpieces import bundled_names, comparison_parts
 
     if quick:
         return [("flange", None)]
-    bundled: list[tuple[str, tuple | None]] = [(name, None) for name in bundled_names()]
-    return bundled + [part for part in map(seed_mesh, SEED_MESH_POSES) if Path(part[0]).is_file()]
+    bundled = set(bundled_names())
+    return [(name, pose) for name, pose in comparison_parts() if name in bundled or Path(name).is_file()]
 
 
 STAGES = ("env", "coverage", "visibility", "plan", "quality", "dqn", "scaling")

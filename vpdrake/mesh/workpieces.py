@@ -35,6 +35,12 @@ def seed_mesh(stem: str) -> tuple[str, Pose]:
     return str(SEED_MESHES_DIR / f"{stem}.STL"), SEED_MESH_POSES[stem]
 
 
+def comparison_parts() -> list[tuple[str, Pose | None]]:
+    """(name or mesh path, pose) of the parts the benchmarks and the generalist's evaluation run: the bundled
+    catalog at its stored poses (None), then the seed's meshes at the seed's poses, present or not."""
+    return [*((name, None) for name in bundled_names()), *(seed_mesh(stem) for stem in SEED_MESH_POSES)]
+
+
 def rpy_to_rotation(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """3x3 rotation R = Rz(yaw) Ry(pitch) Rx(roll) (fixed-axis X-Y-Z, Drake's RollPitchYaw), radians."""
     cr, sr = math.cos(roll), math.sin(roll)

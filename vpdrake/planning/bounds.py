@@ -227,8 +227,7 @@ def set_cover_dual(dual: CoverageDual, M: sp.csc_matrix, order: np.ndarray, targ
                 yield best, u
                 if best > aim:
                     break
-            if best <= aim:
-                # Ended short of its aim: a fresh descent from its best multipliers, while one still gains.
+            else:  # ended short of its aim: a fresh descent from its best multipliers, while one still gains
                 if value >= last * (1.0 - _RESTART_RTOL):
                     return
                 last = value

@@ -13,17 +13,12 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from vpdrake.util.markdown import markdown_table
-from vpdrake.mesh.workpieces import SEED_MESH_POSES, bundled_names, seed_mesh
-
-def held_out_parts() -> list[tuple[str, tuple[float, ...] | None]]:
-    """The held-out parts as (name or mesh, pose): the bundled catalog at its poses, the seed's meshes at the
-    seed's poses (docs/planning.md)."""
-    return [*((name, None) for name in bundled_names()), *(seed_mesh(stem) for stem in SEED_MESH_POSES)]
+from vpdrake.mesh.workpieces import comparison_parts
 
 
 def evaluate_parts(model: str, budgets: Sequence[int], parts=None, out: Path | None = None) -> list[dict]:
-    """Rows {part, budget, policy, greedy, uniform, random, ...} for each part (default: `held_out_parts`) and
-    budget."""
+    """Rows {part, budget, policy, greedy, uniform, random, ...} for each part and budget (default parts: the
+    held-out ones, `comparison_parts`: the policy was trained on none of them, docs/planning.md)."""
     from vpdrake.cell.config import CellConfig
     from vpdrake.cell.sensor import load_sensor_spec
     from vpdrake.mesh.workpieces import load_workpiece
@@ -36,7 +31,7 @@ def evaluate_parts(model: str, budgets: Sequence[int], parts=None, out: Path | N
     path = model_file(model)
     policy = load_model(path)
     rows: list[dict] = []
-    for name, pose in held_out_parts() if parts is None else parts:
+    for name, pose in comparison_parts() if parts is None else parts:
         wp = load_workpiece(name, pose=pose, table_z=config.table.top_z)
         t0 = time.perf_counter()
         n = action_directions(policy)
@@ -94,7 +89,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--parts", nargs="+", default=None, help="a subset of the held-out parts (names or files)")
     parser.add_argument("--json", type=Path, default=None, help="write the rows here (after each part)")
     args = parser.parse_args(argv)
-    held_out = held_out_parts()
+    held_out = comparison_parts()
     parts = held_out if args.parts is None else [p for p in held_out if any(Path(p[0]).stem == Path(a).stem
                                                                             for a in args.parts)]
     rows = evaluate_parts(args.model, args.budgets, parts, args.json)
