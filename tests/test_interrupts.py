@@ -135,18 +135,16 @@ HIGHS_SCRIPT = textwrap.dedent("""
     import sys
     import numpy as np
     import scipy.sparse as sp
-    from vpdrake.cli.interrupts import Interrupted, interrupted_line, stop_on_signals
+    from vpdrake.cli.interrupts import Interrupted, stop_on_signals
     from vpdrake.planning.selection import plan_views
 
     rng = np.random.default_rng(0)
     A = sp.csc_matrix(rng.random((4000, 600)) < 0.03)
-    said = []
-    with stop_on_signals(said=lambda: bool(said)):
+    with stop_on_signals() as say:
         try:
             plan_views(A, np.ones(4000), k=12, planner="ilp", time_limit=120.0)
         except Interrupted as e:
-            print(interrupted_line(e.signum), file=sys.stderr, flush=True)
-            said.append(True)
+            say(e.signum)
             sys.exit(128 + e.signum)
     sys.exit(0)
 """)
@@ -277,3 +275,39 @@ def test_an_interrupt_inside_an_extensions_start_up_is_still_the_interrupt(monke
     monkeypatch.setattr(workpieces_cmd, "run", lambda args: (_ for _ in ()).throw(ImportError("no such module")))
     with pytest.raises(ImportError):
         cli.main(["workpieces"])
+
+
+# The main thread still printing its line as the grace period runs out (its stderr slowed down): the watchdog,
+# ending the process, must not print the line a second time.
+SLOW_LINE_SCRIPT = textwrap.dedent("""
+    import os, signal, sys, time
+    from vpdrake.cli.interrupts import Interrupted, stop_on_signals
+
+    class Slow:
+        def __init__(self, f):
+            self.f = f
+        def write(self, s):
+            time.sleep(0.4)
+            return self.f.write(s)
+        def flush(self):
+            self.f.flush()
+
+    with stop_on_signals(grace_s=0.3) as say:
+        try:
+            os.kill(os.getpid(), int(sys.argv[1]))
+            time.sleep(10)
+        except Interrupted as e:
+            sys.stderr = Slow(sys.stderr)
+            say(e.signum)  # 0.8 s to print: the watchdog fires halfway
+            time.sleep(10)  # never reached the end: the watchdog ends the process
+""")
+
+
+@pytest.mark.parametrize("signum", SIGNALS, ids=lambda s: signal.Signals(s).name)
+def test_the_line_is_said_once_when_the_grace_runs_out_while_it_is_printed(tmp_path, signum):
+    from vpdrake.cli.interrupts import interrupted_line
+
+    res = subprocess.run([sys.executable, "-c", SLOW_LINE_SCRIPT, str(int(signum))], capture_output=True, text=True,
+                         timeout=60)
+    assert res.returncode == 128 + signum, res.stderr
+    assert res.stderr == interrupted_line(signum) + "\n"

@@ -37,6 +37,23 @@ def interrupted_line(signum: int) -> str:
     return f"vpdrake: interrupted by {signal.Signals(signum).name}; stopped, no partial output left"
 
 
+class _Line:
+    """The interrupted line, said once by whichever thread comes first: the main thread, done with its
+    clean-up, or the watchdog at the end of the grace period. A flag set after printing let both print it
+    when the main thread was still printing as the grace ran out."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._said = False
+
+    def say(self, signum: int) -> None:
+        """Print the interrupted line unless it has been printed (waits while the other thread prints it)."""
+        with self._lock:
+            if not self._said:
+                print(interrupted_line(signum), file=sys.stderr, flush=True)
+                self._said = True
+
+
 def kill_children() -> None:
     """Kill every process this one started (visibility workers, the HiGHS worker) and their children."""
     import psutil
@@ -53,7 +70,7 @@ def kill_children() -> None:
     psutil.wait_procs(children, timeout=1.0)
 
 
-def _emergency_exit(signum: int, said: Callable[[], bool]) -> None:
+def _emergency_exit(signum: int, say: Callable[[int], None]) -> None:
     """The main thread did not stop in time: clean up from here and end the process."""
     kill_children()
     for path in pending_temporaries():
@@ -61,20 +78,21 @@ def _emergency_exit(signum: int, said: Callable[[], bool]) -> None:
             shutil.rmtree(path, ignore_errors=True)
         else:
             path.unlink(missing_ok=True)
-    if not said():
-        print(interrupted_line(signum), file=sys.stderr, flush=True)
+    say(signum)
     os._exit(128 + signum)
 
 
 @contextmanager
-def stop_on_signals(said: Callable[[], bool] = lambda: False, grace_s: float | None = GRACE_S) -> Iterator[None]:
+def stop_on_signals(grace_s: float | None = GRACE_S) -> Iterator[Callable[[int], None]]:
     """Within the block, SIGINT/SIGTERM raise Interrupted; after grace_s (None: never) the watchdog ends the process.
 
-    said() tells the watchdog whether the main thread already printed the interrupted line. The
-    previous handlers are restored on exit (the CLI's main may run inside a test process).
+    Yields `say(signum)`, which prints the interrupted line once: the block's code calls it when it has
+    stopped, the watchdog when it ends the process, and only the first prints. The previous handlers are
+    restored on exit (the CLI's main may run inside a test process).
     """
+    line = _Line()
     if threading.current_thread() is not threading.main_thread():
-        yield
+        yield line.say
         return
     r, w = os.pipe()
     os.set_blocking(w, False)
@@ -92,7 +110,7 @@ def stop_on_signals(said: Callable[[], bool] = lambda: False, grace_s: float | N
                 return  # the pipe was closed: the block ended
             hits = [b for b in data if b in SIGNALS]
             if hits and grace_s is not None:
-                timer = threading.Timer(grace_s, _emergency_exit, (hits[0], said))
+                timer = threading.Timer(grace_s, _emergency_exit, (hits[0], line.say))
                 timer.daemon = True
                 timer.start()
                 return
@@ -102,7 +120,7 @@ def stop_on_signals(said: Callable[[], bool] = lambda: False, grace_s: float | N
     watcher = threading.Thread(target=watch, name="vpdrake-interrupt-watchdog", daemon=True)
     watcher.start()
     try:
-        yield
+        yield line.say
     finally:
         signal.set_wakeup_fd(old_fd)
         for s, h in old.items():

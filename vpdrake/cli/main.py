@@ -7,11 +7,11 @@ import logging
 import os
 import signal
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from vpdrake import __version__
 from vpdrake.cli.escape import printable
-from vpdrake.cli.interrupts import GRACE_S, Interrupted, interrupted_line, stop_on_signals
+from vpdrake.cli.interrupts import GRACE_S, Interrupted, stop_on_signals
 from vpdrake.util.errors import VpdrakeError
 
 
@@ -74,11 +74,10 @@ def interrupt_behind(exc: BaseException) -> KeyboardInterrupt | None:
     return None
 
 
-def _interrupted(e: KeyboardInterrupt, said: list) -> int:
+def _interrupted(e: KeyboardInterrupt, say: Callable[[int], None]) -> int:
     """Say the one interrupted line; the exit status 128 + the signal."""
     signum = e.signum if isinstance(e, Interrupted) else signal.SIGINT
-    print(interrupted_line(signum), file=sys.stderr, flush=True)
-    said.append(True)
+    say(signum)
     return 128 + signum
 
 
@@ -92,10 +91,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 0
-    said = []
     try:
         grace = None if args.command in _NO_WATCHDOG else GRACE_S
-        with stop_on_signals(said=lambda: bool(said), grace_s=grace):
+        with stop_on_signals(grace_s=grace) as say:
             try:
                 if args.command not in _NO_CACHE:  # every command but `workpieces` runs Drake
                     from vpdrake.cli.checks import check_cache_folder
@@ -109,9 +107,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 cause = interrupt_behind(e)
                 if cause is None:
                     raise
-                return _interrupted(cause, said)
+                return _interrupted(cause, say)
             except KeyboardInterrupt as e:
-                return _interrupted(e, said)
+                return _interrupted(e, say)
     except VpdrakeError as e:
         print(f"vpdrake: error: {printable(e)}", file=sys.stderr)
         return 2
