@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 import multiprocessing as mp
 import shutil
+import time
 
 import numpy as np
 import pytest
@@ -127,29 +128,35 @@ def test_the_code_version_hashes_the_visibility_sources():
     assert matrix_mod.code_version() == h.hexdigest()[:16]
 
 
-def _write_many(path, key, n_rows, seed, rounds):
+def _write_many(path, key, n_rows, seed, rounds, stop):
     rng = np.random.default_rng(seed)
     m = sp.csc_matrix(rng.random((n_rows, 40)) < 0.3)
-    for _ in range(rounds):
+    done = 0
+    while done < rounds or not stop.is_set():  # at least `rounds`, then until the reader has read enough
         write_cached_matrix(path, key, m)
+        done += 1
 
 
 def test_concurrent_writers_of_one_entry_leave_a_whole_file(tmp_path, caplog):
     path, key, shape = tmp_path / "e.npz", "c" * 32, (3000, 40)
     ctx = mp.get_context("fork")
-    # Both write the same content (one key = one matrix), as two plans of one part would.
-    procs = [ctx.Process(target=_write_many, args=(path, key, shape[0], 0, 30)) for _ in range(2)]
+    stop = ctx.Event()
+    # Both write the same content (one key = one matrix), as two plans of one part would; they go on until the
+    # reader here has read 20 times beside them (a fixed number of writes left it 4 reads on a loaded machine).
+    procs = [ctx.Process(target=_write_many, args=(path, key, shape[0], 0, 30, stop)) for _ in range(2)]
     expected = sp.csc_matrix(np.random.default_rng(0).random(shape) < 0.3)
     write_cached_matrix(path, key, expected)  # readers find an entry from the start, then it is replaced under them
     with caplog.at_level(logging.WARNING):
         for p in procs:
             p.start()
-        reads = 0
+        reads, t0 = 0, time.time()
         while any(p.is_alive() for p in procs):
             got = read_cached_matrix(path, key, shape)
             if got is not None:
                 assert (got != expected).nnz == 0
                 reads += 1
+            if reads >= 20 or time.time() - t0 > 120:
+                stop.set()
         for p in procs:
             p.join()
         assert (read_cached_matrix(path, key, shape) != expected).nnz == 0
