@@ -136,3 +136,43 @@ def test_surface_views_look_at_their_anchor_from_the_middle_of_the_range():
     d, _ = cKDTree(samples.points).query(ahead)
     assert np.all(d < 1e-9)
     assert np.all(views.poses[:, 2, 2] <= 0.2)  # never looking up from under the table
+
+
+def test_neighbour_views_tilt_about_the_point_ahead_and_shift_across_and_along_the_axis():
+    """Each block of neighbour_views against its closed form: tilts keep the point `standoff` ahead and turn
+    the axis by the tilt, in directions 45 degrees apart; shifts keep the rotation and move across the axis;
+    stand-off steps move along it."""
+    from scipy.spatial.transform import Rotation
+
+    from vpdrake.views import neighbours as nb
+
+    rng = np.random.default_rng(5)
+    poses = np.tile(np.eye(4), (3, 1, 1))
+    poses[:, :3, :3] = Rotation.random(3, random_state=7).as_matrix()
+    poses[:, :3, 3] = rng.uniform(-1, 1, (3, 3))
+    standoff = 0.42
+    near = nb.neighbour_views(poses, standoff, ("a", "b", "c"))
+    assert len(near) == 3 * nb.PER_VIEW == 3 * (16 + 8 + 2)
+    assert near.labels == tuple(f"near {lab}" for lab in "abc" for _ in range(nb.PER_VIEW))
+    R = near.poses[:, :3, :3]
+    assert np.allclose(R @ R.transpose(0, 2, 1), np.eye(3), atol=1e-12) and np.allclose(np.linalg.det(R), 1.0)
+    n_tilts = len(nb.TILTS_DEG) * nb.TILT_DIRECTIONS
+    for i, X in enumerate(poses):
+        block = near.poses[i * nb.PER_VIEW:(i + 1) * nb.PER_VIEW]
+        look = X[:3, 3] + standoff * X[:3, 2]
+        tilts, rest = block[:n_tilts], block[n_tilts:]
+        assert np.allclose(tilts[:, :3, 3] + standoff * tilts[:, :3, 2], look, atol=1e-12)
+        angles = np.degrees(np.arccos(np.clip(tilts[:, :3, 2] @ X[:3, 2], -1, 1)))
+        assert np.allclose(angles, np.repeat(nb.TILTS_DEG, nb.TILT_DIRECTIONS), atol=1e-9)
+        # The tilted axes' directions in the image plane, 360 / TILT_DIRECTIONS degrees apart.
+        across = (tilts[:, :3, 2] - X[:3, 2]) @ X[:3, :2]
+        az = np.degrees(np.arctan2(across[:, 1], across[:, 0])).reshape(len(nb.TILTS_DEG), -1)
+        steps = np.diff(np.unwrap(np.radians(az), axis=1), axis=1)
+        assert np.allclose(np.abs(np.degrees(steps)), 360 / nb.TILT_DIRECTIONS, atol=1e-6)
+        assert np.allclose(rest[:, :3, :3], X[:3, :3], atol=1e-15)
+        moves = rest[:, :3, 3] - X[:3, 3]
+        shifts, along = moves[:4 * len(nb.SHIFTS_M)], moves[4 * len(nb.SHIFTS_M):]
+        assert np.allclose(shifts @ X[:3, 2], 0.0, atol=1e-12)
+        assert np.allclose(np.linalg.norm(shifts, axis=1), np.repeat(nb.SHIFTS_M, 4), atol=1e-12)
+        assert np.allclose(along, -np.array(nb.STANDOFF_STEPS_M)[:, None] * X[:3, 2], atol=1e-12)
+    assert len(nb.neighbour_views(np.zeros((0, 4, 4)), standoff)) == 0

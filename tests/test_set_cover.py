@@ -282,3 +282,37 @@ def test_column_sums_match_the_dense_product_with_empty_columns_anywhere():
         v = rng.random(30)
         assert np.allclose(column_sums(sp.csc_matrix(D), v), D.T.astype(float) @ v, rtol=1e-14, atol=0.0)
     assert np.array_equal(column_sums(sp.csc_matrix((5, 4), dtype=bool), np.ones(5)), np.zeros(4))
+
+
+def test_a_start_better_than_greedy_is_kept_and_a_worse_one_is_not():
+    """plan_views(start=...) goes on from a known plan where it beats greedy's (the refinement's start): the
+    brute-force optimum as start comes back, for a target and for a budget; a worse start changes nothing."""
+    kept_cover = kept_budget = 0
+    for seed in range(300, 400):
+        A, w = random_instance(seed)
+        target = 0.85 * coverable_area(A, w)
+        greedy = plan_views(A, w, target_fraction=0.85, planner="greedy")
+        fewest = brute_set_cover(A, w, target)
+        if len(greedy.views) > fewest and kept_cover < 3:
+            best = next(c for c in itertools.combinations(range(A.shape[1]), fewest)
+                        if union_area(A, w, c) >= target * (1 - 1e-12))
+            plan = plan_views(A, w, target_fraction=0.85, planner="greedy", start=np.array(best))
+            assert sorted(plan.views) == sorted(best) and plan.bound == greedy.bound
+            assert union_area(A, w, plan.views) == pytest.approx(plan.covered_area, rel=1e-12)
+            every = plan_views(A, w, target_fraction=0.85, planner="greedy", start=np.arange(A.shape[1]))
+            assert list(every.views) == list(greedy.views)
+            kept_cover += 1
+        k = 3
+        budget = plan_views(A, w, k=k, planner="greedy")
+        top = brute_max_coverage(A, w, k)
+        if budget.covered_area < top * (1 - 1e-9) and kept_budget < 3:
+            best = max(itertools.combinations(range(A.shape[1]), k), key=lambda c: union_area(A, w, c))
+            plan = plan_views(A, w, k=k, planner="greedy", start=np.array(best))
+            assert plan.covered_area == pytest.approx(top, rel=1e-12) and plan.bound >= top * (1 - 1e-12)
+            assert list(plan_views(A, w, k=k, planner="greedy", start=np.array(best[:1])).views) == list(budget.views)
+            kept_budget += 1
+        if kept_cover == kept_budget == 3:
+            break
+    assert kept_cover == kept_budget == 3
+    with pytest.raises(ValueError, match="column indices"):
+        plan_views(A, w, k=2, start=np.array([0, A.shape[1]]))

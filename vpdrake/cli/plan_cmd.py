@@ -6,8 +6,8 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from vpdrake.cli.common import (add_cell_args, add_workpiece_args, load_setup, positive_int, positive_seconds,
-                                unit_fraction, with_build_estimate)
+from vpdrake.cli.common import (add_cell_args, add_workpiece_args, load_setup, non_negative_int, positive_int,
+                                positive_seconds, unit_fraction, with_build_estimate)
 from vpdrake.cli.escape import printable
 from vpdrake.util.errors import VpdrakeError
 
@@ -19,7 +19,7 @@ GENERALIST_VIEWS = 10  # --planner generalist without --views
 
 def register(sub: argparse._SubParsersAction) -> None:
     from vpdrake.coverage.matrix import METHODS
-    from vpdrake.planning.pipeline import CANDIDATE_SETS
+    from vpdrake.planning.pipeline import CANDIDATE_SETS, REFINE_ROUNDS
 
     p = sub.add_parser("plan", help="plan, order and verify the views; write URScript, plan.json, poses.csv, MCAP, report")
     add_workpiece_args(p, positional=True)
@@ -32,7 +32,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="greedy, ilp (HiGHS from the greedy start; default), generalist (the shipped learned "
                         "planner, --views K, any part) or a trained runs/NAME/model.zip whose views become the program")
     p.add_argument("--candidates", choices=CANDIDATE_SETS, default="surface", help="candidate view set")
-    p.add_argument("--time-limit", type=positive_seconds, default=10.0, metavar="S", help="planner time limit (s)")
+    p.add_argument("--time-limit", type=positive_seconds, default=10.0, metavar="S",
+                   help="planner time limit (s), per planning pass (a plan not proven optimal gets a second one "
+                        "with the views around its own, --refine-views)")
+    p.add_argument("--refine-views", type=non_negative_int, default=REFINE_ROUNDS, metavar="N",
+                   help=f"rounds of candidate views around the views of a plan not proven optimal, planned again "
+                        f"from it (default {REFINE_ROUNDS}; 0: off)")
     p.add_argument("--out", default=None, metavar="DIR", help="output folder (default programs/<workpiece>)")
     p.add_argument("--meshcat", action="store_true", help="show the planned views in Meshcat")
     p.add_argument("--occlusion", choices=METHODS, default="rays",
@@ -100,7 +105,7 @@ def _plan(args: argparse.Namespace, report: ReportJob | None) -> int:
                                    planner="given" if policy else args.planner,
                                    candidates=policy or args.candidates, time_limit=args.time_limit,
                                    progress=progress, visibility_backend=backend, visibility_workers=args.workers,
-                                   occlusion=args.occlusion)
+                                   occlusion=args.occlusion, refine_views=args.refine_views)
         if policy:
             dropped = len(policy) - len(plan.views)
             print(f"policy {printable(args.planner)}: {len(policy)} views; {len(plan.views)} reachable and adding "
@@ -135,8 +140,10 @@ def _plan(args: argparse.Namespace, report: ReportJob | None) -> int:
           f"measurable {a['measurable']:.4f}, reachable {a['reachable']:.4f} "
           f"({a['reachable'] / a['inspectable']:.1%} of the inspectable surface is reachable at all)")
     r = plan.prepared.candidate_reasons
-    print(f"candidates ({policy.name if policy else args.candidates}): {len(plan.prepared.candidates)}, reachable {r['ok']}, "
-          f"out of reach {r['out_of_reach']}, joint limits {r['joint_limits']}, collision {r['collision']}")
+    near = f" ({plan.prepared.neighbours} of them around the first plan's views)" if plan.prepared.neighbours else ""
+    print(f"candidates ({policy.name if policy else args.candidates}): {len(plan.prepared.candidates)}{near}, "
+          f"reachable {r['ok']}, out of reach {r['out_of_reach']}, joint limits {r['joint_limits']}, "
+          f"collision {r['collision']}")
     cover = plan.cover  # the bound as proven, and how (plan.json planner.bound / method)
     bound = f">= {cover.bound:.0f} views" if cover.objective == "set_cover" else f"<= {cover.bound:.4g} m2"
     gap = ("the policy's views" if policy else

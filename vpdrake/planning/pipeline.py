@@ -10,6 +10,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+import scipy.sparse as sp
 
 from vpdrake.views.candidates import CandidateSet, seed_grid, seed_random, surface_views
 from vpdrake.cell.config import CellConfig
@@ -24,8 +25,10 @@ from vpdrake.mesh.workpieces import Workpiece
 from vpdrake.planning.motion import JointPath, order_and_connect
 from vpdrake.planning.movej import MotionParams
 from vpdrake.planning.sequencing import Sequence
-from vpdrake.planning.cover_plan import CoverPlan, InfeasibleTargetError, coverable_area
+from vpdrake.planning.cover_plan import CoverPlan, InfeasibleTargetError, coverable_area, union_mask
+from vpdrake.planning.greedy import CoverSearch, swap_search
 from vpdrake.planning.selection import plan_views
+from vpdrake.views.neighbours import neighbour_views
 from vpdrake.views.roll_search import complete_branches, search_rolls
 from vpdrake.views.reachability import Reach, ReachabilityChecker, count_reasons
 from vpdrake.robot.ur_kinematics import Q_HOME, UR10E, fk
@@ -41,6 +44,13 @@ TARGET_RTOL = 1e-9
 # A view whose replayed coverage loses more than this share of its rendered samples (the arm, in the
 # branch picked for a short order, enters the view) keeps its rendered branch (README: "1 %").
 MAX_LOST_SHARE = 0.01
+# Rounds of views around a plan not proven optimal (plan_inspection's refine_views, the CLI's --refine-views):
+# workpiece_1's 15-view cover came in the second, abc_mesh_1_scale_4's 23 in the first.
+REFINE_ROUNDS = 3
+# Share of --time-limit that each swap polish around a refinement may take (the planner's own polish: a third).
+_POLISH_SHARE = 1 / 3
+# Share of --time-limit that each refinement round's cover search may take.
+_SEARCH_SHARE = 0.1
 
 
 def make_candidates(name: str, engine: CoverageEngine) -> CandidateSet:
@@ -72,6 +82,7 @@ class Prepared:
     timings: dict[str, float] = field(default_factory=dict)
     pool_pending: tuple = ()        # per pool view, IK branches the roll search left unchecked (may be empty)
     occlusion: str = "rays"         # how the matrix decided occlusion (vpdrake.coverage.matrix.METHODS)
+    neighbours: int = 0             # candidates added around a plan's views (refine_pool), the last ones
 
 
 def prepare(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, candidates: str | CandidateSet = "surface",
@@ -226,15 +237,117 @@ def _lost_fraction(M, j: int, measured: np.ndarray) -> float:
     return float(np.count_nonzero(~measured[col]) / len(col)) if len(col) else 0.0
 
 
+def refine_pool(prep: Prepared, views: np.ndarray, progress: Progress | None = None) -> Prepared:
+    """`prep` with the reachable views around the pool's `views` (vpdrake.views.neighbours) added as candidates.
+
+    Each neighbour takes its best reachable roll (the roll search, as the surface candidates do) and is
+    rendered with the robot like the pool; the area basis stays as it was, so targets and coverage keep
+    their meaning. Pool columns keep their indices: the new views come after them.
+    """
+    report = progress or (lambda stage, done, total: None)
+    t0 = time.perf_counter()
+    src = prep.pool_index[np.asarray(views, dtype=np.int64)]
+    labels = tuple(prep.candidates.labels[i] for i in src) if prep.candidates.labels else \
+        tuple(f"candidate {i}" for i in src)
+    spec = prep.engine.spec
+    near = neighbour_views(prep.candidates.poses[src], 0.5 * (spec.depth_min + spec.depth_max), labels)
+    report("neighbour views", 0, len(near))
+    # Without pending branches in the pool, its views carry all their free branches: so do the new ones.
+    found = search_rolls(prep.checker, near, progress=lambda d, n: report("neighbour views", d, n),
+                         all_branches=not prep.pool_pending)
+    ok = np.array([i for i, r in enumerate(found.reaches) if r.reachable], dtype=int)
+    joints = np.array([found.reaches[i].q for i in ok]).reshape(-1, 6)
+    cb = (lambda d, n: report("visibility", d, n)) if progress else None
+    V = build_visibility_matrix(prep.engine, found.candidates.poses[ok], joints, progress=cb,
+                                method=prep.occlusion).matrix if len(ok) else \
+        sp.csc_matrix((len(prep.engine.samples), 0), dtype=bool)
+    base = prep.candidates
+    base_labels = base.labels or tuple(f"candidate {i}" for i in range(len(base)))
+    cand = CandidateSet(base.name, np.concatenate([base.poses, found.candidates.poses]),
+                        base_labels + found.candidates.labels)
+    pending = prep.pool_pending + tuple(found.pending[i] for i in ok) if prep.pool_pending else ()
+    timings = {**prep.timings, "neighbours_s": prep.timings.get("neighbours_s", 0.0) + time.perf_counter() - t0}
+    new_reasons = count_reasons(found.reaches)
+    reasons = {k: n + new_reasons[k] for k, n in prep.candidate_reasons.items()}
+    return replace(prep, candidates=cand, candidate_reasons=reasons, neighbours=prep.neighbours + len(near),
+                   pool_index=np.concatenate([prep.pool_index, len(base) + ok]),
+                   pool_reach=prep.pool_reach + [found.reaches[i] for i in ok],
+                   pool_matrix=sp.hstack([prep.pool_matrix, sp.csc_matrix(V)], format="csc"),
+                   timings=timings, pool_pending=pending)
+
+
+def _plan_pool(prep: Prepared, weights: np.ndarray, views: int | None, target: float | None, planner: str,
+               time_limit: float, candidates, start: np.ndarray | None = None) -> CoverPlan:
+    """plan_views on the pool: `views` of most coverage, or the fewest reaching `target` (m2); clear errors."""
+    if views is not None:
+        return plan_views(prep.pool_matrix, weights, k=min(views, prep.pool_matrix.shape[1]), planner=planner,
+                          time_limit=time_limit, start=start)
+    poolable = coverable_area(prep.pool_matrix, weights)
+    if target > poolable * (1 + TARGET_RTOL):
+        reachable = prep.basis.areas_m2()["reachable"]
+        raise VpdrakeError(f"the {candidates} candidates reach {poolable / reachable:.3f} of the "
+                           f"reachable area, below --coverage {target / reachable:g}; lower --coverage or use "
+                           "--candidates surface")
+    try:
+        return plan_views(prep.pool_matrix, weights, target_fraction=min(1.0, target / poolable), planner=planner,
+                          time_limit=time_limit, start=start)
+    except InfeasibleTargetError as e:
+        raise VpdrakeError(f"coverage target cannot be met: {e}") from None
+
+
+def _refine(prep: Prepared, weights: np.ndarray, cover: CoverPlan, target: float | None, rounds: int,
+            time_limit: float, progress: Progress | None) -> tuple[Prepared, np.ndarray]:
+    """(The pool with views around the plan's, the selection a new plan starts from) for a plan not proven optimal.
+
+    With a target, the selection that matters is the cover's best n - 1 views (swap-polished), which fall
+    short: each round adds the views around those not refined around yet (the cover's too, in the first)
+    and polishes the selection with them, until it reaches the target (then the start: a cover of one
+    view fewer) or the rounds run out (the start: the cover). With K views: the plan's views, polished.
+    """
+    polish = lambda p, sel: swap_search(p.pool_matrix, weights, sel, time.time() + _POLISH_SHARE * time_limit)  # noqa: E731
+    sel = cover.views if target is None else polish(prep, cover.views[:-1])
+    around = np.union1d(cover.views, sel)
+    done: set[int] = set()
+    for _ in range(rounds):
+        new = np.array([j for j in around if int(prep.pool_index[j]) not in done], dtype=np.int64)
+        if len(new) == 0:
+            break
+        done.update(int(i) for i in prep.pool_index[new])
+        prep = refine_pool(prep, new, progress)
+        sel = polish(prep, sel)
+        if target is not None:
+            if weights[union_mask(prep.pool_matrix, sel)].sum() >= target:
+                return prep, sel
+            # Perturbed and polished for a while: what the new views allow beyond the nearest local optimum.
+            search = CoverSearch(prep.pool_matrix, weights, target, np.append(sel, sel[0]))
+            found = search.run(time.time() + _SEARCH_SHARE * time_limit)
+            if found is not None:
+                return prep, found
+            sel = search.current
+        around = sel
+    return prep, (sel if target is None else cover.views)
+
+
+def _better(new: CoverPlan, old: CoverPlan) -> bool:
+    """Whether `new` is the better plan: fewer views for a target, more area for a view budget."""
+    if new.objective == "set_cover":
+        return len(new.views) < len(old.views)
+    return new.covered_area > old.covered_area * (1.0 + 1e-9)
+
+
 def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, *, views: int | None = None,
                     coverage: float | None = 0.95, planner: str = "ilp", candidates: str | CandidateSet = "surface",
                     time_limit: float = 15.0, progress: Progress | None = None,
                     roll_search: bool = True, visibility_backend: str = "local",
-                    visibility_workers: int | None = None, occlusion: str = "rays") -> InspectionPlan:
+                    visibility_workers: int | None = None, occlusion: str = "rays",
+                    refine_views: int = REFINE_ROUNDS) -> InspectionPlan:
     """Plan, order, connect and verify the views for a workpiece (K views, or coverage C of the reachable area).
 
     planner "given": `candidates` are the views to take (a policy's); the reachable ones that add coverage
-    are kept, and only ordering, paths and verification run.
+    are kept, and only ordering, paths and verification run. `refine_views`: rounds in which a plan not
+    proven optimal gets the views around its own as candidates (`refine_pool`) and is planned again from
+    itself, each round within `time_limit`; a round's plan is kept only where it has fewer views (more
+    coverage with K views), so its bound is then over the enlarged candidate set.
     """
     t0 = time.perf_counter()
     prep = prepare(config, workpiece, spec, candidates, progress, roll_search=roll_search,
@@ -255,23 +368,18 @@ def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, 
 
         # Every given view that adds area, largest gain first (the order only matters for the curve).
         cover = greedy_max_coverage(prep.pool_matrix, weights, k=prep.pool_matrix.shape[1])
-    elif views is not None:
-        if views < 1:
-            raise VpdrakeError("--views must be at least 1")
-        cover = plan_views(prep.pool_matrix, weights, k=min(views, prep.pool_matrix.shape[1]),
-                           planner=planner, time_limit=time_limit)
     else:
-        poolable = coverable_area(prep.pool_matrix, weights)
-        target = coverage * areas["reachable"]
-        if target > poolable * (1 + TARGET_RTOL):
-            raise VpdrakeError(f"the {candidates} candidates reach {poolable / areas['reachable']:.3f} of the "
-                               f"reachable area, below --coverage {coverage}; lower --coverage or use "
-                               "--candidates surface")
-        try:
-            cover = plan_views(prep.pool_matrix, weights, target_fraction=min(1.0, target / poolable),
-                               planner=planner, time_limit=time_limit)
-        except InfeasibleTargetError as e:
-            raise VpdrakeError(f"coverage target cannot be met: {e}") from None
+        if views is not None and views < 1:
+            raise VpdrakeError("--views must be at least 1")
+        target = None if views is not None else coverage * areas["reachable"]
+        cover = _plan_pool(prep, weights, views, target, planner, time_limit, candidates)
+        if refine_views and not cover.optimal:
+            report("planner", 1, 1)
+            wider, start = _refine(prep, weights, cover, target, refine_views, time_limit, progress)
+            report("planner", 0, 1)
+            again = _plan_pool(wider, weights, views, target, planner, time_limit, candidates, start=start)
+            if _better(again, cover):
+                prep, cover = wider, again
     t2 = time.perf_counter()
     report("planner", 1, 1)
     chosen = [int(j) for j in cover.views]

@@ -40,23 +40,25 @@ _VIEW_BOUND_SLACK = 1e-6
 
 
 def select_views(A, weights, *, k: int | None = None, target_area: float | None = None, planner: str = "ilp",
-                 time_limit: float = 30.0) -> CoverPlan:
+                 time_limit: float = 30.0, start: np.ndarray | None = None) -> CoverPlan:
     """k views of largest coverage, or fewest views whose union covers target_area (m^2); one of the two.
 
     planner "greedy" or "ilp" (HiGHS from the polished greedy start, never worse than greedy; the
     bound is the tightest of greedy's, the MIP's and the Lagrangian's). `time_limit` (s) bounds the
-    whole call. Raises InfeasibleTargetError (a ValueError) when the target exceeds the union of all views.
+    whole call. `start`: views (column indices) known to be a plan, e.g. an earlier one on fewer columns;
+    the search goes on from it where it beats greedy's, so the result is never worse than it.
+    Raises InfeasibleTargetError (a ValueError) when the target exceeds the union of all views.
     """
     t0 = time.perf_counter()
     if (k is None) == (target_area is None):
         raise ValueError("give exactly one of k (view budget) or target_area (m^2)")
     A, w = _inputs(A, weights, k, planner)
     return _select(A, w, coverable(A, w), k=k, target_area=target_area, planner=planner, time_limit=time_limit,
-                   t0=t0)
+                   t0=t0, start=start)
 
 
 def plan_views(A, weights, *, k: int | None = None, target_fraction: float | None = None,
-               planner: str = "ilp", time_limit: float = 30.0) -> CoverPlan:
+               planner: str = "ilp", time_limit: float = 30.0, start: np.ndarray | None = None) -> CoverPlan:
     """Select views: k views of largest coverage, or fewest views covering target_fraction of the coverable area.
 
     `select_views` with the target given as a share of what the union of all views covers.
@@ -70,7 +72,7 @@ def plan_views(A, weights, *, k: int | None = None, target_fraction: float | Non
     coverable_m2 = coverable(A, w)
     target_area = None if target_fraction is None else float(target_fraction) * coverable_m2
     return _select(A, w, coverable_m2, k=k, target_area=target_area, planner=planner, time_limit=time_limit,
-                   t0=t0)
+                   t0=t0, start=start)
 
 
 def _inputs(A, weights, k: int | None, planner: str) -> tuple[sp.csc_matrix, np.ndarray]:
@@ -84,16 +86,38 @@ def _inputs(A, weights, k: int | None, planner: str) -> tuple[sp.csc_matrix, np.
 
 
 def _select(A: sp.csc_matrix, w: np.ndarray, coverable_m2: float, *, k: int | None, target_area: float | None,
-            planner: str, time_limit: float, t0: float) -> CoverPlan:
-    """The driver: the greedy plan, then (planner "ilp", greedy not proven optimal) the MIP from it."""
+            planner: str, time_limit: float, t0: float, start: np.ndarray | None = None) -> CoverPlan:
+    """The driver: the greedy plan (or `start`, where better), then (planner "ilp", not proven optimal) the MIP from it."""
     deadline = t0 - time.perf_counter() + time.time() + time_limit  # the limit counts from the call's start
     greedy = greedy_plan(A, w, coverable_m2, k=k, target_area=target_area, t0=t0)
+    if start is not None:
+        greedy = _better_start(A, w, greedy, np.asarray(start, dtype=np.int64), coverable_m2, k, target_area, t0)
     if planner == "greedy" or greedy.optimal:
         return greedy
     try:
         return _improve_by_mip(A, w, greedy, coverable_m2, k=k, target_area=target_area, deadline=deadline, t0=t0)
     except RuntimeError:  # HiGHS failed outright: the greedy plan and its bound still stand
         return replace(greedy, seconds=time.perf_counter() - t0)
+
+
+def _better_start(A: sp.csc_matrix, w: np.ndarray, greedy: CoverPlan, start: np.ndarray, coverable_m2: float,
+                  k: int | None, target_area: float | None, t0: float) -> CoverPlan:
+    """`start` in greedy order with greedy's bound where it is a better plan than greedy's, else greedy's plan."""
+    if start.size == 0:
+        return greedy
+    if start.min() < 0 or start.max() >= A.shape[1]:
+        raise ValueError(f"start views must be column indices of the matrix (0..{A.shape[1] - 1})")
+    area = float(w[union_mask(A, start)].sum())
+    if k is not None:
+        better = len(start) <= k and area > greedy.covered_area
+    else:
+        target = coverable_m2 if target_area is None else float(target_area)
+        better = area >= check_target(target, coverable_m2) and len(start) < len(greedy.views)
+    if not better:
+        return greedy
+    views, gains, covered = lazy_greedy(A, w, candidates=start)
+    return finish_plan(w, views, gains, covered, objective=greedy.objective, bound=greedy.bound, optimal=False,
+                       solver=greedy.solver, t0=t0, method=greedy.bound_method)
 
 
 def _record(values: Iterator, into: list) -> Iterator:

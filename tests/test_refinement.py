@@ -1,0 +1,71 @@
+"""Views around a plan's (`vpdrake plan --refine-views`) on the flange: the enlarged pool's bookkeeping, its new
+columns against rendering, the new views' joints by forward kinematics, and a refined plan against the plain one."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vpdrake.cell.config import CellConfig
+from vpdrake.cell.sensor import load_sensor_spec
+from vpdrake.mesh.workpieces import load_workpiece
+from vpdrake.planning.pipeline import plan_inspection, prepare, refine_pool
+from vpdrake.planning.selection import plan_views
+from vpdrake.robot.ur_kinematics import fk
+from vpdrake.views.neighbours import PER_VIEW, neighbour_views
+
+
+@pytest.fixture(scope="module")
+def flange():
+    config, spec = CellConfig(noise=False), load_sensor_spec()
+    return config, load_workpiece("flange", table_z=config.table.top_z), spec
+
+
+def test_the_enlarged_pool_keeps_its_columns_and_adds_the_reachable_neighbours(flange):
+    prep = prepare(*flange)
+    w = prep.engine.samples.areas * prep.basis.reachable
+    views = plan_views(prep.pool_matrix, w, k=3, planner="greedy").views
+    wider = refine_pool(prep, views)
+    n0, n1 = prep.pool_matrix.shape[1], wider.pool_matrix.shape[1]
+    assert (wider.pool_matrix[:, :n0] != prep.pool_matrix).nnz == 0
+    assert np.array_equal(wider.pool_index[:n0], prep.pool_index)
+    assert wider.neighbours == 3 * PER_VIEW == len(wider.candidates) - len(prep.candidates)
+    assert sum(wider.candidate_reasons.values()) == len(wider.candidates)
+    assert wider.candidate_reasons["ok"] - prep.candidate_reasons["ok"] == n1 - n0 > PER_VIEW
+    assert len(wider.pool_reach) == len(wider.pool_pending) == n1
+    # The new views are the neighbours of the chosen ones, each rolled about its own axis at most.
+    near = neighbour_views(prep.candidates.poses[prep.pool_index[views]], 0.5 * (prep.engine.spec.depth_min
+                                                                               + prep.engine.spec.depth_max))
+    new = wider.pool_index[n0:] - len(prep.candidates)
+    X = wider.candidates.poses[wider.pool_index[n0:]]
+    assert np.allclose(X[:, :3, 3], near.poses[new, :3, 3], atol=1e-12)
+    assert np.allclose(X[:, :3, 2], near.poses[new, :3, 2], atol=1e-12)
+    # Each new view's joints put the sensor at its pose (the closed-form forward kinematics).
+    X_WB, X_FS = prep.checker.X_WB, prep.checker.X_FS
+    for j in range(n0, n1):
+        assert np.allclose(X_WB @ fk(wider.pool_reach[j].q) @ X_FS, wider.candidates.poses[wider.pool_index[j]],
+                           atol=1e-9)
+    # Their columns (rays) against rendering the view with the robot at those joints.
+    differ = total = 0
+    for j in range(n0, n1, max(1, (n1 - n0) // 12)):
+        rendered = np.flatnonzero(prep.engine.measure(wider.candidates.poses[wider.pool_index[j]],
+                                                      wider.pool_reach[j].q))
+        col = wider.pool_matrix.indices[wider.pool_matrix.indptr[j]:wider.pool_matrix.indptr[j + 1]]
+        differ += len(np.setxor1d(rendered, col))
+        total += len(rendered)
+        assert len(np.setxor1d(rendered, col)) <= 0.02 * max(1, len(rendered))
+    assert total > 5_000 and differ <= 0.01 * total
+
+
+def test_a_refined_plan_has_fewer_views_or_is_the_plain_one(flange):
+    """Greedy's plan (never proven optimal here) with and without views around it: the refined one has fewer
+    views and its verification (rendered) still reaches the target, or it is the plain plan itself."""
+    plain = plan_inspection(*flange, coverage=0.95, planner="greedy", refine_views=0)
+    refined = plan_inspection(*flange, coverage=0.95, planner="greedy", refine_views=2)
+    assert not plain.cover.optimal and plain.prepared.neighbours == 0
+    assert all(refined.verified.values())
+    if refined.prepared.neighbours:
+        assert len(refined.views) < len(plain.views)
+        assert refined.coverage["reachable"] >= 0.95 - 0.005  # verification's tolerance on a replayed plan
+    else:
+        assert [v.candidate for v in refined.views] == [v.candidate for v in plain.views]
