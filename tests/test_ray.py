@@ -78,14 +78,17 @@ def test_plan_with_ray_gives_the_local_matrix_and_views(ray_local, parts, tmp_pa
     assert local.returncode == 0, err[-2000:]
     result = json.loads(out.strip().splitlines()[-1])
     assert result == {"rc": 0, "ray": []}
-    # The planner's matrix (the local area basis is cached as unions, "union-*": a Ray build takes whole columns).
-    (local_file,) = [p for p in (tmp_path / "cache_local" / "visibility").glob("*.npz") if not p.name.startswith("union-")]
-    ray_file = cache_dir() / "visibility" / local_file.name  # the same cache key
-    assert ray_file.is_file()
-    m_local, m_ray = _entry(local_file), _entry(ray_file)
-    for k in m_local:
-        assert np.array_equal(m_local[k], m_ray[k]), k
-    assert m_local["shape"][1] > 100  # enough views for both backends to split the build
+    # The planner's matrices, the pool's and that of the views around the first plan's (the local area basis
+    # is cached as unions, "union-*": a Ray build takes whole columns).
+    local_files = [p for p in (tmp_path / "cache_local" / "visibility").glob("*.npz") if not p.name.startswith("union-")]
+    assert len(local_files) == 2
+    for local_file in local_files:
+        ray_file = cache_dir() / "visibility" / local_file.name  # the same cache key
+        assert ray_file.is_file()
+        m_local, m_ray = _entry(local_file), _entry(ray_file)
+        for k in m_local:
+            assert np.array_equal(m_local[k], m_ray[k]), k
+    assert max(_entry(p)["shape"][1] for p in local_files) > 100  # enough views for both backends to split the build
     a, b = (json.loads((tmp_path / d / "plan.json").read_text()) for d in ("local", "ray"))
     assert [(v["position"], v["joints"]) for v in a["views"]] == [(v["position"], v["joints"]) for v in b["views"]]
     assert all(a["coverage"][k] == b["coverage"][k] for k in ("reachable", "inspectable", "total_area"))

@@ -296,7 +296,7 @@ def _plan_pool(prep: Prepared, weights: np.ndarray, views: int | None, target: f
 
 
 def _refine(prep: Prepared, weights: np.ndarray, cover: CoverPlan, target: float | None, rounds: int,
-            time_limit: float, progress: Progress | None) -> tuple[Prepared, np.ndarray]:
+            time_limit: float) -> tuple[Prepared, np.ndarray]:
     """(The pool with views around the plan's, the selection a new plan starts from) for a plan not proven optimal.
 
     With a target, the selection that matters is the cover's best n - 1 views (swap-polished), which fall
@@ -313,7 +313,7 @@ def _refine(prep: Prepared, weights: np.ndarray, cover: CoverPlan, target: float
         if len(new) == 0:
             break
         done.update(int(i) for i in prep.pool_index[new])
-        prep = refine_pool(prep, new, progress)
+        prep = refine_pool(prep, new)
         sel = polish(prep, sel)
         if target is not None:
             if weights[union_mask(prep.pool_matrix, sel)].sum() >= target:
@@ -373,10 +373,8 @@ def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, 
             raise VpdrakeError("--views must be at least 1")
         target = None if views is not None else coverage * areas["reachable"]
         cover = _plan_pool(prep, weights, views, target, planner, time_limit, candidates)
-        if refine_views and not cover.optimal:
-            report("planner", 1, 1)
-            wider, start = _refine(prep, weights, cover, target, refine_views, time_limit, progress)
-            report("planner", 0, 1)
+        if refine_views and not cover.optimal:  # within the planner's stage: a few hundred views, seconds
+            wider, start = _refine(prep, weights, cover, target, refine_views, time_limit)
             again = _plan_pool(wider, weights, views, target, planner, time_limit, candidates, start=start)
             if _better(again, cover):
                 prep, cover = wider, again
