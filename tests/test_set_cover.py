@@ -316,3 +316,33 @@ def test_a_start_better_than_greedy_is_kept_and_a_worse_one_is_not():
     assert kept_cover == kept_budget == 3
     with pytest.raises(ValueError, match="column indices"):
         plan_views(A, w, k=2, start=np.array([0, A.shape[1]]))
+
+
+def test_a_plans_multipliers_refute_its_bound_and_start_a_plan_on_more_columns(monkeypatch):
+    """CoverPlan.multipliers, per row of the matrix, recomputed here by the Lagrangian's closed form
+    sum(w - u) + top_t(A^T u): they refute every count below the plan's bound (the merged rows' multipliers
+    spread back over their rows without losing anything), and a plan on more columns started from them keeps
+    a valid bound (at most brute force's fewest views)."""
+    monkeypatch.setattr(selection, "MIP_MAX_NNZ", 0)  # the Lagrangian's route, where the multipliers come from
+    checked = 0
+    for seed in range(500, 540):
+        A, w = random_instance(seed, n_samples=300, n_views=15, density=0.12)
+        old = A[:, :10].tocsc()
+        target = 0.85 * coverable_area(old, w)
+        plan = plan_views(old, w, target_fraction=0.85, time_limit=1)
+        if plan.bound_method != "lagrangian" or plan.bound < 2:
+            continue
+        u = plan.multipliers
+        assert u.shape == w.shape and np.all(u >= 0) and np.all(u <= w * (1 + 1e-12))
+        s = np.sort(np.asarray(old.T @ u).ravel())[::-1]
+        t = int(plan.bound) - 1
+        assert float((w - u).sum() + s[:t].sum()) < target  # no t views reach the target
+        wider = select_views(A, w, target_area=target, time_limit=1, start=plan.views, multipliers=u)
+        fewest = brute_set_cover(A, w, target)
+        assert wider.bound <= fewest <= len(wider.views) <= len(plan.views)
+        checked += 1
+        if checked == 3:
+            break
+    assert checked >= 3
+    with pytest.raises(ValueError, match="one value per row"):
+        select_views(A, w, target_area=target, multipliers=np.zeros(3))

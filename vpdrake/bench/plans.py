@@ -1,6 +1,7 @@
 """The README's plan-quality table: `vpdrake plan` per part as a user runs it, cold, with what it proved and cost.
 
-Run: `python -m vpdrake.bench.plans [--parts NAME|FILE ...] [--json OUT]`. For each part (the bundled four and
+Run: `python -m vpdrake.bench.plans [--parts NAME|FILE ...] [--refine-views N] [--json OUT]` (`--refine-views`:
+passed to each command, e.g. 0 for the plans without views around the first plan's). For each part (the bundled four and
 the seed's two meshes at its poses) it runs the `vpdrake` command in a fresh process with an empty cache
 and reads its plan.json: views for 0.95 of the reachable area, the proven lower bound, the gap and how
 it was proven, the reachable share of the inspectable surface, the wall time of the whole command
@@ -21,11 +22,12 @@ from pathlib import Path
 from vpdrake.bench.tables import part_arguments, print_header, save_rows
 
 
-def plan_row(part: str, pose: tuple | None) -> dict:
-    """One cold `vpdrake plan` of `part`: plan.json's figures, the command's wall seconds and peak RSS (MB)."""
+def plan_row(part: str, pose: tuple | None, more: tuple[str, ...] = ()) -> dict:
+    """One cold `vpdrake plan` of `part` (with `more` arguments): plan.json's figures, the command's wall seconds
+    and peak RSS (MB)."""
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "out"
-        cmd = [sys.executable, "-m", "vpdrake.cli.main", "plan", part, "--out", str(out)]
+        cmd = [sys.executable, "-m", "vpdrake.cli.main", "plan", part, "--out", str(out), *more]
         if pose is not None:
             cmd += ["--pose", *map(str, pose)]
         env = {**os.environ, "VPDRAKE_CACHE": str(Path(tmp) / "cache")}
@@ -50,12 +52,14 @@ def plan_row(part: str, pose: tuple | None) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args, parts = part_arguments("python -m vpdrake.bench.plans", __doc__, argv)
+    args, parts = part_arguments("python -m vpdrake.bench.plans", __doc__, argv, lambda p: p.add_argument(
+        "--refine-views", type=int, default=None, metavar="N", help="vpdrake plan's --refine-views (default: its own)"))
+    more = () if args.refine_views is None else ("--refine-views", str(args.refine_views))
     print_header(["part", "candidates", "views (0.95 of reachable)", "proven bound", "gap", "method", "reachable share",
                   "plan s (cold)", "peak MB", "cycle s"])
     rows = []
     for part, pose in parts:
-        r = plan_row(str(part), pose)
+        r = plan_row(str(part), pose, more)
         rows.append(r)
         print(f"| {r['part']} | {r['candidates']:,} | {r['views']} | {r['bound']:g} | {r['gap']:.1%} | {r['method']} "
               f"| {r['reachable_share']:.1%} | {r['seconds']:.0f} | {r['peak_rss_mb']:,.0f} | {r['cycle_s']:.1f} |",

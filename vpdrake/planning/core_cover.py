@@ -48,18 +48,20 @@ class CoverProof:
     method: str         # "counting" (from the caller), "lagrangian", "core" (reduced costs alone), "core mip"
     cover: np.ndarray   # the start, or a cover of fewer views (the matrix's own column indices)
     core_views: int     # views in the last core the MIP ran on (0: none ran)
+    u: np.ndarray | None = None  # the multipliers that raised the Lagrangian's bound last (merged rows), else None
 
 
 class _Descent:
     """The set-cover Lagrangian, resumable, with the incumbent cover (what is left to prove) and the proven bound."""
 
     def __init__(self, dual: CoverageDual, M: sp.csc_matrix, start: np.ndarray, target: float, lb: int,
-                 lb_method: str, R: sp.csr_matrix | None = None) -> None:
+                 lb_method: str, R: sp.csr_matrix | None = None, u0: np.ndarray | None = None) -> None:
         self.dual, self.M, self.target = dual, M, target
         self.cover = np.asarray(start, dtype=np.int64)
         self.bound, self.method, self.u = lb, lb_method, None
+        self.proof_u = None  # the multipliers that raised the bound last (self.u: the descent's latest best)
         self.R = M.tocsr() if R is None else R  # rows of M, for the cover search and its shrinks
-        self._steps = set_cover_dual(dual, M, self.cover, target, lb)
+        self._steps = set_cover_dual(dual, M, self.cover, target, lb, u0=u0)
         self.running = True
 
     @property
@@ -75,6 +77,8 @@ class _Descent:
             except StopIteration:
                 self.running = False
                 return
+            if b > self.bound:
+                self.proof_u = self.u
             self.raise_bound(b, "lagrangian", restart=False)
 
     def raise_bound(self, b: int, method: str, restart: bool = True) -> None:
@@ -100,17 +104,17 @@ class _Descent:
 
 
 def prove_cover(dual: CoverageDual, M: sp.csc_matrix, start: np.ndarray, target: float, lb: int, lb_method: str,
-                deadline: float, R: sp.csr_matrix | None = None) -> CoverProof:
+                deadline: float, R: sp.csr_matrix | None = None, u0: np.ndarray | None = None) -> CoverProof:
     """Lower-bound the fewest views of merged matrix M (weights dual.w) reaching `target` (m^2), given a cover
     `start` (greedy order) and a proven bound lb, and look for a cover of fewer views; stops by `deadline`.
-    `R` is M in CSR, where the caller has it.
+    `R` is M in CSR, where the caller has it; `u0`: multipliers for the Lagrangian to start from.
 
     The Lagrangian (by turns with the cover search) runs for LAGRANGIAN_SHARE of the time left or until it
     ends, then a core MIP wherever a core is small enough for HiGHS, the Lagrangian again, and so on until
     the cover is proven optimal or time runs out (its cores shrink as it converges, and each proven count
     narrows the next core). Where the descent has ended and no core fits, the search has the time left.
     """
-    lag = _Descent(dual, M, start, target, lb, lb_method, R)
+    lag = _Descent(dual, M, start, target, lb, lb_method, R, u0)
     search = CoverSearch(M, dual.w, target, lag.cover, lag.R)
     core_size = 0
     while lag.bound < lag.n and time.time() < deadline:
@@ -134,7 +138,7 @@ def prove_cover(dual: CoverageDual, M: sp.csc_matrix, start: np.ndarray, target:
             _alternate(lag, search, deadline, deadline)
             if lag.n == n:
                 break  # out of time: a smaller cover would have had its n - 1 tried on a core
-    return CoverProof(lag.bound, lag.method, lag.cover, core_size)
+    return CoverProof(lag.bound, lag.method, lag.cover, core_size, lag.proof_u)
 
 
 def _alternate(lag: _Descent, search: CoverSearch, until: float, deadline: float) -> None:

@@ -39,6 +39,9 @@ class CoverPlan:
     # How the bound was proven: "greedy" (the (1-1/e) / online submodular bound), "counting" (view areas),
     # "lagrangian" (the LP dual by subgradient), "mip" (HiGHS's dual bound), "exhaustive" (covers all).
     bound_method: str = "greedy"
+    # Set cover by the Lagrangian: its multipliers behind the bound, one per row of the matrix (a later plan on
+    # more columns of the same rows may start from them: plan_views' multipliers); else None.
+    multipliers: np.ndarray | None = None
 
 
 class InfeasibleTargetError(ValueError):
@@ -142,6 +145,12 @@ def merge_identical_rows(A, weights) -> tuple[sp.csc_matrix, np.ndarray]:
 def merged_rows(A, weights) -> tuple[sp.csr_matrix, np.ndarray]:
     """`merge_identical_rows` with the merged matrix in CSR, for a caller that needs it both ways (one
     conversion fewer: 0.5 s on the largest parts)."""
+    R, merged_w, _ = merged_row_groups(A, weights)
+    return R, merged_w
+
+
+def merged_row_groups(A, weights) -> tuple[sp.csr_matrix, np.ndarray, np.ndarray]:
+    """`merged_rows` and, per row of A, the merged row it went into (-1: dropped)."""
     A = canonical_matrix(A)
     w = sample_weights(weights, A.shape[0])
     R = A.tocsr()
@@ -158,7 +167,9 @@ def merged_rows(A, weights) -> tuple[sp.csr_matrix, np.ndarray]:
             reps.append(int(i))
         group_of[n] = g
     merged_w = np.bincount(group_of, weights=w[keep], minlength=len(reps)).astype(np.float64)
-    return R[np.asarray(reps, dtype=np.int64)], merged_w
+    group = np.full(A.shape[0], -1, dtype=np.int64)
+    group[keep] = group_of
+    return R[np.asarray(reps, dtype=np.int64)], merged_w, group
 
 
 def check_target(target_area: float, coverable_m2: float) -> float:

@@ -277,7 +277,8 @@ def refine_pool(prep: Prepared, views: np.ndarray, progress: Progress | None = N
 
 
 def _plan_pool(prep: Prepared, weights: np.ndarray, views: int | None, target: float | None, planner: str,
-               time_limit: float, candidates, start: np.ndarray | None = None) -> CoverPlan:
+               time_limit: float, candidates, start: np.ndarray | None = None,
+               multipliers: np.ndarray | None = None) -> CoverPlan:
     """plan_views on the pool: `views` of most coverage, or the fewest reaching `target` (m2); clear errors."""
     if views is not None:
         return plan_views(prep.pool_matrix, weights, k=min(views, prep.pool_matrix.shape[1]), planner=planner,
@@ -290,7 +291,7 @@ def _plan_pool(prep: Prepared, weights: np.ndarray, views: int | None, target: f
                            "--candidates surface")
     try:
         return plan_views(prep.pool_matrix, weights, target_fraction=min(1.0, target / poolable), planner=planner,
-                          time_limit=time_limit, start=start)
+                          time_limit=time_limit, start=start, multipliers=multipliers)
     except InfeasibleTargetError as e:
         raise VpdrakeError(f"coverage target cannot be met: {e}") from None
 
@@ -375,7 +376,8 @@ def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, 
         cover = _plan_pool(prep, weights, views, target, planner, time_limit, candidates)
         if refine_views and not cover.optimal:  # within the planner's stage: a few hundred views, seconds
             wider, start = _refine(prep, weights, cover, target, refine_views, time_limit)
-            again = _plan_pool(wider, weights, views, target, planner, time_limit, candidates, start=start)
+            again = _plan_pool(wider, weights, views, target, planner, time_limit, candidates, start=start,
+                               multipliers=cover.multipliers)
             if _better(again, cover):
                 prep, cover = wider, again
     t2 = time.perf_counter()

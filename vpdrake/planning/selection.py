@@ -24,7 +24,7 @@ from vpdrake.planning.cover_plan import (
     check_target,
     coverable,
     finish_plan,
-    merged_rows,
+    merged_row_groups,
     sample_weights,
     union_mask,
 )
@@ -40,13 +40,16 @@ _VIEW_BOUND_SLACK = 1e-6
 
 
 def select_views(A, weights, *, k: int | None = None, target_area: float | None = None, planner: str = "ilp",
-                 time_limit: float = 30.0, start: np.ndarray | None = None) -> CoverPlan:
+                 time_limit: float = 30.0, start: np.ndarray | None = None,
+                 multipliers: np.ndarray | None = None) -> CoverPlan:
     """k views of largest coverage, or fewest views whose union covers target_area (m^2); one of the two.
 
     planner "greedy" or "ilp" (HiGHS from the polished greedy start, never worse than greedy; the
     bound is the tightest of greedy's, the MIP's and the Lagrangian's). `time_limit` (s) bounds the
     whole call. `start`: views (column indices) known to be a plan, e.g. an earlier one on fewer columns;
     the search goes on from it where it beats greedy's, so the result is never worse than it.
+    `multipliers`: a set cover's Lagrangian multipliers per row of A (CoverPlan.multipliers of a plan on fewer
+    columns) for the bound to start from; any such start is valid, a good one saves most of the descent.
     Raises InfeasibleTargetError (a ValueError) when the target exceeds the union of all views.
     """
     t0 = time.perf_counter()
@@ -54,11 +57,12 @@ def select_views(A, weights, *, k: int | None = None, target_area: float | None 
         raise ValueError("give exactly one of k (view budget) or target_area (m^2)")
     A, w = _inputs(A, weights, k, planner)
     return _select(A, w, coverable(A, w), k=k, target_area=target_area, planner=planner, time_limit=time_limit,
-                   t0=t0, start=start)
+                   t0=t0, start=start, multipliers=multipliers)
 
 
 def plan_views(A, weights, *, k: int | None = None, target_fraction: float | None = None,
-               planner: str = "ilp", time_limit: float = 30.0, start: np.ndarray | None = None) -> CoverPlan:
+               planner: str = "ilp", time_limit: float = 30.0, start: np.ndarray | None = None,
+               multipliers: np.ndarray | None = None) -> CoverPlan:
     """Select views: k views of largest coverage, or fewest views covering target_fraction of the coverable area.
 
     `select_views` with the target given as a share of what the union of all views covers.
@@ -72,7 +76,7 @@ def plan_views(A, weights, *, k: int | None = None, target_fraction: float | Non
     coverable_m2 = coverable(A, w)
     target_area = None if target_fraction is None else float(target_fraction) * coverable_m2
     return _select(A, w, coverable_m2, k=k, target_area=target_area, planner=planner, time_limit=time_limit,
-                   t0=t0, start=start)
+                   t0=t0, start=start, multipliers=multipliers)
 
 
 def _inputs(A, weights, k: int | None, planner: str) -> tuple[sp.csc_matrix, np.ndarray]:
@@ -86,7 +90,8 @@ def _inputs(A, weights, k: int | None, planner: str) -> tuple[sp.csc_matrix, np.
 
 
 def _select(A: sp.csc_matrix, w: np.ndarray, coverable_m2: float, *, k: int | None, target_area: float | None,
-            planner: str, time_limit: float, t0: float, start: np.ndarray | None = None) -> CoverPlan:
+            planner: str, time_limit: float, t0: float, start: np.ndarray | None = None,
+            multipliers: np.ndarray | None = None) -> CoverPlan:
     """The driver: the greedy plan (or `start`, where better), then (planner "ilp", not proven optimal) the MIP from it."""
     deadline = t0 - time.perf_counter() + time.time() + time_limit  # the limit counts from the call's start
     greedy = greedy_plan(A, w, coverable_m2, k=k, target_area=target_area, t0=t0)
@@ -95,7 +100,8 @@ def _select(A: sp.csc_matrix, w: np.ndarray, coverable_m2: float, *, k: int | No
     if planner == "greedy" or greedy.optimal:
         return greedy
     try:
-        return _improve_by_mip(A, w, greedy, coverable_m2, k=k, target_area=target_area, deadline=deadline, t0=t0)
+        return _improve_by_mip(A, w, greedy, coverable_m2, k=k, target_area=target_area, deadline=deadline, t0=t0,
+                               u_rows=multipliers)
     except RuntimeError:  # HiGHS failed outright: the greedy plan and its bound still stand
         return replace(greedy, seconds=time.perf_counter() - t0)
 
@@ -120,6 +126,14 @@ def _better_start(A: sp.csc_matrix, w: np.ndarray, greedy: CoverPlan, start: np.
                        solver=greedy.solver, t0=t0, method=greedy.bound_method)
 
 
+def _keeping_u(steps: Iterator, into: list, bound: int) -> Iterator[int]:
+    """The bounds of set_cover_dual's (bound, u) steps from `bound`, keeping the u that raised it last in into[0]."""
+    for b, u in steps:
+        if b > bound:
+            bound, into[0] = b, u
+        yield b
+
+
 def _record(values: Iterator, into: list) -> Iterator:
     """Pass `values` through, keeping the latest in into[0]."""
     for v in values:
@@ -128,9 +142,12 @@ def _record(values: Iterator, into: list) -> Iterator:
 
 
 def _improve_by_mip(A: sp.csc_matrix, w: np.ndarray, greedy: CoverPlan, coverable_m2: float, *, k: int | None,
-                    target_area: float | None, deadline: float, t0: float) -> CoverPlan:
-    """The HiGHS plan from greedy's polished start, never worse than the start, with the tightest proven bound."""
-    R, wm = merged_rows(A, w)
+                    target_area: float | None, deadline: float, t0: float,
+                    u_rows: np.ndarray | None = None) -> CoverPlan:
+    """The HiGHS plan from greedy's polished start, never worse than the start, with the tightest proven bound;
+    `u_rows`: the set cover Lagrangian's start, per row of A."""
+    R, wm, group = merged_row_groups(A, w)
+    u0 = _to_merged(u_rows, group, len(wm))
     M = R.tocsc()
     polish_deadline = time.time() + (deadline - time.time()) * _POLISH_SHARE
     scale = float(wm.mean())  # objective in "mean merged row" units suits HiGHS's tolerances
@@ -145,13 +162,16 @@ def _improve_by_mip(A: sp.csc_matrix, w: np.ndarray, greedy: CoverPlan, coverabl
         target = check_target(float(target_area), coverable_m2)
         start = shrink_cover(M, wm, greedy.views, target, polish_deadline, R)
         if len(M.indices) > MIP_MAX_NNZ:  # too large for HiGHS whole: the Lagrangian, then the core MIP
-            proof = prove_cover(dual, M, start, target, int(greedy.bound), greedy.bound_method, deadline, R)
+            proof = prove_cover(dual, M, start, target, int(greedy.bound), greedy.bound_method, deadline, R, u0)
             views, gains, covered = lazy_greedy(A, w, candidates=proof.cover)
             if len(views) >= len(start) or float(w[covered].sum()) < target:  # never worse than the start
                 views, gains, covered = lazy_greedy(A, w, candidates=start)
-            return finish_plan(w, views, gains, covered, objective="set_cover", bound=proof.bound, optimal=False,
+            plan = finish_plan(w, views, gains, covered, objective="set_cover", bound=proof.bound, optimal=False,
                                solver="highs", t0=t0, method=proof.method)
-        side = (b for b, _ in set_cover_dual(dual, M, start, target, int(greedy.bound)))  # start: greedy order
+            return replace(plan, multipliers=_to_rows(proof.u, group, w, wm))
+        last_u: list = [None]  # the multipliers that raised the bound last, for the plan to carry
+        side = _keeping_u(set_cover_dual(dual, M, start, target, int(greedy.bound), u0=u0), last_u,
+                          int(greedy.bound))  # start: greedy order
         latest = [int(greedy.bound)]
         rhs = target / scale
     task = MipTask(kind=greedy.objective, indptr=M.indptr, indices=M.indices, shape=M.shape,
@@ -178,8 +198,34 @@ def _improve_by_mip(A: sp.csc_matrix, w: np.ndarray, greedy: CoverPlan, coverabl
         bound, method = max(found, key=lambda b: b[0])  # the first of equal bounds: the cheapest proof
     if res.optimal:
         method = "mip"
-    return finish_plan(w, views, gains, covered, objective=greedy.objective, bound=bound, optimal=res.optimal,
+    plan = finish_plan(w, views, gains, covered, objective=greedy.objective, bound=bound, optimal=res.optimal,
                        solver="highs", t0=t0, method=method)
+    return plan if k is not None else replace(plan, multipliers=_to_rows(last_u[0], group, w, wm))
+
+
+def _to_merged(u_rows: np.ndarray | None, group: np.ndarray, n_merged: int) -> np.ndarray | None:
+    """Multipliers per row of A summed into the merged rows (within each merged row's weight if they were within
+    their rows' weights)."""
+    if u_rows is None:
+        return None
+    u_rows = np.asarray(u_rows, dtype=np.float64)
+    if u_rows.shape != group.shape:
+        raise ValueError(f"multipliers must have one value per row of the matrix ({len(group)}), got {u_rows.shape}")
+    kept = group >= 0
+    return np.bincount(group[kept], weights=u_rows[kept], minlength=n_merged)
+
+
+def _to_rows(u: np.ndarray | None, group: np.ndarray, w: np.ndarray, wm: np.ndarray) -> np.ndarray | None:
+    """Merged rows' multipliers spread over their rows of A in proportion to the rows' weights: summed into the
+    merged rows of any matrix with these rows and more columns (whose merged rows split these), they give
+    every old column the same score, so they bound as well there as here. A row no view sees (dropped by the
+    merge) takes its whole weight: nothing here can cover it, and so it adds nothing to the bound."""
+    if u is None:
+        return None
+    out = np.array(w, dtype=np.float64)
+    kept = group >= 0
+    out[kept] = u[group[kept]] * w[kept] / wm[group[kept]]
+    return out
 
 
 def _better_max_coverage(A: sp.csc_matrix, w: np.ndarray, k: int, start: np.ndarray, res: MipResult) -> np.ndarray:
