@@ -9,7 +9,8 @@ import pytest
 from vpdrake.cell.config import CellConfig
 from vpdrake.cell.sensor import load_sensor_spec
 from vpdrake.mesh.workpieces import load_workpiece
-from vpdrake.planning.pipeline import plan_inspection, prepare, refine_pool
+from vpdrake.planning.pipeline import plan_inspection, prepare
+from vpdrake.planning.refinement import refine_pool
 from vpdrake.planning.selection import plan_views
 from vpdrake.robot.ur_kinematics import fk
 from vpdrake.views.neighbours import PER_VIEW, neighbour_views

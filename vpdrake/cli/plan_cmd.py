@@ -19,7 +19,8 @@ GENERALIST_VIEWS = 10  # --planner generalist without --views
 
 def register(sub: argparse._SubParsersAction) -> None:
     from vpdrake.coverage.matrix import METHODS
-    from vpdrake.planning.pipeline import CANDIDATE_SETS, REFINE_ROUNDS
+    from vpdrake.planning.pipeline import CANDIDATE_SETS
+    from vpdrake.planning.refinement import REFINE_ROUNDS
 
     p = sub.add_parser("plan", help="plan, order and verify the views; write URScript, plan.json, poses.csv, MCAP, report")
     add_workpiece_args(p, positional=True)

@@ -7,10 +7,9 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
-import scipy.sparse as sp
 
 from vpdrake.views.candidates import CandidateSet, seed_grid, seed_random, surface_views
 from vpdrake.cell.config import CellConfig
@@ -25,17 +24,16 @@ from vpdrake.mesh.workpieces import Workpiece
 from vpdrake.planning.motion import JointPath, order_and_connect
 from vpdrake.planning.movej import MotionParams
 from vpdrake.planning.sequencing import Sequence
-from vpdrake.planning.cover_plan import CoverPlan, InfeasibleTargetError, coverable_area, union_mask
-from vpdrake.planning.greedy import CoverSearch, swap_search
+from vpdrake.planning.cover_plan import CoverPlan, InfeasibleTargetError, coverable_area
+from vpdrake.planning.prepared import Prepared, Progress
+from vpdrake.planning.refinement import REFINE_ROUNDS, refine_around
 from vpdrake.planning.selection import plan_views
-from vpdrake.views.neighbours import neighbour_views
 from vpdrake.views.roll_search import complete_branches, search_rolls
-from vpdrake.views.reachability import Reach, ReachabilityChecker, count_reasons
+from vpdrake.views.reachability import ReachabilityChecker, count_reasons
 from vpdrake.robot.ur_kinematics import Q_HOME, UR10E, fk
 from vpdrake.cell.sensor import SensorSpec
 
 CANDIDATE_SETS = ("surface", "seed-square", "seed-triangle", "seed-random")
-Progress = Callable[[str, int, int], None]
 # A part whose reachable area is below this share of its inspectable area is refused as out of reach:
 # a plan over a few stray samples would only mislead (the message says to move the part).
 MIN_REACHABLE_SHARE = 1e-3
@@ -44,13 +42,6 @@ TARGET_RTOL = 1e-9
 # A view whose replayed coverage loses more than this share of its rendered samples (the arm, in the
 # branch picked for a short order, enters the view) keeps its rendered branch (README: "1 %").
 MAX_LOST_SHARE = 0.01
-# Rounds of views around a plan not proven optimal (plan_inspection's refine_views, the CLI's --refine-views):
-# workpiece_1's 15-view cover came in the second, abc_mesh_1_scale_4's 23 in the first.
-REFINE_ROUNDS = 3
-# Share of --time-limit that each swap polish around a refinement may take (the planner's own polish: a third).
-_POLISH_SHARE = 1 / 3
-# Share of --time-limit that each refinement round's cover search may take.
-_SEARCH_SHARE = 0.1
 
 
 def make_candidates(name: str, engine: CoverageEngine) -> CandidateSet:
@@ -65,24 +56,6 @@ def make_candidates(name: str, engine: CoverageEngine) -> CandidateSet:
     if name == "seed-random":
         return seed_random(bounds)
     raise VpdrakeError(f"unknown candidate set {name!r}; choose one of {', '.join(CANDIDATE_SETS)}")
-
-
-@dataclass(frozen=True)
-class Prepared:
-    """Everything a plan and its verification share: engine, checker, area basis, the reachable pool."""
-
-    engine: CoverageEngine
-    checker: ReachabilityChecker
-    basis: AreaBasis
-    candidates: CandidateSet
-    candidate_reasons: dict[str, int]
-    pool_index: np.ndarray          # candidate indices that are reachable
-    pool_reach: list[Reach]
-    pool_matrix: object             # csc (samples x pool views), robot rendered
-    timings: dict[str, float] = field(default_factory=dict)
-    pool_pending: tuple = ()        # per pool view, IK branches the roll search left unchecked (may be empty)
-    occlusion: str = "rays"         # how the matrix decided occlusion (vpdrake.coverage.matrix.METHODS)
-    neighbours: int = 0             # candidates added around a plan's views (refine_pool), the last ones
 
 
 def prepare(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, candidates: str | CandidateSet = "surface",
@@ -237,45 +210,6 @@ def _lost_fraction(M, j: int, measured: np.ndarray) -> float:
     return float(np.count_nonzero(~measured[col]) / len(col)) if len(col) else 0.0
 
 
-def refine_pool(prep: Prepared, views: np.ndarray, progress: Progress | None = None) -> Prepared:
-    """`prep` with the reachable views around the pool's `views` (vpdrake.views.neighbours) added as candidates.
-
-    Each neighbour takes its best reachable roll (the roll search, as the surface candidates do) and is
-    rendered with the robot like the pool; the area basis stays as it was, so targets and coverage keep
-    their meaning. Pool columns keep their indices: the new views come after them.
-    """
-    report = progress or (lambda stage, done, total: None)
-    t0 = time.perf_counter()
-    src = prep.pool_index[np.asarray(views, dtype=np.int64)]
-    labels = tuple(prep.candidates.labels[i] for i in src) if prep.candidates.labels else \
-        tuple(f"candidate {i}" for i in src)
-    spec = prep.engine.spec
-    near = neighbour_views(prep.candidates.poses[src], 0.5 * (spec.depth_min + spec.depth_max), labels)
-    report("neighbour views", 0, len(near))
-    # Without pending branches in the pool, its views carry all their free branches: so do the new ones.
-    found = search_rolls(prep.checker, near, progress=lambda d, n: report("neighbour views", d, n),
-                         all_branches=not prep.pool_pending)
-    ok = np.array([i for i, r in enumerate(found.reaches) if r.reachable], dtype=int)
-    joints = np.array([found.reaches[i].q for i in ok]).reshape(-1, 6)
-    cb = (lambda d, n: report("visibility", d, n)) if progress else None
-    V = build_visibility_matrix(prep.engine, found.candidates.poses[ok], joints, progress=cb,
-                                method=prep.occlusion).matrix if len(ok) else \
-        sp.csc_matrix((len(prep.engine.samples), 0), dtype=bool)
-    base = prep.candidates
-    base_labels = base.labels or tuple(f"candidate {i}" for i in range(len(base)))
-    cand = CandidateSet(base.name, np.concatenate([base.poses, found.candidates.poses]),
-                        base_labels + found.candidates.labels)
-    pending = prep.pool_pending + tuple(found.pending[i] for i in ok) if prep.pool_pending else ()
-    timings = {**prep.timings, "neighbours_s": prep.timings.get("neighbours_s", 0.0) + time.perf_counter() - t0}
-    new_reasons = count_reasons(found.reaches)
-    reasons = {k: n + new_reasons[k] for k, n in prep.candidate_reasons.items()}
-    return replace(prep, candidates=cand, candidate_reasons=reasons, neighbours=prep.neighbours + len(near),
-                   pool_index=np.concatenate([prep.pool_index, len(base) + ok]),
-                   pool_reach=prep.pool_reach + [found.reaches[i] for i in ok],
-                   pool_matrix=sp.hstack([prep.pool_matrix, sp.csc_matrix(V)], format="csc"),
-                   timings=timings, pool_pending=pending)
-
-
 def _plan_pool(prep: Prepared, weights: np.ndarray, views: int | None, target: float | None, planner: str,
                time_limit: float, candidates, start: np.ndarray | None = None,
                multipliers: np.ndarray | None = None) -> CoverPlan:
@@ -296,39 +230,6 @@ def _plan_pool(prep: Prepared, weights: np.ndarray, views: int | None, target: f
         raise VpdrakeError(f"coverage target cannot be met: {e}") from None
 
 
-def _refine(prep: Prepared, weights: np.ndarray, cover: CoverPlan, target: float | None, rounds: int,
-            time_limit: float) -> tuple[Prepared, np.ndarray]:
-    """(The pool with views around the plan's, the selection a new plan starts from) for a plan not proven optimal.
-
-    With a target, the selection that matters is the cover's best n - 1 views (swap-polished), which fall
-    short: each round adds the views around those not refined around yet (the cover's too, in the first)
-    and polishes the selection with them, until it reaches the target (then the start: a cover of one
-    view fewer) or the rounds run out (the start: the cover). With K views: the plan's views, polished.
-    """
-    polish = lambda p, sel: swap_search(p.pool_matrix, weights, sel, time.time() + _POLISH_SHARE * time_limit)  # noqa: E731
-    sel = cover.views if target is None else polish(prep, cover.views[:-1])
-    around = np.union1d(cover.views, sel)
-    done: set[int] = set()
-    for _ in range(rounds):
-        new = np.array([j for j in around if int(prep.pool_index[j]) not in done], dtype=np.int64)
-        if len(new) == 0:
-            break
-        done.update(int(i) for i in prep.pool_index[new])
-        prep = refine_pool(prep, new)
-        sel = polish(prep, sel)
-        if target is not None:
-            if weights[union_mask(prep.pool_matrix, sel)].sum() >= target:
-                return prep, sel
-            # Perturbed and polished for a while: what the new views allow beyond the nearest local optimum.
-            search = CoverSearch(prep.pool_matrix, weights, target, np.append(sel, sel[0]))
-            found = search.run(time.time() + _SEARCH_SHARE * time_limit)
-            if found is not None:
-                return prep, found
-            sel = search.current
-        around = sel
-    return prep, (sel if target is None else cover.views)
-
-
 def _better(new: CoverPlan, old: CoverPlan) -> bool:
     """Whether `new` is the better plan: fewer views for a target, more area for a view budget."""
     if new.objective == "set_cover":
@@ -345,10 +246,10 @@ def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, 
     """Plan, order, connect and verify the views for a workpiece (K views, or coverage C of the reachable area).
 
     planner "given": `candidates` are the views to take (a policy's); the reachable ones that add coverage
-    are kept, and only ordering, paths and verification run. `refine_views`: rounds in which a plan not
-    proven optimal gets the views around its own as candidates (`refine_pool`) and is planned again from
-    itself, each round within `time_limit`; a round's plan is kept only where it has fewer views (more
-    coverage with K views), so its bound is then over the enlarged candidate set.
+    are kept, and only ordering, paths and verification run. `refine_views`: for a plan not proven optimal,
+    rounds of views around its own (vpdrake.planning.refinement), then a second planning pass from the
+    result within `time_limit` again; its plan is kept only where it has fewer views (more coverage with K
+    views), and its bound is then over the enlarged candidate set.
     """
     t0 = time.perf_counter()
     prep = prepare(config, workpiece, spec, candidates, progress, roll_search=roll_search,
@@ -375,7 +276,7 @@ def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, 
         target = None if views is not None else coverage * areas["reachable"]
         cover = _plan_pool(prep, weights, views, target, planner, time_limit, candidates)
         if refine_views and not cover.optimal:  # within the planner's stage: a few hundred views, seconds
-            wider, start = _refine(prep, weights, cover, target, refine_views, time_limit)
+            wider, start = refine_around(prep, weights, cover, target, refine_views, time_limit)
             again = _plan_pool(wider, weights, views, target, planner, time_limit, candidates, start=start,
                                multipliers=cover.multipliers)
             if _better(again, cover):

@@ -1,0 +1,104 @@
+"""Views around a plan not proven optimal: more candidates where its views sit, and the start of a second pass.
+
+A plan's views sit on the candidates' grid of directions and positions; on the seed's meshes its best n - 1
+views fall short of the target by a hair, and views between the grid's nodes carry them past it
+(workpiece_1 16 -> 15 views, abc_mesh_1_scale_4 24 -> 22; docs/planning-at-scale.md). `refine_pool` adds
+the reachable views around given pool views (vpdrake.views.neighbours) to a prepared pool; `refine_around`
+runs the rounds for a plan and says where a second planning pass starts.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+import numpy as np
+import scipy.sparse as sp
+
+from vpdrake.coverage.matrix import build_visibility_matrix
+from vpdrake.planning.cover_plan import CoverPlan, union_mask
+from vpdrake.planning.greedy import CoverSearch, swap_search
+from vpdrake.planning.prepared import Prepared, Progress
+from vpdrake.views.candidates import CandidateSet
+from vpdrake.views.neighbours import neighbour_views
+from vpdrake.views.reachability import count_reasons
+from vpdrake.views.roll_search import search_rolls
+
+# Rounds of views around a plan not proven optimal (plan_inspection's refine_views, the CLI's --refine-views):
+# workpiece_1's 15-view cover came in the second, abc_mesh_1_scale_4's 23 in the first.
+REFINE_ROUNDS = 3
+# Share of --time-limit that each swap polish around a refinement may take (the planner's own polish: a third).
+_POLISH_SHARE = 1 / 3
+# Share of --time-limit that each refinement round's cover search may take.
+_SEARCH_SHARE = 0.1
+
+
+def refine_pool(prep: Prepared, views: np.ndarray, progress: Progress | None = None) -> Prepared:
+    """`prep` with the reachable views around the pool's `views` (vpdrake.views.neighbours) added as candidates.
+
+    Each neighbour takes its best reachable roll (the roll search, as the surface candidates do) and is
+    rendered with the robot like the pool; the area basis stays as it was, so targets and coverage keep
+    their meaning. Pool columns keep their indices: the new views come after them.
+    """
+    report = progress or (lambda stage, done, total: None)
+    t0 = time.perf_counter()
+    src = prep.pool_index[np.asarray(views, dtype=np.int64)]
+    labels = tuple(prep.candidates.labels[i] for i in src) if prep.candidates.labels else \
+        tuple(f"candidate {i}" for i in src)
+    spec = prep.engine.spec
+    near = neighbour_views(prep.candidates.poses[src], 0.5 * (spec.depth_min + spec.depth_max), labels)
+    report("neighbour views", 0, len(near))
+    # Without pending branches in the pool, its views carry all their free branches: so do the new ones.
+    found = search_rolls(prep.checker, near, progress=lambda d, n: report("neighbour views", d, n),
+                         all_branches=not prep.pool_pending)
+    ok = np.array([i for i, r in enumerate(found.reaches) if r.reachable], dtype=int)
+    joints = np.array([found.reaches[i].q for i in ok]).reshape(-1, 6)
+    cb = (lambda d, n: report("visibility", d, n)) if progress else None
+    V = build_visibility_matrix(prep.engine, found.candidates.poses[ok], joints, progress=cb,
+                                method=prep.occlusion).matrix if len(ok) else \
+        sp.csc_matrix((len(prep.engine.samples), 0), dtype=bool)
+    base = prep.candidates
+    base_labels = base.labels or tuple(f"candidate {i}" for i in range(len(base)))
+    cand = CandidateSet(base.name, np.concatenate([base.poses, found.candidates.poses]),
+                        base_labels + found.candidates.labels)
+    pending = prep.pool_pending + tuple(found.pending[i] for i in ok) if prep.pool_pending else ()
+    timings = {**prep.timings, "neighbours_s": prep.timings.get("neighbours_s", 0.0) + time.perf_counter() - t0}
+    new_reasons = count_reasons(found.reaches)
+    reasons = {k: n + new_reasons[k] for k, n in prep.candidate_reasons.items()}
+    return replace(prep, candidates=cand, candidate_reasons=reasons, neighbours=prep.neighbours + len(near),
+                   pool_index=np.concatenate([prep.pool_index, len(base) + ok]),
+                   pool_reach=prep.pool_reach + [found.reaches[i] for i in ok],
+                   pool_matrix=sp.hstack([prep.pool_matrix, sp.csc_matrix(V)], format="csc"),
+                   timings=timings, pool_pending=pending)
+
+
+def refine_around(prep: Prepared, weights: np.ndarray, cover: CoverPlan, target: float | None, rounds: int,
+            time_limit: float) -> tuple[Prepared, np.ndarray]:
+    """(The pool with views around the plan's, the selection a new plan starts from) for a plan not proven optimal.
+
+    With a target, the selection that matters is the cover's best n - 1 views (swap-polished), which fall
+    short: each round adds the views around those not refined around yet (the cover's too, in the first)
+    and polishes the selection with them, until it reaches the target (then the start: a cover of one
+    view fewer) or the rounds run out (the start: the cover). With K views: the plan's views, polished.
+    """
+    polish = lambda p, sel: swap_search(p.pool_matrix, weights, sel, time.time() + _POLISH_SHARE * time_limit)  # noqa: E731
+    sel = cover.views if target is None else polish(prep, cover.views[:-1])
+    around = np.union1d(cover.views, sel)
+    done: set[int] = set()
+    for _ in range(rounds):
+        new = np.array([j for j in around if int(prep.pool_index[j]) not in done], dtype=np.int64)
+        if len(new) == 0:
+            break
+        done.update(int(i) for i in prep.pool_index[new])
+        prep = refine_pool(prep, new)
+        sel = polish(prep, sel)
+        if target is not None:
+            if weights[union_mask(prep.pool_matrix, sel)].sum() >= target:
+                return prep, sel
+            # Perturbed and polished for a while: what the new views allow beyond the nearest local optimum.
+            search = CoverSearch(prep.pool_matrix, weights, target, np.append(sel, sel[0]))
+            found = search.run(time.time() + _SEARCH_SHARE * time_limit)
+            if found is not None:
+                return prep, found
+            sel = search.current
+        around = sel
+    return prep, (sel if target is None else cover.views)
