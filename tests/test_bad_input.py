@@ -93,6 +93,8 @@ CASES: dict[str, Case] = {
     "--time-limit nan": Case(lambda t: ["plan", "--time-limit", "nan"], "--time-limit", subprocess=True),
     "--time-limit inf": Case(lambda t: ["plan", "--time-limit", "inf"], "--time-limit"),
     "--views 0": Case(lambda t: ["plan", "--views", "0"], "--views: 0 must be at least 1"),
+    "--refine-views -1": Case(lambda t: ["plan", "--refine-views", "-1"], "--refine-views: -1 must be at least 0"),
+    "--refine-views 1.5": Case(lambda t: ["plan", "--refine-views", "1.5"], "'1.5' is not a whole number"),
     "--views -3": Case(lambda t: ["plan", "--views", "-3"], "--views"),
     "--views 2.5": Case(lambda t: ["plan", "--views", "2.5"], "not a whole number"),
     "--coverage 0": Case(lambda t: ["plan", "--coverage", "0"], "(0, 1]"),
