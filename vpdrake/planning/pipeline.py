@@ -279,8 +279,8 @@ def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, 
             wider, start = refine_around(prep, weights, cover, target, refine_views, time_limit)
             again = _plan_pool(wider, weights, views, target, planner, time_limit, candidates, start=start,
                                multipliers=cover.multipliers)
-            if _better(again, cover):
-                prep, cover = wider, again
+            if _better(again, cover):  # its seconds: both passes and the views around the first (plan.json)
+                prep, cover = wider, replace(again, seconds=time.perf_counter() - t1)
     t2 = time.perf_counter()
     report("planner", 1, 1)
     chosen = [int(j) for j in cover.views]
