@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import replace
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -79,6 +80,7 @@ def refine_around(prep: Prepared, weights: np.ndarray, cover: CoverPlan, target:
     short: each round adds the views around those not refined around yet (the cover's too, in the first)
     and polishes the selection with them, until it reaches the target (then the start: a cover of one
     view fewer) or the rounds run out (the start: the cover). With K views: the plan's views, polished.
+    A cover not proven optimal has two views or more (one view is optimal wherever a view is needed).
     """
     polish = lambda p, sel: swap_search(p.pool_matrix, weights, sel, time.time() + _POLISH_SHARE * time_limit)  # noqa: E731
     sel = cover.views if target is None else polish(prep, cover.views[:-1])
@@ -95,6 +97,7 @@ def refine_around(prep: Prepared, weights: np.ndarray, cover: CoverPlan, target:
             if weights[union_mask(prep.pool_matrix, sel)].sum() >= target:
                 return prep, sel
             # Perturbed and polished for a while: what the new views allow beyond the nearest local optimum.
+            # (The search looks below the cover it is given, from all but its last view: sel and one more.)
             search = CoverSearch(prep.pool_matrix, weights, target, np.append(sel, sel[0]))
             found = search.run(time.time() + _SEARCH_SHARE * time_limit)
             if found is not None:
