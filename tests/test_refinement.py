@@ -10,7 +10,7 @@ from vpdrake.cell.config import CellConfig
 from vpdrake.cell.sensor import load_sensor_spec
 from vpdrake.mesh.workpieces import load_workpiece
 from vpdrake.planning.pipeline import plan_inspection, prepare
-from vpdrake.planning.refinement import refine_pool
+from vpdrake.planning.refinement import keep_own_views, refine_pool
 from vpdrake.planning.selection import plan_views
 from vpdrake.robot.ur_kinematics import fk
 from vpdrake.views.neighbours import PER_VIEW, neighbour_views
@@ -56,17 +56,31 @@ def test_the_enlarged_pool_keeps_its_columns_and_adds_the_reachable_neighbours(f
         total += len(rendered)
         assert len(np.setxor1d(rendered, col)) <= 0.02 * max(1, len(rendered))
     assert total > 5_000 and differ <= 0.01 * total
+    # A plan's own views kept, the other views around it dropped: the same columns and poses, renumbered.
+    chosen = np.array([int(views[0]), n0 + 3, n1 - 1, n0])
+    own, renumbered = keep_own_views(prep, wider, chosen)
+    assert own.pool_matrix.shape[1] == n0 + 3 and own.neighbours == 3
+    assert list(renumbered) == [int(views[0]), n0 + 1, n0 + 2, n0]
+    assert (own.pool_matrix[:, renumbered] != wider.pool_matrix[:, chosen]).nnz == 0
+    assert np.array_equal(own.candidates.poses[own.pool_index[renumbered]],
+                          wider.candidates.poses[wider.pool_index[chosen]])
+    assert sum(own.candidate_reasons.values()) == len(own.candidates) == len(prep.candidates) + 3
+    assert len(own.pool_reach) == len(own.pool_pending) == n0 + 3
 
 
 def test_a_refined_plan_has_fewer_views_or_is_the_plain_one(flange):
     """Greedy's plan (never proven optimal here) with and without views around it: the refined one has fewer
-    views and its verification (rendered) still reaches the target, or it is the plain plan itself."""
+    views, its verification (rendered) still reaches the target and its candidates hold only its own views
+    from around the plain plan's, or it is the plain plan itself."""
     plain = plan_inspection(*flange, coverage=0.95, planner="greedy", refine_views=0)
     refined = plan_inspection(*flange, coverage=0.95, planner="greedy", refine_views=2)
     assert not plain.cover.optimal and plain.prepared.neighbours == 0
     assert all(refined.verified.values())
-    if refined.prepared.neighbours:
-        assert len(refined.views) < len(plain.views)
+    if len(refined.views) < len(plain.views):
         assert refined.coverage["reachable"] >= 0.95 - 0.005  # verification's tolerance on a replayed plan
+        # The candidates: the plain plan's and the refined plan's own views from around it, no others.
+        assert len(refined.prepared.candidates) == len(plain.prepared.candidates) + refined.prepared.neighbours
+        assert refined.prepared.neighbours <= len(refined.views)
     else:
         assert [v.candidate for v in refined.views] == [v.candidate for v in plain.views]
+        assert refined.prepared.neighbours == 0

@@ -26,7 +26,7 @@ from vpdrake.planning.movej import MotionParams
 from vpdrake.planning.sequencing import Sequence
 from vpdrake.planning.cover_plan import CoverPlan, InfeasibleTargetError, coverable_area
 from vpdrake.planning.prepared import Prepared, Progress
-from vpdrake.planning.refinement import REFINE_ROUNDS, refine_around
+from vpdrake.planning.refinement import REFINE_ROUNDS, keep_own_views, refine_around
 from vpdrake.planning.selection import plan_views
 from vpdrake.views.roll_search import complete_branches, search_rolls
 from vpdrake.views.reachability import ReachabilityChecker, count_reasons
@@ -249,7 +249,8 @@ def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, 
     are kept, and only ordering, paths and verification run. `refine_views`: for a plan not proven optimal,
     rounds of views around its own (vpdrake.planning.refinement), then a second planning pass from the
     result within `time_limit` again; its plan is kept only where it has fewer views (more coverage with K
-    views), and its bound is then over the enlarged candidate set.
+    views), and then a third pass proves its bound over the candidates and the plan's own views
+    (refinement.keep_own_views).
     """
     t0 = time.perf_counter()
     prep = prepare(config, workpiece, spec, candidates, progress, roll_search=roll_search,
@@ -279,8 +280,13 @@ def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, 
             wider, start = refine_around(prep, weights, cover, target, refine_views, time_limit)
             again = _plan_pool(wider, weights, views, target, planner, time_limit, candidates, start=start,
                                multipliers=cover.multipliers)
-            if _better(again, cover):  # its seconds: both passes and the views around the first (plan.json)
-                prep, cover = wider, replace(again, seconds=time.perf_counter() - t1)
+            if _better(again, cover):
+                # The bound over the candidates and the plan's own views, from the second pass's multipliers.
+                own, start = keep_own_views(prep, wider, again.views)
+                proof = _plan_pool(own, weights, views, target, planner, time_limit, candidates, start=start,
+                                   multipliers=again.multipliers)
+                # Its seconds: all passes and the views around the first (plan.json planner.seconds).
+                prep, cover = own, replace(proof, seconds=time.perf_counter() - t1)
     t2 = time.perf_counter()
     report("planner", 1, 1)
     chosen = [int(j) for j in cover.views]

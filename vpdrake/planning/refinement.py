@@ -105,3 +105,30 @@ def refine_around(prep: Prepared, weights: np.ndarray, cover: CoverPlan, target:
             sel = search.current
         around = sel
     return prep, (sel if target is None else cover.views)
+
+
+def keep_own_views(base: Prepared, wider: Prepared, views: np.ndarray) -> tuple[Prepared, np.ndarray]:
+    """(`base` with those of `wider`'s added views that `views` uses, `views` in its columns).
+
+    The views around a plan that its cover does not use are left out again: the bound is then proven over
+    the candidates and the plan's own views, where the LP of all the views tried is weaker (workpiece_1: with
+    the 676 views around its plan the LP admits 14 views, with the 10 its 15-view cover uses it refutes 14).
+    """
+    n0 = base.pool_matrix.shape[1]
+    views = np.asarray(views, dtype=np.int64)
+    new = np.sort(views[views >= n0])
+    src = wider.pool_index[new]
+    cand = CandidateSet(base.candidates.name, np.concatenate([base.candidates.poses, wider.candidates.poses[src]]),
+                        (base.candidates.labels or tuple(f"candidate {i}" for i in range(len(base.candidates))))
+                        + tuple(wider.candidates.labels[i] for i in src))
+    reasons = dict(base.candidate_reasons)
+    reasons["ok"] += len(new)
+    column = {int(j): n0 + k for k, j in enumerate(new)}
+    kept = replace(base, candidates=cand, candidate_reasons=reasons, neighbours=len(new),
+                   pool_index=np.concatenate([base.pool_index, len(base.candidates) + np.arange(len(new))]),
+                   pool_reach=base.pool_reach + [wider.pool_reach[j] for j in new],
+                   pool_matrix=sp.hstack([base.pool_matrix, wider.pool_matrix[:, new]], format="csc"),
+                   timings=wider.timings,
+                   pool_pending=base.pool_pending + tuple(wider.pool_pending[j] for j in new)
+                   if base.pool_pending else ())
+    return kept, np.array([column.get(int(j), int(j)) for j in views], dtype=np.int64)
