@@ -141,7 +141,8 @@ def _plan(args: argparse.Namespace, report: ReportJob | None) -> int:
           f"measurable {a['measurable']:.4f}, reachable {a['reachable']:.4f} "
           f"({a['reachable'] / a['inspectable']:.1%} of the inspectable surface is reachable at all)")
     r = plan.prepared.candidate_reasons
-    near = f" ({plan.prepared.neighbours} of them around the first plan's views)" if plan.prepared.neighbours else ""
+    own = plan.prepared.neighbours
+    near = f" ({own} of them the plan's own, from around its first plan)" if own else ""
     print(f"candidates ({policy.name if policy else args.candidates}): {len(plan.prepared.candidates)}{near}, "
           f"reachable {r['ok']}, out of reach {r['out_of_reach']}, joint limits {r['joint_limits']}, "
           f"collision {r['collision']}")

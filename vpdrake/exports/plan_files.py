@@ -64,7 +64,7 @@ def plan_document(plan, workpiece, spec, config, candidates: str, planner: str, 
         "sensor": sensor,
         "cell": {**config.to_dict(), "workpiece": part, "sensor_file": SENSOR_FILE},
         "candidates": {"set": candidates, "count": len(plan.prepared.candidates),
-                       "neighbours": plan.prepared.neighbours,  # of count: around a first plan's views
+                       "neighbours": plan.prepared.neighbours,  # of count: the plan's own views from around its first plan
                        "reachability": plan.prepared.candidate_reasons},
         # How the planning matrix decided occlusion; the coverage figures below come from rendering the views.
         "visibility": {"occlusion": plan.prepared.occlusion, "verification": "render"},

@@ -30,4 +30,4 @@ class Prepared:
     timings: dict[str, float] = field(default_factory=dict)
     pool_pending: tuple = ()        # per pool view, IK branches the roll search left unchecked (may be empty)
     occlusion: str = "rays"         # how the matrix decided occlusion (vpdrake.coverage.matrix.METHODS)
-    neighbours: int = 0             # candidates added around a plan's views (refine_pool), the last ones
+    neighbours: int = 0             # candidates added around a plan's views (planning.refinement), the last ones

@@ -4,7 +4,8 @@ A plan's views sit on the candidates' grid of directions and positions; on the s
 views fall short of the target by a hair, and views between the grid's nodes carry them past it
 (workpiece_1 16 -> 15 views, abc_mesh_1_scale_4 24 -> 22; docs/planning-at-scale.md). `refine_pool` adds
 the reachable views around given pool views (vpdrake.views.neighbours) to a prepared pool; `refine_around`
-runs the rounds for a plan and says where a second planning pass starts.
+runs the rounds for a plan and says where a second planning pass starts; `keep_own_views` leaves out again
+the views tried that its plan does not use, for the pass that proves the bound.
 """
 
 from __future__ import annotations
