@@ -71,16 +71,15 @@ def test_the_enlarged_pool_keeps_its_columns_and_adds_the_reachable_neighbours(f
 def test_a_refined_plan_has_fewer_views_or_is_the_plain_one(flange):
     """Greedy's plan (never proven optimal here) with and without views around it: the refined one has fewer
     views, its verification (rendered) still reaches the target and its candidates hold only its own views
-    from around the plain plan's, or it is the plain plan itself."""
+    from around the plain plan's."""
     plain = plan_inspection(*flange, coverage=0.95, planner="greedy", refine_views=0)
     refined = plan_inspection(*flange, coverage=0.95, planner="greedy", refine_views=2)
     assert not plain.cover.optimal and plain.prepared.neighbours == 0
     assert all(refined.verified.values())
-    if len(refined.views) < len(plain.views):
-        assert refined.coverage["reachable"] >= 0.95 - 0.005  # verification's tolerance on a replayed plan
-        # The candidates: the plain plan's and the refined plan's own views from around it, no others.
-        assert len(refined.prepared.candidates) == len(plain.prepared.candidates) + refined.prepared.neighbours
-        assert refined.prepared.neighbours <= len(refined.views)
-    else:
-        assert [v.candidate for v in refined.views] == [v.candidate for v in plain.views]
-        assert refined.prepared.neighbours == 0
+    # Greedy's 9 views become 8 here (the polish finds them deterministically: the flange's swaps end long
+    # before their deadline).
+    assert len(refined.views) < len(plain.views)
+    assert refined.coverage["reachable"] >= 0.95 - 0.005  # verification's tolerance on a replayed plan
+    # The candidates: the plain plan's and the refined plan's own views from around it, no others.
+    assert len(refined.prepared.candidates) == len(plain.prepared.candidates) + refined.prepared.neighbours
+    assert refined.prepared.neighbours <= len(refined.views)

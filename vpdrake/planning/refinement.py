@@ -19,7 +19,7 @@ import scipy.sparse as sp
 from vpdrake.coverage.matrix import build_visibility_matrix
 from vpdrake.planning.cover_plan import CoverPlan, union_mask
 from vpdrake.planning.greedy import CoverSearch, swap_search
-from vpdrake.planning.prepared import Prepared, Progress
+from vpdrake.planning.prepared import Prepared
 from vpdrake.views.candidates import CandidateSet
 from vpdrake.views.neighbours import neighbour_views
 from vpdrake.views.reachability import count_reasons
@@ -34,43 +34,29 @@ _POLISH_SHARE = 1 / 3
 _SEARCH_SHARE = 0.1
 
 
-def refine_pool(prep: Prepared, views: np.ndarray, progress: Progress | None = None) -> Prepared:
+def refine_pool(prep: Prepared, views: np.ndarray) -> Prepared:
     """`prep` with the reachable views around the pool's `views` (vpdrake.views.neighbours) added as candidates.
 
     Each neighbour takes its best reachable roll (the roll search, as the surface candidates do) and is
     rendered with the robot like the pool; the area basis stays as it was, so targets and coverage keep
     their meaning. Pool columns keep their indices: the new views come after them.
     """
-    report = progress or (lambda stage, done, total: None)
     t0 = time.perf_counter()
     src = prep.pool_index[np.asarray(views, dtype=np.int64)]
-    labels = tuple(prep.candidates.labels[i] for i in src) if prep.candidates.labels else \
-        tuple(f"candidate {i}" for i in src)
     spec = prep.engine.spec
-    near = neighbour_views(prep.candidates.poses[src], 0.5 * (spec.depth_min + spec.depth_max), labels)
-    report("neighbour views", 0, len(near))
+    near = neighbour_views(prep.candidates.poses[src], 0.5 * (spec.depth_min + spec.depth_max),
+                           tuple(_labels(prep.candidates)[i] for i in src))
     # Without pending branches in the pool, its views carry all their free branches: so do the new ones.
-    found = search_rolls(prep.checker, near, progress=lambda d, n: report("neighbour views", d, n),
-                         all_branches=not prep.pool_pending)
+    found = search_rolls(prep.checker, near, all_branches=not prep.pool_pending)
     ok = np.array([i for i, r in enumerate(found.reaches) if r.reachable], dtype=int)
     joints = np.array([found.reaches[i].q for i in ok]).reshape(-1, 6)
-    cb = (lambda d, n: report("visibility", d, n)) if progress else None
-    V = build_visibility_matrix(prep.engine, found.candidates.poses[ok], joints, progress=cb,
-                                method=prep.occlusion).matrix if len(ok) else \
-        sp.csc_matrix((len(prep.engine.samples), 0), dtype=bool)
-    base = prep.candidates
-    base_labels = base.labels or tuple(f"candidate {i}" for i in range(len(base)))
-    cand = CandidateSet(base.name, np.concatenate([base.poses, found.candidates.poses]),
-                        base_labels + found.candidates.labels)
-    pending = prep.pool_pending + tuple(found.pending[i] for i in ok) if prep.pool_pending else ()
-    timings = {**prep.timings, "neighbours_s": prep.timings.get("neighbours_s", 0.0) + time.perf_counter() - t0}
-    new_reasons = count_reasons(found.reaches)
-    reasons = {k: n + new_reasons[k] for k, n in prep.candidate_reasons.items()}
-    return replace(prep, candidates=cand, candidate_reasons=reasons, neighbours=prep.neighbours + len(near),
-                   pool_index=np.concatenate([prep.pool_index, len(base) + ok]),
-                   pool_reach=prep.pool_reach + [found.reaches[i] for i in ok],
-                   pool_matrix=sp.hstack([prep.pool_matrix, sp.csc_matrix(V)], format="csc"),
-                   timings=timings, pool_pending=pending)
+    V = build_visibility_matrix(prep.engine, found.candidates.poses[ok], joints, method=prep.occlusion).matrix \
+        if len(ok) else sp.csc_matrix((len(prep.engine.samples), 0), dtype=bool)
+    wider = _with_views(prep, found.candidates, count_reasons(found.reaches), ok, [found.reaches[i] for i in ok],
+                        [found.pending[i] for i in ok] if found.pending else [], sp.csc_matrix(V),
+                        prep.neighbours + len(near))
+    return replace(wider, timings={**prep.timings,
+                                   "neighbours_s": prep.timings.get("neighbours_s", 0.0) + time.perf_counter() - t0})
 
 
 def refine_around(prep: Prepared, weights: np.ndarray, cover: CoverPlan, target: float | None, rounds: int,
@@ -119,17 +105,31 @@ def keep_own_views(base: Prepared, wider: Prepared, views: np.ndarray) -> tuple[
     views = np.asarray(views, dtype=np.int64)
     new = np.sort(views[views >= n0])
     src = wider.pool_index[new]
-    cand = CandidateSet(base.candidates.name, np.concatenate([base.candidates.poses, wider.candidates.poses[src]]),
-                        (base.candidates.labels or tuple(f"candidate {i}" for i in range(len(base.candidates))))
-                        + tuple(wider.candidates.labels[i] for i in src))
-    reasons = dict(base.candidate_reasons)
-    reasons["ok"] += len(new)
+    labels = _labels(wider.candidates)
+    own = CandidateSet(base.candidates.name, wider.candidates.poses[src], tuple(labels[i] for i in src))
+    reasons = {k: (len(new) if k == "ok" else 0) for k in base.candidate_reasons}
+    kept = _with_views(base, own, reasons, np.arange(len(new)), [wider.pool_reach[j] for j in new],
+                       [wider.pool_pending[j] for j in new] if wider.pool_pending else [],
+                       wider.pool_matrix[:, new], len(new))
     column = {int(j): n0 + k for k, j in enumerate(new)}
-    kept = replace(base, candidates=cand, candidate_reasons=reasons, neighbours=len(new),
-                   pool_index=np.concatenate([base.pool_index, len(base.candidates) + np.arange(len(new))]),
-                   pool_reach=base.pool_reach + [wider.pool_reach[j] for j in new],
-                   pool_matrix=sp.hstack([base.pool_matrix, wider.pool_matrix[:, new]], format="csc"),
-                   timings=wider.timings,
-                   pool_pending=base.pool_pending + tuple(wider.pool_pending[j] for j in new)
-                   if base.pool_pending else ())
-    return kept, np.array([column.get(int(j), int(j)) for j in views], dtype=np.int64)
+    return replace(kept, timings=wider.timings), np.array([column.get(int(j), int(j)) for j in views], dtype=np.int64)
+
+
+def _with_views(prep: Prepared, added: CandidateSet, reasons: dict[str, int], reachable: np.ndarray, reaches: list,
+                pending: list, columns: sp.csc_matrix, neighbours: int) -> Prepared:
+    """`prep` with the candidates `added` (their reachability `reasons` counted), of which those at `reachable`
+    join the pool with their `reaches`, IK branches still `pending` (where the pool keeps them) and matrix
+    `columns`; `neighbours`: the candidates around plans now among them."""
+    base = prep.candidates
+    cand = CandidateSet(base.name, np.concatenate([base.poses, added.poses]), _labels(base) + _labels(added))
+    return replace(prep, candidates=cand, neighbours=neighbours,
+                   candidate_reasons={k: n + reasons[k] for k, n in prep.candidate_reasons.items()},
+                   pool_index=np.concatenate([prep.pool_index, len(base) + np.asarray(reachable, dtype=int)]),
+                   pool_reach=prep.pool_reach + list(reaches),
+                   pool_pending=prep.pool_pending + tuple(pending) if prep.pool_pending else (),
+                   pool_matrix=sp.hstack([prep.pool_matrix, columns], format="csc"))
+
+
+def _labels(cand: CandidateSet) -> tuple[str, ...]:
+    """A label per candidate: the set's own, or "candidate i" where it has none."""
+    return cand.labels or tuple(f"candidate {i}" for i in range(len(cand)))

@@ -148,6 +148,7 @@ def _improve_by_mip(A: sp.csc_matrix, w: np.ndarray, greedy: CoverPlan, coverabl
     `u_rows`: the set cover Lagrangian's start, per row of A."""
     R, wm, group = merged_row_groups(A, w)
     u0 = _to_merged(u_rows, group, len(wm))
+    last_u: list = [None]  # set cover: the multipliers that raised the bound last, for the plan to carry
     M = R.tocsc()
     polish_deadline = time.time() + (deadline - time.time()) * _POLISH_SHARE
     scale = float(wm.mean())  # objective in "mean merged row" units suits HiGHS's tolerances
@@ -169,7 +170,6 @@ def _improve_by_mip(A: sp.csc_matrix, w: np.ndarray, greedy: CoverPlan, coverabl
             plan = finish_plan(w, views, gains, covered, objective="set_cover", bound=proof.bound, optimal=False,
                                solver="highs", t0=t0, method=proof.method)
             return replace(plan, multipliers=_to_rows(proof.u, group, w, wm))
-        last_u: list = [None]  # the multipliers that raised the bound last, for the plan to carry
         side = _keeping_u(set_cover_dual(dual, M, start, target, int(greedy.bound), u0=u0), last_u,
                           int(greedy.bound))  # start: greedy order
         latest = [int(greedy.bound)]
