@@ -39,8 +39,9 @@ class CoverPlan:
     # How the bound was proven: "greedy" (the (1-1/e) / online submodular bound), "counting" (view areas),
     # "lagrangian" (the LP dual by subgradient), "mip" (HiGHS's dual bound), "exhaustive" (covers all).
     bound_method: str = "greedy"
-    # Set cover by the Lagrangian: its multipliers behind the bound, one per row of the matrix (a later plan on
-    # more columns of the same rows may start from them: plan_views' multipliers); else None.
+    # Set cover: the multipliers that raised the Lagrangian's bound last (a core MIP may have raised it since),
+    # one per row of the matrix; a later plan on more or fewer columns of the same rows may start from them
+    # (plan_views' multipliers). None where no Lagrangian step raised the bound.
     multipliers: np.ndarray | None = None
 
 
