@@ -24,7 +24,7 @@ from vpdrake.mesh.workpieces import Workpiece
 from vpdrake.planning.motion import JointPath, order_and_connect
 from vpdrake.planning.movej import MotionParams
 from vpdrake.planning.sequencing import Sequence
-from vpdrake.planning.cover_plan import CoverPlan, InfeasibleTargetError, coverable_area
+from vpdrake.planning.cover_plan import CoverPlan, InfeasibleTargetError, coverable_area, union_mask
 from vpdrake.planning.prepared import Prepared, Progress
 from vpdrake.planning.refinement import REFINE_ROUNDS, keep_own_views, refine_around
 from vpdrake.planning.selection import plan_views
@@ -230,11 +230,12 @@ def _plan_pool(prep: Prepared, weights: np.ndarray, views: int | None, target: f
         raise VpdrakeError(f"coverage target cannot be met: {e}") from None
 
 
-def _better(new: CoverPlan, old: CoverPlan) -> bool:
-    """Whether `new` is the better plan: fewer views for a target, more area for a view budget."""
-    if new.objective == "set_cover":
-        return len(new.views) < len(old.views)
-    return new.covered_area > old.covered_area * (1.0 + 1e-9)
+def _better(views: np.ndarray, plan: CoverPlan, M, weights: np.ndarray) -> bool:
+    """Whether `views` (columns of M, which extends the plan's matrix) beat `plan`: fewer views for a target,
+    more area for a view budget."""
+    if plan.objective == "set_cover":
+        return len(views) < len(plan.views)
+    return float(weights[union_mask(M, views)].sum()) > plan.covered_area * (1.0 + 1e-9)
 
 
 def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, *, views: int | None = None,
@@ -247,10 +248,9 @@ def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, 
 
     planner "given": `candidates` are the views to take (a policy's); the reachable ones that add coverage
     are kept, and only ordering, paths and verification run. `refine_views`: for a plan not proven optimal,
-    rounds of views around its own (vpdrake.planning.refinement), then a second planning pass from the
-    result within `time_limit` again; its plan is kept only where it has fewer views (more coverage with K
-    views), and then a third pass proves its bound over the candidates and the plan's own views
-    (refinement.keep_own_views).
+    rounds of views around its own (vpdrake.planning.refinement.refine_around); where they find fewer views
+    (more coverage with K views), a second planning pass within `time_limit` goes on from them and proves its
+    bound over the candidates and the plan's own views (refinement.keep_own_views).
     """
     t0 = time.perf_counter()
     prep = prepare(config, workpiece, spec, candidates, progress, roll_search=roll_search,
@@ -276,17 +276,16 @@ def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, 
             raise VpdrakeError("--views must be at least 1")
         target = None if views is not None else coverage * areas["reachable"]
         cover = _plan_pool(prep, weights, views, target, planner, time_limit, candidates)
-        if refine_views and not cover.optimal:  # within the planner's stage: a few hundred views, seconds
-            wider, start = refine_around(prep, weights, cover, target, refine_views, time_limit)
-            again = _plan_pool(wider, weights, views, target, planner, time_limit, candidates, start=start,
-                               multipliers=cover.multipliers)
-            if _better(again, cover):
-                # The bound over the candidates and the plan's own views, from the second pass's multipliers.
-                own, start = keep_own_views(prep, wider, again.views)
-                proof = _plan_pool(own, weights, views, target, planner, time_limit, candidates, start=start,
-                                   multipliers=again.multipliers)
-                # Its seconds: all passes and the views around the first (plan.json planner.seconds).
-                prep, cover = own, replace(proof, seconds=time.perf_counter() - t1)
+        if refine_views and not cover.optimal:  # within the planner's stage: a few hundred views a round, seconds
+            wider, found = refine_around(prep, weights, cover, target, refine_views, time_limit)
+            if _better(found, cover, wider.pool_matrix, weights):
+                # The second pass: the search goes on from the views found and the bound is proven over the
+                # candidates and the plan's own views, from the first pass's multipliers.
+                own, start = keep_own_views(prep, wider, found)
+                again = _plan_pool(own, weights, views, target, planner, time_limit, candidates, start=start,
+                                   multipliers=cover.multipliers)
+                # Its seconds: both passes and the views around the first (plan.json planner.seconds).
+                prep, cover = own, replace(again, seconds=time.perf_counter() - t1)
     t2 = time.perf_counter()
     report("planner", 1, 1)
     chosen = [int(j) for j in cover.views]

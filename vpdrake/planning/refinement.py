@@ -18,16 +18,18 @@ import scipy.sparse as sp
 
 from vpdrake.coverage.matrix import build_visibility_matrix
 from vpdrake.planning.cover_plan import CoverPlan, union_mask
-from vpdrake.planning.greedy import CoverSearch, swap_search
+from vpdrake.planning.greedy import CoverSearch, lazy_greedy, swap_search
 from vpdrake.planning.prepared import Prepared
 from vpdrake.views.candidates import CandidateSet
 from vpdrake.views.neighbours import neighbour_views
 from vpdrake.views.reachability import count_reasons
 from vpdrake.views.roll_search import search_rolls
 
-# Rounds of views around a plan not proven optimal (plan_inspection's refine_views, the CLI's --refine-views):
-# workpiece_1's 15-view cover came in the second, abc_mesh_1_scale_4's 23 in the first.
+# Rounds in a row without a cover of fewer views before the views around a plan stop (plan_inspection's
+# refine_views, the CLI's --refine-views): abc_mesh_1_scale_4 24 -> 23 -> 22 -> 21 -> 20 views took 1-2 rounds each.
 REFINE_ROUNDS = 3
+# The views around a plan stop past this many times --time-limit (checked between rounds; each takes seconds).
+_TIME_SHARE = 2.0
 # Share of --time-limit that each swap polish around a refinement may take (the planner's own polish: a third).
 _POLISH_SHARE = 1 / 3
 # Share of --time-limit that each refinement round's cover search may take.
@@ -60,38 +62,52 @@ def refine_pool(prep: Prepared, views: np.ndarray) -> Prepared:
 
 
 def refine_around(prep: Prepared, weights: np.ndarray, cover: CoverPlan, target: float | None, rounds: int,
-            time_limit: float) -> tuple[Prepared, np.ndarray]:
-    """(The pool with views around the plan's, the selection a new plan starts from) for a plan not proven optimal.
+                  time_limit: float) -> tuple[Prepared, np.ndarray]:
+    """(The pool with views around the plan's, the best selection found in it) for a plan not proven optimal.
 
-    With a target, the selection that matters is the cover's best n - 1 views (swap-polished), which fall
-    short: each round adds the views around those not refined around yet (the cover's too, in the first)
-    and polishes the selection with them, until it reaches the target (then the start: a cover of one
-    view fewer) or the rounds run out (the start: the cover). With K views: the plan's views, polished.
-    A cover not proven optimal has two views or more (one view is optimal wherever a view is needed).
+    With a target, the selection that matters is the incumbent cover's best n - 1 views (swap-polished),
+    which fall short: each round adds the views around those not refined around yet (the cover's too) and
+    polishes the selection with them; once it reaches the target it is the new cover and the rounds aim one
+    view below it. They stop after `rounds` rounds in a row without a cover of fewer views, or past
+    `_TIME_SHARE` x `time_limit`; the result is the last cover (the plan's, if none was found). With K views:
+    `rounds` rounds polishing the plan's views. A cover not proven optimal has two views or more (one view
+    is optimal wherever a view is needed); at a cover of one view the rounds stop.
     """
     polish = lambda p, sel: swap_search(p.pool_matrix, weights, sel, time.time() + _POLISH_SHARE * time_limit)  # noqa: E731
-    sel = cover.views if target is None else polish(prep, cover.views[:-1])
-    around = np.union1d(cover.views, sel)
+    stop = time.time() + _TIME_SHARE * time_limit
+    best = np.asarray(cover.views, dtype=np.int64)
+    sel = best if target is None else polish(prep, best[:-1])
+    around = np.union1d(best, sel)
     done: set[int] = set()
-    for _ in range(rounds):
+    idle = 0
+    while idle < rounds and time.time() < stop:
         new = np.array([j for j in around if int(prep.pool_index[j]) not in done], dtype=np.int64)
         if len(new) == 0:
             break
         done.update(int(i) for i in prep.pool_index[new])
         prep = refine_pool(prep, new)
         sel = polish(prep, sel)
-        if target is not None:
-            if weights[union_mask(prep.pool_matrix, sel)].sum() >= target:
-                return prep, sel
+        idle += 1
+        if target is None:
+            around = sel
+            continue
+        found = sel if weights[union_mask(prep.pool_matrix, sel)].sum() >= target else None
+        if found is None:
             # Perturbed and polished for a while: what the new views allow beyond the nearest local optimum.
             # (The search looks below the cover it is given, from all but its last view: sel and one more.)
             search = CoverSearch(prep.pool_matrix, weights, target, np.append(sel, sel[0]))
             found = search.run(time.time() + _SEARCH_SHARE * time_limit)
-            if found is not None:
-                return prep, found
             sel = search.current
-        around = sel
-    return prep, (sel if target is None else cover.views)
+        if found is not None:  # the new cover, in greedy order: its last view adds least, the next aim drops it
+            best = np.asarray(lazy_greedy(prep.pool_matrix, weights, candidates=found)[0], dtype=np.int64)
+            idle = 0
+            if len(best) < 2:
+                break
+            sel = polish(prep, best[:-1])
+            around = np.union1d(best, sel)
+        else:
+            around = sel
+    return prep, (sel if target is None else best)
 
 
 def keep_own_views(base: Prepared, wider: Prepared, views: np.ndarray) -> tuple[Prepared, np.ndarray]:
