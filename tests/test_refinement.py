@@ -3,13 +3,18 @@ columns against rendering, the new views' joints by forward kinematics, and a re
 
 from __future__ import annotations
 
+import itertools
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
 from vpdrake.cell.config import CellConfig
 from vpdrake.cell.sensor import load_sensor_spec
 from vpdrake.mesh.workpieces import load_workpiece
 from vpdrake.planning.pipeline import plan_inspection, prepare
+from vpdrake.planning import refinement
 from vpdrake.planning.refinement import keep_own_views, refine_pool
 from vpdrake.planning.selection import plan_views
 from vpdrake.robot.ur_kinematics import fk
@@ -83,3 +88,43 @@ def test_a_refined_plan_has_fewer_views_or_is_the_plain_one(flange):
     # The candidates: the plain plan's and the refined plan's own views from around it, no others.
     assert len(refined.prepared.candidates) == len(plain.prepared.candidates) + refined.prepared.neighbours
     assert refined.prepared.neighbours <= len(refined.views)
+
+
+def _toy_pool(columns: list[set[int]], n_rows: int) -> SimpleNamespace:
+    """A pool of the given columns (row sets), each its own candidate: what refine_around reads of a Prepared."""
+    M = sp.csc_matrix((np.ones(sum(map(len, columns)), dtype=bool),
+                       (np.array([r for c in columns for r in sorted(c)], dtype=np.int64),
+                        np.repeat(np.arange(len(columns)), [len(c) for c in columns]))),
+                      shape=(n_rows, len(columns)))
+    return SimpleNamespace(pool_index=np.arange(len(columns)), pool_matrix=M)
+
+
+def test_the_rounds_go_on_below_each_cover_they_find(monkeypatch):
+    """A 4-view cover whose views have wider neighbours: the rounds find 3 views, then 2 around those, which
+    brute force says is the fewest of all the columns; none are found where the neighbours add nothing."""
+    base = [set(range(0, 3)), set(range(3, 6)), set(range(6, 9)), set(range(9, 12))]
+    # Around view 0: rows 0-5; around view 2: rows 6-11; around those, nothing new.
+    around = {0: [set(range(0, 6))], 2: [set(range(6, 12))]}
+    revealed: list[list[int]] = []
+
+    def fake_refine(prep, views):
+        cols = [set(prep.pool_matrix[:, j].nonzero()[0]) for j in range(prep.pool_matrix.shape[1])]
+        added = [c for j in views for c in around.get(int(j), [])]
+        revealed.append(sorted(int(j) for j in views))
+        return _toy_pool(cols + added, 12)
+
+    monkeypatch.setattr(refinement, "refine_pool", fake_refine)
+    w = np.ones(12)
+    wider, best = refinement.refine_around(_toy_pool(base, 12), w, SimpleNamespace(views=np.arange(4)), 12.0,
+                                           rounds=2, time_limit=1.0)
+    M = wider.pool_matrix
+    assert np.all(M[:, best].sum(axis=1) > 0)  # the cover reaches the target (all 12 rows)
+    fewest = min(k for k in range(1, M.shape[1] + 1)
+                 for c in itertools.combinations(range(M.shape[1]), k) if np.all(M[:, list(c)].sum(axis=1) > 0))
+    assert len(best) == fewest == 2 and len(revealed) >= 2  # two covers found, one round each at least
+    # Neighbours that add nothing: the rounds stop after `rounds` rounds, and the plan's own cover comes back.
+    around.clear()
+    revealed.clear()
+    wider, best = refinement.refine_around(_toy_pool(base, 12), w, SimpleNamespace(views=np.arange(4)), 12.0,
+                                           rounds=2, time_limit=1.0)
+    assert sorted(best) == [0, 1, 2, 3] and 1 <= len(revealed) <= 2
