@@ -35,10 +35,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--candidates", choices=CANDIDATE_SETS, default="surface", help="candidate view set")
     p.add_argument("--time-limit", type=positive_seconds, default=10.0, metavar="S",
                    help="planner time limit (s), per planning pass (a plan not proven optimal gets a second one "
-                        "with the views around its own, --refine-views)")
+                        "with the views around its own, --refine-views, which take at most twice S)")
     p.add_argument("--refine-views", type=non_negative_int, default=REFINE_ROUNDS, metavar="N",
-                   help=f"rounds of candidate views around the views of a plan not proven optimal, planned again "
-                        f"from it (default {REFINE_ROUNDS}; 0: off)")
+                   help=f"for a plan not proven optimal, candidate views around its views, round by round, until N "
+                        f"rounds in a row find no plan of fewer views (default {REFINE_ROUNDS}; 0: off)")
     p.add_argument("--out", default=None, metavar="DIR", help="output folder (default programs/<workpiece>)")
     p.add_argument("--meshcat", action="store_true", help="show the planned views in Meshcat")
     p.add_argument("--occlusion", choices=METHODS, default="rays",
