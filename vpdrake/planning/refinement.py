@@ -1,11 +1,12 @@
 """Views around a plan not proven optimal: more candidates where its views sit, and the start of a second pass.
 
 A plan's views sit on the candidates' grid of directions and positions; on the seed's meshes its best n - 1
-views fall short of the target by a hair, and views between the grid's nodes carry them past it
-(workpiece_1 16 -> 15 views, abc_mesh_1_scale_4 24 -> 22; docs/planning-at-scale.md). `refine_pool` adds
-the reachable views around given pool views (vpdrake.views.neighbours) to a prepared pool; `refine_around`
-runs the rounds for a plan and says where a second planning pass starts; `keep_own_views` leaves out again
-the views tried that its plan does not use, for the pass that proves the bound.
+views fall short of the target by a hair, and views between the grid's nodes carry them past it, and so
+again below each cover found (workpiece_1 16 -> 15 or 14 views, abc_mesh_1_scale_4 24 -> 20;
+docs/planning-at-scale.md). `refine_pool` adds the reachable views around given pool views
+(vpdrake.views.neighbours) to a prepared pool; `refine_around` runs the rounds for a plan and says where
+the second planning pass starts; `keep_own_views` leaves out again the views tried that its plan does not
+use, for that pass, which proves the bound.
 """
 
 from __future__ import annotations
