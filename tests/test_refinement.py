@@ -90,6 +90,18 @@ def test_a_refined_plan_has_fewer_views_or_is_the_plain_one(flange):
     assert refined.prepared.neighbours <= len(refined.views)
 
 
+def test_a_refined_k_view_plan_covers_more_with_as_many_views(flange):
+    """Greedy's 3 views of most coverage with and without the rounds around them: still 3 views, verified, and
+    more area by the replay's rendering (0.724 -> 0.753 of the reachable area here), the candidates only the
+    plain plan's and the refined plan's own views."""
+    plain = plan_inspection(*flange, views=3, planner="greedy", refine_views=0)
+    refined = plan_inspection(*flange, views=3, planner="greedy", refine_views=2)
+    assert len(plain.views) == len(refined.views) == 3 and all(refined.verified.values())
+    assert refined.coverage["reachable"] > plain.coverage["reachable"] + 0.01
+    assert len(refined.prepared.candidates) == len(plain.prepared.candidates) + refined.prepared.neighbours
+    assert refined.prepared.neighbours <= 3
+
+
 def _toy_pool(columns: list[set[int]], n_rows: int) -> SimpleNamespace:
     """A pool of the given columns (row sets), each its own candidate: what refine_around reads of a Prepared."""
     M = sp.csc_matrix((np.ones(sum(map(len, columns)), dtype=bool),
