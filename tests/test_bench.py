@@ -31,10 +31,14 @@ def test_bench_quick(tmp_path):
                 "visibility_views_per_s", "plan_seconds_default", "quality", "scaling"):
         assert key in res, key
     assert res["quality"] and res["scaling"]
+    # The quality stage's plan row: the cold command's figures (the README's plan-quality table).
+    row = res["quality"]["flange"]["plan"]
+    assert {"views", "bound", "gap", "method", "reachable_share", "seconds", "cycle_s"} <= set(row)
+    assert row["bound"] <= row["views"] and abs(row["gap"] - (row["views"] - row["bound"]) / row["views"]) < 1e-9
     values = []
     _numbers("", {k: v for k, v in res.items() if k not in ("machine", "quick", "stages")}, values)
     for name, v in values:
-        if name.endswith((".workpiece", ".dqn_config", ".backend", ".bound_method")):
+        if name.endswith((".workpiece", ".dqn_config", ".backend", ".bound_method", ".plan.part", ".plan.method")):
             assert isinstance(v, str)
         elif name.endswith(".gap"):
             assert 0 <= v <= 1, name

@@ -171,7 +171,9 @@ def _subdivided_default(triangles: int, folder: Path) -> Path:
 
 
 def quality_figures(parts: list[tuple[str, tuple | None]], ks: tuple[int, ...], time_limit: float) -> dict:
-    """Per part: greedy and ILP coverage at each K, views for 95 % / 99 % of the inspectable area."""
+    """Per part: greedy and ILP coverage at each K, views for 95 % / 99 % of the inspectable area, and the cold
+    `vpdrake plan` as typed (the README's plan-quality row: views, bound, gap, reachable share, seconds, cycle)."""
+    from vpdrake.bench.plans import plan_row
     from vpdrake.cell.config import CellConfig
     from vpdrake.mesh.workpieces import load_workpiece
     from vpdrake.planning.pipeline import prepare
@@ -207,6 +209,8 @@ def quality_figures(parts: list[tuple[str, tuple | None]], ks: tuple[int, ...], 
             row[f"cover_{int(target * 100)}_reachable"] = {"views": len(cover.views), "bound": cover.bound,
                                                            "gap": cover.gap, "bound_method": cover.bound_method,
                                                            "seconds": cover.seconds}
+        # The first pass on the pool above; the command's plan goes on with the views around it (#16).
+        row["plan"] = plan_row(str(name), pose)
         out[Path(str(name)).stem] = row
     return out
 
