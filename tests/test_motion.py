@@ -416,6 +416,29 @@ def test_order_and_connect_matches_brute_force(bracket_checker):
     assert seq.duration == pytest.approx(best, rel=1e-9)
 
 
+def test_an_ordering_again_prices_the_moves_it_planned(bracket_checker, monkeypatch):
+    """The pipeline orders again where a view must keep its branch: with the first ordering's moves (`vias`) it
+    plans none of them again, knows their times from the start, and ends at the same tour and cycle."""
+    from vpdrake.planning import motion
+    from vpdrake.robot.ur_kinematics import Q_HOME
+
+    qa, qb, extra = _three_views(bracket_checker)
+    views = [qa[None], qb[None], extra[None]]
+    params = MotionParams.from_cell(CellConfig())
+    vias: dict = {}
+    first, _ = motion.order_and_connect(bracket_checker, Q_HOME, views, params, vias=vias)
+    assert any(found for found in vias.values())  # a colliding move was planned (the case's point)
+    real, calls = motion.connect, []
+    monkeypatch.setattr(motion, "connect", lambda *a, **k: calls.append(a[1:3]) or real(*a, **k))
+    rounds = []
+    real_order = motion.order_views
+    monkeypatch.setattr(motion, "order_views", lambda *a, **k: rounds.append(1) or real_order(*a, **k))
+    again, path = motion.order_and_connect(bracket_checker, Q_HOME, views, params, vias=vias)
+    assert calls == [] and len(rounds) == 1  # every move of its tour priced before its first round
+    assert tuple(again.order) == tuple(first.order) and again.duration == pytest.approx(first.duration, rel=1e-12)
+    assert path.timeline.cycle["total_s"] == pytest.approx(again.duration, rel=1e-12)
+
+
 def test_the_ordering_keeps_its_fastest_rounds_tour(bracket_checker, monkeypatch):
     """A re-ordering round that returns a slower tour than an earlier round (as OR-Tools on a shorter time
     share can) does not replace it: the kept tour is the fastest by its moves' planned times, and its

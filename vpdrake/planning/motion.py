@@ -265,11 +265,32 @@ _REORDER_BUDGET = 1.0
 _MIN_REORDER_S = 0.2
 
 
+def _known_detours(cache: dict, q_home: np.ndarray, branches: list[np.ndarray],
+                   params: MotionParams) -> dict[tuple[int, int, int, int], float]:
+    """The planned times of the moves in `cache` between these nodes ((view, branch), home (-1, -1)) that
+    collide straight: their via chain's, or _NO_PATH_S where none was found."""
+    node = {np.asarray(q_home, dtype=float).tobytes(): (-1, -1)}
+    for v, qs in enumerate(branches):
+        for b, q in enumerate(qs):
+            node.setdefault(q.tobytes(), (v, b))
+    detours = {}
+    for (ka, kb), found in cache.items():
+        a, b = node.get(ka), node.get(kb)
+        if a is None or b is None or (found is not None and len(found) == 0):  # not these, or free straight
+            continue
+        qa, qb = np.frombuffer(ka), np.frombuffer(kb)
+        detours[(*a, *b)] = _NO_PATH_S if found is None else _chain_time([qa, *found, qb], params)
+    return detours
+
+
 def order_and_connect(checker, q_home: np.ndarray, branches: list[np.ndarray], params: MotionParams, *,
-                      time_limit: float = 5.0, seed: int = 0, max_rounds: int = 12) -> tuple[Sequence, JointPath]:
+                      time_limit: float = 5.0, seed: int = 0, max_rounds: int = 12,
+                      vias: dict | None = None) -> tuple[Sequence, JointPath]:
     """Order the views (branch per view) for the least cycle time, with every colliding move at its planned time.
 
-    Each branch also enters with its copies a full base or wrist-3 turn away (the same pose).
+    Each branch also enters with its copies a full base or wrist-3 turn away (the same pose). `vias`: the
+    moves planned so far, keyed by their two configurations (plan_joint_path's cache; filled here): an
+    ordering of the same views again, some with fewer branches, prices the moves it knows from the start.
 
     Straight movej times are lower bounds of any via chain's (movej time is subadditive), so ordering
     on them, planning the tour's colliding moves, pricing those at their via chain's time and
@@ -279,8 +300,8 @@ def order_and_connect(checker, q_home: np.ndarray, branches: list[np.ndarray], p
     q_home = np.asarray(q_home, dtype=float)
     lo, hi = np.asarray(UR10E.q_lower), np.asarray(UR10E.q_upper)
     branches = [turn_variants(b, lo, hi) for b in branches]
-    detours: dict[tuple[int, int, int, int], float] = {}
-    cache: dict = {}
+    cache: dict = {} if vias is None else vias
+    detours = _known_detours(cache, q_home, branches, params)
     left = _REORDER_BUDGET * time_limit
     best: tuple[float, Sequence] | None = None  # the tour of least movej time with every move planned
     for r in range(max_rounds):

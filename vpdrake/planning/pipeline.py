@@ -293,8 +293,10 @@ def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, 
                  else prep.pool_reach[j]).branches for j in chosen]
     motion = MotionParams.from_cell(config)
     renders = lambda d, n: report("verification", d, n)  # noqa: E731
+    vias: dict = {}  # the moves planned, for an ordering redone below
     report("ordering", 0, 1)
-    seq, path = order_and_connect(prep.checker, Q_HOME, branches, motion, time_limit=min(5.0, time_limit))
+    seq, path = order_and_connect(prep.checker, Q_HOME, branches, motion, time_limit=min(5.0, time_limit),
+                                  vias=vias)
     report("ordering", 1, 1)
     # Verification: the ordered joints re-rendered in the cell, the path's collisions and the joint limits.
     report("verification", 0, len(seq.joints))
@@ -307,7 +309,8 @@ def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, 
         for j in lost:
             branches[j] = prep.pool_reach[chosen[j]].q[None, :]
         report("ordering", 0, 1)
-        seq, path = order_and_connect(prep.checker, Q_HOME, branches, motion, time_limit=min(5.0, time_limit))
+        seq, path = order_and_connect(prep.checker, Q_HOME, branches, motion, time_limit=min(5.0, time_limit),
+                                      vias=vias)
         report("ordering", 1, 1)
         report("verification", 0, len(seq.joints))
         replay, covered, masks = replay_views(prep.engine, basis, seq.joints, renders)
