@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from vpdrake.bench.tables import bench_parts
+
 SEED_STEPS_PER_S = 3.0
 
 
@@ -371,16 +373,6 @@ def _growth(cases: list[dict]) -> dict:
            "seconds_vs_candidates_exponent": slope(by_cand, "candidates", "seconds"),
            "peak_rss_vs_triangles_exponent": slope(by_tri, "triangles", "peak_rss_mb")}
     return {k: v for k, v in out.items() if v is not None}
-
-
-def bench_parts(quick: bool) -> list[tuple[str, tuple | None]]:
-    """The bundled parts, and the seed's two meshes at its poses where they are present."""
-    from vpdrake.mesh.workpieces import bundled_names, comparison_parts
-
-    if quick:
-        return [("flange", None)]
-    bundled = set(bundled_names())
-    return [(name, pose) for name, pose in comparison_parts() if name in bundled or Path(name).is_file()]
 
 
 STAGES = ("env", "coverage", "visibility", "plan", "quality", "dqn", "scaling")

@@ -8,7 +8,15 @@ import platform
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from vpdrake.bench.suite import bench_parts
+
+def bench_parts(quick: bool) -> list[tuple[str, tuple | None]]:
+    """The bundled parts, and the seed's two meshes at its poses where they are present."""
+    from vpdrake.mesh.workpieces import bundled_names, comparison_parts
+
+    if quick:
+        return [("flange", None)]
+    bundled = set(bundled_names())
+    return [(name, pose) for name, pose in comparison_parts() if name in bundled or Path(name).is_file()]
 
 
 def part_arguments(prog: str, doc: str, argv: Sequence[str] | None,
