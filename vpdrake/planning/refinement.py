@@ -74,10 +74,12 @@ def refine_around(prep: Prepared, weights: np.ndarray, cover: CoverPlan, target:
     `rounds` rounds polishing the plan's views. A cover not proven optimal has two views or more (one view
     is optimal wherever a view is needed); at a cover of one view the rounds stop.
     """
-    polish = lambda p, sel: swap_search(p.pool_matrix, weights, sel, time.time() + _POLISH_SHARE * time_limit)  # noqa: E731
+    def polish(p: Prepared, R: sp.csr_matrix, sel: np.ndarray) -> np.ndarray:
+        return swap_search(p.pool_matrix, weights, sel, time.time() + _POLISH_SHARE * time_limit, R)
+
     stop = time.time() + _TIME_SHARE * time_limit
     best = np.asarray(cover.views, dtype=np.int64)
-    sel = best if target is None else polish(prep, best[:-1])
+    sel = best if target is None else polish(prep, prep.pool_matrix.tocsr(), best[:-1])
     around = np.union1d(best, sel)
     done: set[int] = set()
     idle = 0
@@ -87,7 +89,10 @@ def refine_around(prep: Prepared, weights: np.ndarray, cover: CoverPlan, target:
             break
         done.update(int(i) for i in prep.pool_index[new])
         prep = refine_pool(prep, new)
-        sel = polish(prep, sel)
+        # The pool's rows once a round, for its polishes and search (each would convert them again: 0.46 s
+        # on abc_mesh_1_scale_4's 31 M entries, two or three times a round).
+        R = prep.pool_matrix.tocsr()
+        sel = polish(prep, R, sel)
         idle += 1
         if target is None:
             around = sel
@@ -96,7 +101,7 @@ def refine_around(prep: Prepared, weights: np.ndarray, cover: CoverPlan, target:
         if found is None:
             # Perturbed and polished for a while: what the new views allow beyond the nearest local optimum.
             # (The search looks below the cover it is given, from all but its last view: sel and one more.)
-            search = CoverSearch(prep.pool_matrix, weights, target, np.append(sel, sel[0]))
+            search = CoverSearch(prep.pool_matrix, weights, target, np.append(sel, sel[0]), R)
             found = search.run(time.time() + _SEARCH_SHARE * time_limit)
             sel = search.current
         if found is not None:  # the new cover, in greedy order: its last view adds least, the next aim drops it
@@ -104,7 +109,7 @@ def refine_around(prep: Prepared, weights: np.ndarray, cover: CoverPlan, target:
             idle = 0
             if len(best) < 2:
                 break
-            sel = polish(prep, best[:-1])
+            sel = polish(prep, R, best[:-1])
             around = np.union1d(best, sel)
         else:
             around = sel
