@@ -311,3 +311,32 @@ def test_the_line_is_said_once_when_the_grace_runs_out_while_it_is_printed(tmp_p
                          timeout=60)
     assert res.returncode == 128 + signum, res.stderr
     assert res.stderr == interrupted_line(signum) + "\n"
+
+
+def test_the_emergency_exit_kills_a_child_started_during_its_first_pass(monkeypatch):
+    """The main thread runs on while the watchdog kills its children, and may start another (a pool worker,
+    spawned once the one it waited on is killed): the next pass kills it too. Here the second child is hidden
+    from the first pass's snapshot, as one started just after it would be."""
+    import vpdrake.cli.interrupts as interrupts
+
+    popens = [subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"]) for _ in range(2)]
+    procs = [psutil.Process(p.pid) for p in popens]
+    snapshots = [[procs[0]], [procs[1]], []]
+    taken: list[bool] = []
+
+    def children() -> list[psutil.Process]:
+        taken.append(True)
+        return snapshots[min(len(taken), len(snapshots)) - 1]
+
+    monkeypatch.setattr(interrupts, "_children", children)
+    try:
+        interrupts.kill_children()
+    finally:
+        monkeypatch.undo()
+        alive = [p.is_running() and p.status() != psutil.STATUS_ZOMBIE for p in procs]
+        for p in popens:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    assert alive == [False, False]
+    assert taken == [True, True, True]  # a pass per snapshot, until one finds no child

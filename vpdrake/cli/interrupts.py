@@ -54,20 +54,32 @@ class _Line:
                 self._said = True
 
 
-def kill_children() -> None:
-    """Kill every process this one started (visibility workers, the HiGHS worker) and their children."""
+def kill_children(passes: int = 5) -> None:
+    """Kill every process this one started (visibility workers, the HiGHS worker) and their children, pass after
+    pass while any are left: the main thread runs on meanwhile and may have started another, which, its start-up
+    data cut off by the exit, would print a traceback (a pool worker spawned while the first pass killed one)."""
+    import psutil
+
+    for _ in range(passes):
+        children = _children()
+        if not children:
+            return
+        for child in children:
+            try:
+                child.kill()
+            except psutil.Error:
+                pass
+        psutil.wait_procs(children, timeout=1.0)
+
+
+def _children() -> list:
+    """This process's children and theirs (psutil.Process), now; none where psutil cannot tell."""
     import psutil
 
     try:
-        children = psutil.Process().children(recursive=True)
+        return psutil.Process().children(recursive=True)
     except psutil.Error:
-        return
-    for child in children:
-        try:
-            child.kill()
-        except psutil.Error:
-            pass
-    psutil.wait_procs(children, timeout=1.0)
+        return []
 
 
 def _emergency_exit(signum: int, say: Callable[[int], None]) -> None:
@@ -79,6 +91,7 @@ def _emergency_exit(signum: int, say: Callable[[int], None]) -> None:
         else:
             path.unlink(missing_ok=True)
     say(signum)
+    kill_children()  # any started since the first passes (the main thread still runs)
     os._exit(128 + signum)
 
 
