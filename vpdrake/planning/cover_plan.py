@@ -139,19 +139,13 @@ def merge_identical_rows(A, weights) -> tuple[sp.csc_matrix, np.ndarray]:
 
     Returns the (n_merged, n_views) bool CSC matrix and its (n_merged,) weights, rows in first-seen order.
     """
-    R, merged_w = merged_rows(A, weights)
+    R, merged_w, _ = merged_row_groups(A, weights)
     return R.tocsc(), merged_w
 
 
-def merged_rows(A, weights) -> tuple[sp.csr_matrix, np.ndarray]:
-    """`merge_identical_rows` with the merged matrix in CSR, for a caller that needs it both ways (one
-    conversion fewer: 0.5 s on the largest parts)."""
-    R, merged_w, _ = merged_row_groups(A, weights)
-    return R, merged_w
-
-
 def merged_row_groups(A, weights) -> tuple[sp.csr_matrix, np.ndarray, np.ndarray]:
-    """`merged_rows` and, per row of A, the merged row it went into (-1: dropped)."""
+    """`merge_identical_rows` with the merged matrix in CSR, for a caller that needs it both ways (one
+    conversion fewer: 0.5 s on the largest parts), and, per row of A, the merged row it went into (-1: dropped)."""
     A = canonical_matrix(A)
     w = sample_weights(weights, A.shape[0])
     R = A.tocsr()
