@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 from vpdrake.cli.common import (add_cell_args, add_workpiece_args, load_setup, non_negative_int, positive_int,
                                 positive_seconds, unit_fraction, with_build_estimate)
 from vpdrake.cli.escape import printable
+from vpdrake.cli.json_out import JsonSink, add_json_argument, json_output
 from vpdrake.util.errors import VpdrakeError
 
 if TYPE_CHECKING:
@@ -48,6 +49,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "(pose:, matrix: or flip: per setup); default: one setup, the part as given")
     p.add_argument("--out", default=None, metavar="DIR", help="output folder (default programs/<workpiece>)")
     p.add_argument("--meshcat", action="store_true", help="show the planned views in Meshcat")
+    add_json_argument(p, "plan.json (a multi-setup plan: its top plan.json)", bare=True)
     p.add_argument("--occlusion", choices=METHODS, default="rays",
                    help="how the visibility matrix decides occlusion: rays from each camera to each sample "
                         "(default), or Drake's rendered depth images (slower); the views are verified by rendering")
@@ -64,14 +66,15 @@ def run(args: argparse.Namespace) -> int:
     # Started first: it imports matplotlib while this process imports the rest and plans.
     report = ReportJob.start()
     try:
-        return _plan(args, report)
+        with json_output(args.json) as sink:
+            return _plan(args, report, sink)
     finally:
         if report is not None:
             report.close()
 
 
-def _plan(args: argparse.Namespace, report: ReportJob | None) -> int:
-    """`run` with report.png's drawing process started (None: report.png is drawn here)."""
+def _plan(args: argparse.Namespace, report: ReportJob | None, sink: JsonSink) -> int:
+    """`run` with report.png's drawing process started (None: report.png is drawn here); plan.json to `sink`."""
     from vpdrake.cli.progress import stage_progress
     from vpdrake.util.cluster import backend_for
     from vpdrake.coverage.scoring import seed_voxel_coverage
@@ -112,7 +115,9 @@ def _plan(args: argparse.Namespace, report: ReportJob | None) -> int:
     if args.setups is not None:
         from vpdrake.cli.setups_plan import plan_over_setups
 
-        return plan_over_setups(args, config, workpiece, spec, out, coverage, policy)
+        status = plan_over_setups(args, config, workpiece, spec, out, coverage, policy)
+        sink.write_file(out / "plan.json")
+        return status
     progress, close = stage_progress()
     # On Ray the build's processes are its actors; here, this one and its helpers.
     progress = with_build_estimate(progress, len(workpiece.mesh.faces), args.occlusion,
@@ -187,6 +192,7 @@ def _plan(args: argparse.Namespace, report: ReportJob | None) -> int:
           f"{sum(w.kind == 'via' for w in plan.path.waypoints)} via-points; verified reachable and collision free")
     for f in files:
         print(f"wrote {printable(f)}")
+    sink.write_file(out / "plan.json")
     return 0
 
 
