@@ -61,7 +61,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
     from vpdrake.rl.generalist.evaluation import evaluate_on_part
     from vpdrake.rl.generalist.planning import (action_directions, load_model_sha256, model_file, prepare_actions,
                                                 prepare_lazy)
-    from vpdrake.util.atomic import write_json_atomic
+    from vpdrake.cli.json_out import json_output
 
     if args.views is None or args.views < 1:
         raise VpdrakeError("the generalist needs --views K (K >= 1), the budget all planners are compared at")
@@ -72,21 +72,21 @@ def run_evaluate(args: argparse.Namespace) -> int:
     policy, digest = load_model_sha256(path, trust=getattr(args, "trust_model", False))
     setup_args = argparse.Namespace(workpiece=args.workpiece, units=args.units, pose=args.pose, cell=None,
                                     camera=None, no_noise=True, seed=0, sensor=None, on_table=False)
-    config, workpiece, spec = load_setup(setup_args)
-    n = action_directions(policy)
-    prepared = prepare_actions(config, workpiece, spec, n)
-    if not prepared.mask.any():
-        raise VpdrakeError(f"the robot reaches none of the {len(prepared.mask)} views of {workpiece.name}; move the "
-                           "part closer to the robot (--pose) or check its units (--units mm)")
-    lazy = lambda: prepare_lazy(config, workpiece, spec, n)  # noqa: E731
-    result = evaluate_on_part(policy, prepared, [args.views], lazy=lazy)[args.views]
-    result.update(model=str(path), model_sha256=digest, workpiece=workpiece.name,
-                  pose_xyzrpy=list(workpiece.pose_xyzrpy))
-    p, g, u, r = result["policy"], result["greedy"], result["uniform"], result["random"]
-    print(f"{workpiece.name}, K = {args.views}, {result['reachable_actions']} of {result['actions']} actions reachable "
-          f"(coverage of the inspectable area; seconds of planning, reachability included)")
-    print(f"policy {p['coverage']:.4f} in {p['seconds']:.1f} s; greedy {g['coverage']:.4f} in {g['seconds']:.1f} s; "
-          f"uniform {u['coverage']:.4f}; random {r['coverage']:.4f} +- {r['std']:.4f}")
-    if args.json:
-        write_json_atomic(args.json, result)
+    with json_output(args.json) as sink:
+        config, workpiece, spec = load_setup(setup_args)
+        n = action_directions(policy)
+        prepared = prepare_actions(config, workpiece, spec, n)
+        if not prepared.mask.any():
+            raise VpdrakeError(f"the robot reaches none of the {len(prepared.mask)} views of {workpiece.name}; move the "
+                               "part closer to the robot (--pose) or check its units (--units mm)")
+        lazy = lambda: prepare_lazy(config, workpiece, spec, n)  # noqa: E731
+        result = evaluate_on_part(policy, prepared, [args.views], lazy=lazy)[args.views]
+        result.update(model=str(path), model_sha256=digest, workpiece=workpiece.name,
+                      pose_xyzrpy=list(workpiece.pose_xyzrpy))
+        p, g, u, r = result["policy"], result["greedy"], result["uniform"], result["random"]
+        print(f"{workpiece.name}, K = {args.views}, {result['reachable_actions']} of {result['actions']} actions reachable "
+              f"(coverage of the inspectable area; seconds of planning, reachability included)")
+        print(f"policy {p['coverage']:.4f} in {p['seconds']:.1f} s; greedy {g['coverage']:.4f} in {g['seconds']:.1f} s; "
+              f"uniform {u['coverage']:.4f}; random {r['coverage']:.4f} +- {r['std']:.4f}")
+        sink.write(result)
     return 0

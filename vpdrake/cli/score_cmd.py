@@ -6,6 +6,7 @@ import argparse
 
 from vpdrake.cli.common import add_cell_args, add_workpiece_args, load_setup, with_build_estimate
 from vpdrake.cli.escape import printable
+from vpdrake.cli.json_out import add_json_argument, is_stdout, json_output
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -16,42 +17,38 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="sensor optical frames in the world, x,y,z,qx,qy,qz,qw (+z along the optical axis)")
     p.add_argument("--convention", choices=("optical", "seed"), default="optical",
                    help="seed: the file's frames have +x out of the lens (the seed's files)")
-    p.add_argument("--json", default=None, metavar="OUT", help="write the result as JSON")
+    add_json_argument(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from vpdrake.util.atomic import write_json_atomic
     from vpdrake.cli.progress import stage_progress
     from vpdrake.coverage.scoring import score_poses
     from vpdrake.exports.poses_csv import read_poses_csv
     from vpdrake.planning.pipeline import prepare
 
-    from vpdrake.cli.checks import check_output_file
-
     poses = read_poses_csv(args.poses, convention=args.convention)
-    if args.json:
-        check_output_file(args.json)
-    config, workpiece, spec = load_setup(args)
-    progress, close = stage_progress()
-    progress = with_build_estimate(progress, len(workpiece.mesh.faces))
-    try:
-        prep = prepare(config, workpiece, spec, "surface", progress=progress)
-        result = score_poses(prep.engine, prep.basis, poses, prep.checker.check_many(poses), progress=progress)
-    finally:
-        close()
-    print(f"{'pose':>4} {'reach':<13} {'gain':>7} {'reachable':>9} {'inspect.':>8} {'total':>7}")
-    for p in result.poses:
-        c = p.coverage
-        print(f"{p.index:>4} {p.reason:<13} {p.gain:>7.4f} {c['reachable']:>9.4f} {c['inspectable']:>8.4f} "
-              f"{c['total_area']:>7.4f}")
-    a, c = result.areas, result.coverage
-    print(f"areas (m2): whole {a['total_area']:.4f}, inspectable {a['inspectable']:.4f}, "
-          f"measurable {a['measurable']:.4f}, reachable {a['reachable']:.4f}")
-    print(f"coverage: {c['reachable']:.4f} of reachable, {c['measurable']:.4f} of measurable, "
-          f"{c['inspectable']:.4f} of inspectable, {c['total_area']:.4f} of the whole mesh (seed's normalisation); "
-          f"seed voxel method {c['seed_voxel']:.4f}")
-    if args.json:
-        write_json_atomic(args.json, result.to_json())
-        print(f"wrote {printable(args.json)}")
+    with json_output(args.json) as sink:
+        config, workpiece, spec = load_setup(args)
+        progress, close = stage_progress()
+        progress = with_build_estimate(progress, len(workpiece.mesh.faces))
+        try:
+            prep = prepare(config, workpiece, spec, "surface", progress=progress)
+            result = score_poses(prep.engine, prep.basis, poses, prep.checker.check_many(poses), progress=progress)
+        finally:
+            close()
+        print(f"{'pose':>4} {'reach':<13} {'gain':>7} {'reachable':>9} {'inspect.':>8} {'total':>7}")
+        for p in result.poses:
+            c = p.coverage
+            print(f"{p.index:>4} {p.reason:<13} {p.gain:>7.4f} {c['reachable']:>9.4f} {c['inspectable']:>8.4f} "
+                  f"{c['total_area']:>7.4f}")
+        a, c = result.areas, result.coverage
+        print(f"areas (m2): whole {a['total_area']:.4f}, inspectable {a['inspectable']:.4f}, "
+              f"measurable {a['measurable']:.4f}, reachable {a['reachable']:.4f}")
+        print(f"coverage: {c['reachable']:.4f} of reachable, {c['measurable']:.4f} of measurable, "
+              f"{c['inspectable']:.4f} of inspectable, {c['total_area']:.4f} of the whole mesh (seed's normalisation); "
+              f"seed voxel method {c['seed_voxel']:.4f}")
+        sink.write(result.to_json())
+        if args.json and not is_stdout(args.json):
+            print(f"wrote {printable(args.json)}")
     return 0

@@ -6,6 +6,8 @@ import argparse
 import os
 from pathlib import Path
 
+from vpdrake.cli.json_out import add_json_argument, json_output
+
 # Why --trust-model exists (docs/rl.md, model files).
 TRUST_HELP = ("an SB3 zip is a pickle: loading it runs its code; only for models from a source you trust; "
               "VPDRAKE_TRUST_MODELS=1 does the same for every command")
@@ -29,7 +31,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     e.add_argument("model", metavar="runs/NAME/model.zip")
     e.add_argument("--episodes", type=int, default=10)
     e.add_argument("--workpiece", default=None, metavar="FILE", help="mesh file instead of the config's")
-    e.add_argument("--json", default=None, metavar="OUT")
+    add_json_argument(e, "the rollouts' statistics")
     e.add_argument("--plan", default=None, metavar="FILE",
                    help="where the best rollout's views go (default: plan.json beside the model)")
     # The generalist (MODEL = generalist or its model.zip) plans any part: these place it and set the budget.
@@ -102,22 +104,22 @@ def run_evaluate(args: argparse.Namespace) -> int:
         raise VpdrakeError(f"model {model} not found; train one with `vpdrake train CONFIG`")
     # Read once and checked before the setup is built (an SB3 zip is a pickle); evaluated from these bytes.
     checked = read_model(model, trust=args.trust_model)
-    cfg = load_experiment(str(config_file))
-    setup = build_setup(cfg, args.workpiece)
-    result, best = evaluate(setup, checked, args.episodes)
-    c, g = result["coverage"], result["greedy_same_budget"]
-    print(f"{cfg.name}: {args.episodes} deterministic rollouts of {cfg.budget} views")
-    print(f"coverage of inspectable {c['inspectable']['mean']:.4f} +- {c['inspectable']['std']:.4f} "
-          f"(max {c['inspectable']['max']:.4f}); of the whole mesh {c['total_area']['mean']:.4f}; "
-          f"greedy at the same budget {g['inspectable']:.4f} / {g['total_area']:.4f}")
-    i = result.get("ilp_same_budget")
-    if i:
-        print(f"ILP at the same budget {i['inspectable']:.4f} / {i['total_area']:.4f} "
-              f"(no {cfg.budget} of these views can exceed {i['upper_bound']:.4f} of the {i['normalisation']} area)")
-    result["best_rollout"] = best
-    plan = Path(args.plan) if args.plan else model.with_name("plan.json")
-    write_json_atomic(plan, rollout_document(setup, model, best, result))
-    print(f"wrote {plan} (the best rollout's views)")
-    if args.json:
-        write_json_atomic(args.json, result)
+    with json_output(args.json) as sink:
+        cfg = load_experiment(str(config_file))
+        setup = build_setup(cfg, args.workpiece)
+        result, best = evaluate(setup, checked, args.episodes)
+        c, g = result["coverage"], result["greedy_same_budget"]
+        print(f"{cfg.name}: {args.episodes} deterministic rollouts of {cfg.budget} views")
+        print(f"coverage of inspectable {c['inspectable']['mean']:.4f} +- {c['inspectable']['std']:.4f} "
+              f"(max {c['inspectable']['max']:.4f}); of the whole mesh {c['total_area']['mean']:.4f}; "
+              f"greedy at the same budget {g['inspectable']:.4f} / {g['total_area']:.4f}")
+        i = result.get("ilp_same_budget")
+        if i:
+            print(f"ILP at the same budget {i['inspectable']:.4f} / {i['total_area']:.4f} "
+                  f"(no {cfg.budget} of these views can exceed {i['upper_bound']:.4f} of the {i['normalisation']} area)")
+        result["best_rollout"] = best
+        plan = Path(args.plan) if args.plan else model.with_name("plan.json")
+        write_json_atomic(plan, rollout_document(setup, model, best, result))
+        print(f"wrote {plan} (the best rollout's views)")
+        sink.write(result)
     return 0

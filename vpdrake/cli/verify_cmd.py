@@ -16,6 +16,8 @@ from pathlib import Path
 
 from vpdrake.cli.common import unit_fraction
 from vpdrake.cli.escape import printable
+from vpdrake.cli.json_out import JsonSink, add_json_argument, json_output
+from vpdrake.schemas import check_plan_version
 from vpdrake.util.errors import VpdrakeError
 
 # What verification reads from plan.json: (path of keys, the type the value must have).
@@ -31,7 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                                       "(exit 1: a check failed, 2: bad input)")
     p.add_argument("program", metavar="PROGRAM", help="programs/<name>/program.script, .src (KRL) or .mod (RAPID), "
                                                    "with plan.json and any other program file beside it")
-    p.add_argument("--json", default=None, metavar="OUT", help="write the result as JSON")
+    add_json_argument(p, "the checks and the replay's figures")
     p.add_argument("--coverage", type=unit_fraction, default=None, metavar="C",
                    help="the coverage of the reachable area the plan must reach (default: plan.json's target, else 0.95 "
                         "for a plan of the fewest views): a target from outside the folder")
@@ -65,6 +67,7 @@ def check_program_files(program: Path) -> bytes:
         doc = json.loads(plan_path.read_text(encoding="utf-8"))
     except (UnicodeDecodeError, ValueError) as e:
         raise VpdrakeError(f"{plan_path} is not JSON ({type(e).__name__}); re-run `vpdrake plan`") from None
+    check_plan_version(doc, plan_path)  # before its keys: a format this vpdrake does not know is said as such
     for keys, kind in PLAN_KEYS:
         value = doc
         for k in keys:
@@ -77,48 +80,45 @@ def check_program_files(program: Path) -> bytes:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vpdrake.cli.checks import check_output_file
     from vpdrake.cli.progress import stage_progress
     from vpdrake.planning.verification import verify_program
-    from vpdrake.util.atomic import write_json_atomic
+    from vpdrake.schemas import VERIFY_SCHEMA_VERSION
 
     program = Path(args.program)
     from vpdrake.setups.verify import multi_plan_of
 
     multi = multi_plan_of(program)
     if multi is not None:
-        if args.json:
-            check_output_file(args.json)
-        return _run_setups(args, *multi)
+        check_plan_version(multi[1], multi[0] / "plan.json")
+        with json_output(args.json) as sink:
+            return _run_setups(args, *multi, sink)
     check_program_files(program)
-    if args.json:
-        check_output_file(args.json)
-    progress, close = stage_progress()
-    try:
-        result, doc = verify_program(args.program, progress, coverage_target=args.coverage, cell=_cell(args))
-    finally:
-        close()
-    for check in result.checks:
-        print(_line(check))
-    if result.replayed:
-        c = result.coverage
-        print(f"coverage {c['reachable']:.4f} of reachable (plan: {doc['coverage']['reachable']:.4f}), "
-              f"{c['inspectable']:.4f} of inspectable, {c['total_area']:.4f} of the whole mesh")
-        print(f"cycle {result.cycle_s:.2f} s, min clearance {result.min_clearance_m * 1000:.1f} mm, "
-              f"joint-limit margin {result.joint_limit_margin_rad:.3f} rad")
-    else:
-        print("not replayed: the program is not the one vpdrake writes for its plan.json")
-    print("ok" if result.ok else "verification failed")
-    if args.json:
-        write_json_atomic(args.json, result.to_json())
+    with json_output(args.json) as sink:
+        progress, close = stage_progress()
+        try:
+            result, doc = verify_program(args.program, progress, coverage_target=args.coverage, cell=_cell(args))
+        finally:
+            close()
+        for check in result.checks:
+            print(_line(check))
+        if result.replayed:
+            c = result.coverage
+            print(f"coverage {c['reachable']:.4f} of reachable (plan: {doc['coverage']['reachable']:.4f}), "
+                  f"{c['inspectable']:.4f} of inspectable, {c['total_area']:.4f} of the whole mesh")
+            print(f"cycle {result.cycle_s:.2f} s, min clearance {result.min_clearance_m * 1000:.1f} mm, "
+                  f"joint-limit margin {result.joint_limit_margin_rad:.3f} rad")
+        else:
+            print("not replayed: the program is not the one vpdrake writes for its plan.json")
+        print("ok" if result.ok else "verification failed")
+        sink.write({"schema_version": VERIFY_SCHEMA_VERSION, **result.to_json()})
     return 0 if result.ok else 1
 
 
-def _run_setups(args: argparse.Namespace, folder: Path, doc: dict) -> int:
+def _run_setups(args: argparse.Namespace, folder: Path, doc: dict, sink: JsonSink) -> int:
     """verify of a multi-setup folder: each setup's checks, then the union's; exit 1 if any fails."""
     from vpdrake.cli.progress import stage_progress
+    from vpdrake.schemas import VERIFY_SCHEMA_VERSION
     from vpdrake.setups.verify import verify_setups
-    from vpdrake.util.atomic import write_json_atomic
 
     progress, close = stage_progress()
     try:
@@ -131,9 +131,9 @@ def _run_setups(args: argparse.Namespace, folder: Path, doc: dict) -> int:
     print(f"{'ok' if union.ok else 'FAILED'}: {union.name}: {printable(union.detail)}")
     ok = union.ok and all(r.ok for _, r in results)
     print("ok" if ok else "verification failed")
-    if args.json:
-        write_json_atomic(args.json, {"ok": ok, "setups": [{"index": k, **r.to_json()} for k, r in results],
-                                      "whole_surface": {"ok": union.ok, "detail": union.detail}})
+    sink.write({"schema_version": VERIFY_SCHEMA_VERSION, "ok": ok,
+                "setups": [{"index": k, **r.to_json()} for k, r in results],
+                "whole_surface": {"ok": union.ok, "detail": union.detail}})
     return 0 if ok else 1
 
 

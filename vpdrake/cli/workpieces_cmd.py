@@ -1,18 +1,18 @@
-"""`vpdrake workpieces`: the bundled parts as a table, or as JSON with --json."""
+"""`vpdrake workpieces`: the bundled parts as a table, or as JSON with --json (stdout, or --json OUT)."""
 
 from __future__ import annotations
 
 import argparse
-import json
+
+from vpdrake.cli.json_out import add_json_argument, json_output
 
 from vpdrake.mesh.workpieces import catalog, default_workpiece_name, list_workpieces, workpiece_summary
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("workpieces", help="list the bundled workpieces")
-    p.add_argument("--json", action="store_true",
-                   help="print the catalogue as JSON: per part its name, file, description, extents (m), area (m2), "
-                        "triangles, default pose, watertight, bodies and whether it is the default")
+    add_json_argument(p, "the catalogue (per part its name, file, description, extents (m), area (m2), triangles, "
+                         "default pose, watertight, bodies and whether it is the default)", bare=True)
     p.set_defaults(func=run)
 
 
@@ -26,10 +26,11 @@ def catalogue_rows() -> list[dict]:
 
 
 def run(args: argparse.Namespace) -> int:
-    rows = catalogue_rows()
     if args.json:
-        print(json.dumps(rows, indent=2))
+        with json_output(args.json) as sink:  # a file is checked before the catalogue is read
+            sink.write(catalogue_rows())
         return 0
+    rows = catalogue_rows()
     print(f"{'name':<18} {'extents x y z (m)':<22} {'area m2':>8} {'triangles':>9}  default pose (x y z r p y)")
     for r in rows:
         ext = " x ".join(f"{v:.3f}" for v in r["extents"])

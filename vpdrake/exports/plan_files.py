@@ -23,6 +23,7 @@ from vpdrake import __version__
 from vpdrake.exports.mcap_log import write_plan_log
 from vpdrake.exports.poses_csv import write_poses_csv
 from vpdrake.exports.report_png import ReportJob, write_report_png
+from vpdrake.schemas import PLAN_SCHEMA_VERSION
 from vpdrake.util.atomic import replace_folder
 from vpdrake.exports.review_html import write_review_html
 from vpdrake.cell.sensor_mount import load_payload
@@ -55,6 +56,7 @@ def plan_document(plan, workpiece, spec, config, candidates: str, planner: str, 
     if sensor_sha256 is not None:
         sensor["sha256"] = sensor_sha256
     return {
+        "schema_version": PLAN_SCHEMA_VERSION,  # vpdrake/schemas/plan.schema.json (docs/json.md)
         "vpdrake_version": __version__,
         "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
         "workpiece": {"name": workpiece.name, "source": part, "sha256": workpiece.sha256,

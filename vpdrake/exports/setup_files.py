@@ -13,6 +13,7 @@ import numpy as np
 
 from vpdrake import __version__
 from vpdrake.exports.plan_files import SENSOR_FILE, part_file_name, write_plan_outputs
+from vpdrake.schemas import SETUPS_PLAN_SCHEMA_VERSION
 from vpdrake.util.atomic import replace_folder
 
 SHEET = "SETUPS.md"
@@ -51,6 +52,7 @@ def multi_plan_document(mplan, workpiece, spec, config, planner: str, sensor_sha
     from vpdrake.controllers import controller_of
 
     return {
+        "schema_version": SETUPS_PLAN_SCHEMA_VERSION,  # vpdrake/schemas/setups_plan.schema.json (docs/json.md)
         "vpdrake_version": __version__,
         "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
         "workpiece": {"name": workpiece.name, "source": part_file_name(workpiece), "sha256": workpiece.sha256,

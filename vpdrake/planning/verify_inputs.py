@@ -11,6 +11,7 @@ from typing import Any
 from vpdrake.cell.config import CellConfig, cell_config_from_dict
 from vpdrake.controllers import Controller, controller_of
 from vpdrake.controllers.urscript.writer import program_steps
+from vpdrake.schemas import check_plan_version
 from vpdrake.util.errors import VpdrakeError
 
 
@@ -59,6 +60,10 @@ def load_inputs(program: str | Path) -> VerifyInputs:
     plan_text = _read_text(plan_path, "plan", "verify needs the plan.json written beside the program")
     try:
         doc = json.loads(plan_text)
+    except ValueError as e:
+        raise VpdrakeError(f"{plan_path} is not a vpdrake plan ({type(e).__name__}); re-run `vpdrake plan`") from None
+    check_plan_version(doc, plan_path)  # a format this vpdrake does not know, said before any key is read
+    try:
         try:
             config = cell_config_from_dict(doc["cell"])
         except VpdrakeError as e:
