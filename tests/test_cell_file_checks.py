@@ -20,7 +20,7 @@ BAD = [
     ({"robot_base_xyzrpy": [9, 9, 1.02, 0, 0, 0]}, "off the table"),
     ({"table": {"center_xy": [1.0]}}, "table.center_xy"), ({"table": {"size_xy": [0, 0]}}, "table.size_xy"),
     ({"table": {"top_z": NAN}}, "table.top_z"), ({"table": {"thickness": -0.05}}, "table.thickness"),
-    ({"table": {"height": 1}}, "unknown table keys"), ({"table": [1, 2]}, "table"),
+    ({"table": {"height": 1}}, "unknown key table.height"), ({"table": [1, 2]}, "table"),
     ({"workpiece_units": "inch"}, "workpiece_units"), ({"workpiece_pose": [0, 0, 1]}, "workpiece_pose"),
     ({"camera_model": "triple"}, "camera_model"), ({"noise": "yes"}, "noise"), ({"noise_seed": -1}, "noise_seed"),
     ({"noise_seed": 1.5}, "noise_seed"), ({"collision_margin_m": "0.01"}, "collision_margin_m"),
@@ -28,10 +28,10 @@ BAD = [
     ({"motion": {"speed": -1.0}}, "motion.speed"), ({"motion": {"speed": NAN}}, "motion.speed"),
     ({"motion": {"speed": "fast"}}, "motion.speed"), ({"motion": {"accel": 0.0}}, "motion.accel"),
     ({"motion": {"settle_s": -0.1}}, "motion.settle_s"), ({"motion": {"capture_s": NAN}}, "motion.capture_s"),
-    ({"motion": {"blend_m": -0.01}}, "motion.blend_m"), ({"motion": {"jerk": 1}}, "unknown motion keys"),
+    ({"motion": {"blend_m": -0.01}}, "motion.blend_m"), ({"motion": {"jerk": 1}}, "unknown key motion.jerk"),
     ({"capture": {"handshake": "serial"}}, "handshake"), ({"capture": {"trigger_output": 9}}, "trigger_output"),
     ({"capture": {"ack_input": -1}}, "ack_input"), ({"capture": {"pulse_s": 0}}, "pulse_s"),
-    ({"capture": {"timeout_s": NAN}}, "timeout_s"), ({"colour": "red"}, "unknown cell keys"), ([1, 2], "mapping"),
+    ({"capture": {"timeout_s": NAN}}, "timeout_s"), ({"colour": "red"}, "unknown key colour"), ([1, 2], "mapping"),
 ]
 
 

@@ -233,7 +233,7 @@ def test_motion_config_round_trip_and_errors():
     assert cell_motion(c) == MotionParams(1.5, 3.0, 0.2, 0.05, 0.0)
     from vpdrake.util.errors import VpdrakeError
 
-    with pytest.raises(VpdrakeError, match="motion keys"):
+    with pytest.raises(VpdrakeError, match=r"unknown key motion\.sped \(did you mean motion\.speed\?\)"):
         cell_config_from_dict({"motion": {"sped": 1.0}})
     with pytest.raises(ValueError):
         MotionParams(speed=0.0, accel=1.0, settle_s=0.1, capture_s=0.1)

@@ -115,7 +115,7 @@ ROWS: list[tuple[str, str, Callable]] = [
     ("payload missing", "payload", _delete("payload")),
     ("density missing", "payload.bracket_density_kg_m3", _delete("payload.bracket_density_kg_m3")),
     ("stereo a number", "stereo", _set("stereo", 0.1)),
-    ("fx twice", "fx", _text("  fy: 1044.386", "  fy: 1044.386\n  fx: -5.0")),
+    ("fx twice", "camera.fx", _text("  fy: 1044.386", "  fy: 1044.386\n  fx: -5.0")),
 ]
 
 
@@ -132,8 +132,7 @@ def _bad_file(tmp_path: Path, edit: Callable) -> Path:
 
 
 def test_every_key_has_a_bad_row() -> None:
-    keys = {k.key for k in SENSOR_KEYS}
-    assert keys <= {key for _, key, _ in ROWS}
+    assert set(SENSOR_KEYS) <= {key for _, key, _ in ROWS}
 
 
 @pytest.mark.parametrize("key, edit", [(key, edit) for _, key, edit in ROWS], ids=[r[0] for r in ROWS])
@@ -170,7 +169,13 @@ def test_the_shipped_sensor_file_passes() -> None:
     # The shipped file states every key (none left to a default) and nothing else.
     stated = {f"{s}.{k}" if isinstance(v, dict) else s for s, v in raw.items() for k in (v if isinstance(v, dict)
                                                                                             else [None])}
-    assert stated == {k.key for k in SENSOR_KEYS} == set(values)
+    assert stated == set(SENSOR_KEYS)
+    # Each value as the file writes it (lists as tuples).
+    for key in stated:
+        section, _, sub = key.partition(".")
+        written = raw[section][sub] if sub else raw[section]
+        held = getattr(getattr(values, section), sub) if sub else getattr(values, section)
+        assert held == (tuple(written) if isinstance(written, list) else written), key
     spec = load_sensor_spec(DEFAULT_SENSOR_FILE)
     assert spec.name == "Ensenso N35-606-16-BL" and spec.source == str(DEFAULT_SENSOR_FILE)
     assert spec.baseline == 0.1 and spec.max_incidence_deg == 70.0

@@ -108,7 +108,7 @@ def test_a_negative_collision_margin_is_refused_at_load(planned: Path, tmp_path:
     sha = hashlib.sha256(text.encode()).hexdigest()
     program.write_text(re.sub(r"(?m)^# plan\.json sha256: [0-9a-f]{64}$", f"# plan.json sha256: {sha}",
                               program.read_text()))
-    with pytest.raises(VpdrakeError, match=r"cell collision_margin_m is -0\.01; allowed: a number in \[0, 0\.5\]"):
+    with pytest.raises(VpdrakeError, match=r"cell: collision_margin_m must be a number in \[0, 0\.5\] m, got -0\.01"):
         _verify(folder)
     r = vpdrake("verify", str(program))
     assert r.returncode == 2, r.stdout + r.stderr
