@@ -17,6 +17,7 @@ from vpdrake.planning.pipeline import plan_inspection, prepare
 from vpdrake.planning import refinement
 from vpdrake.planning.refinement import keep_own_views, refine_pool
 from vpdrake.planning.selection import plan_views
+from vpdrake.planning.time_budget import TimeBudget
 from vpdrake.robot.ur_kinematics import fk
 from vpdrake.views.neighbours import PER_VIEW, neighbour_views
 
@@ -128,7 +129,7 @@ def test_the_rounds_go_on_below_each_cover_they_find(monkeypatch):
     monkeypatch.setattr(refinement, "refine_pool", fake_refine)
     w = np.ones(12)
     wider, best = refinement.refine_around(_toy_pool(base, 12), w, SimpleNamespace(views=np.arange(4)), 12.0,
-                                           rounds=2, time_limit=1.0)
+                                           rounds=2, budget=TimeBudget(1.0))
     M = wider.pool_matrix
     assert np.all(M[:, best].sum(axis=1) > 0)  # the cover reaches the target (all 12 rows)
     fewest = min(k for k in range(1, M.shape[1] + 1)
@@ -138,5 +139,5 @@ def test_the_rounds_go_on_below_each_cover_they_find(monkeypatch):
     around.clear()
     revealed.clear()
     wider, best = refinement.refine_around(_toy_pool(base, 12), w, SimpleNamespace(views=np.arange(4)), 12.0,
-                                           rounds=2, time_limit=1.0)
+                                           rounds=2, budget=TimeBudget(1.0))
     assert sorted(best) == [0, 1, 2, 3] and 1 <= len(revealed) <= 2

@@ -17,6 +17,7 @@ from vpdrake.cell.config import CellConfig
 from vpdrake.cell.sensor import load_sensor_spec
 from vpdrake.mesh.workpieces import load_workpiece
 from vpdrake.setups import candidate_setups, load_setups_file
+from vpdrake.planning.time_budget import TimeBudget
 from vpdrake.setups.multi import part_samples, placed_samples, plan_setups
 from vpdrake.util.errors import VpdrakeError
 
@@ -33,7 +34,8 @@ def plate(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def plate_plan(plate):
-    return plan_setups(CellConfig(), plate, load_sensor_spec(), candidate_setups(plate, TOP, 3), time_limit=5.0)
+    return plan_setups(CellConfig(), plate, load_sensor_spec(), candidate_setups(plate, TOP, 3),
+                       budget=TimeBudget(5.0))
 
 
 def test_stable_setups_rest_on_distinct_faces_of_the_table(plate):

@@ -88,7 +88,6 @@ def visibility_figures(n_views: int) -> dict:
     return out
 
 
-PLAN_TIME_LIMIT_S = 10.0  # `vpdrake plan`'s default --time-limit
 LARGE_PART = "abc_mesh_1_scale_4"  # the seed's mesh, at its pose (#16)
 HUGE_TRIANGLES = 1_300_000  # the size of #17's case: the default part subdivided to 1.39 M triangles
 
@@ -98,15 +97,16 @@ def _plan_case(part: str | None, pose: tuple | None) -> dict:
     stage timings, plan quality and the peak memory of the process tree."""
     from vpdrake.cell.config import CellConfig
     from vpdrake.mesh.workpieces import load_workpiece
-    from vpdrake.planning.pipeline import plan_inspection
     from vpdrake.cell.sensor import load_sensor_spec
+    from vpdrake.planning.pipeline import plan_inspection
+    from vpdrake.planning.time_budget import TimeBudget
 
     watch = _PeakWatch()
     with tempfile.TemporaryDirectory() as cache:
         os.environ["VPDRAKE_CACHE"] = cache  # this process is the case's own: no need to restore it
         t0 = time.perf_counter()
         plan = plan_inspection(CellConfig(), load_workpiece(part, pose=pose), load_sensor_spec(),
-                               time_limit=PLAN_TIME_LIMIT_S)
+                               budget=TimeBudget())  # `vpdrake plan`'s default
         seconds = time.perf_counter() - t0
     cover = plan.cover
     # The program's cycle by the controller's movej profile at the cell's speed and acceleration (#15).

@@ -10,6 +10,7 @@ from vpdrake.cli.common import (add_cell_args, add_workpiece_args, load_setup, n
                                 positive_seconds, unit_fraction, with_build_estimate)
 from vpdrake.cli.escape import printable
 from vpdrake.cli.json_out import JsonSink, add_json_argument, json_output
+from vpdrake.planning.time_budget import DEFAULT_TIME_LIMIT_S, TimeBudget
 from vpdrake.util.errors import VpdrakeError
 
 if TYPE_CHECKING:
@@ -37,9 +38,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--trust-model", action="store_true",
                    help="load a --planner MODEL whose sha256 vpdrake did not record beside it (an SB3 zip is a pickle: "
                         "loading it runs its code; VPDRAKE_TRUST_MODELS=1 does the same everywhere)")
-    p.add_argument("--time-limit", type=positive_seconds, default=10.0, metavar="S",
-                   help="planner time limit (s), per planning pass (a plan not proven optimal gets a second one "
-                        "with the views around its own, --refine-views, which take at most twice S)")
+    p.add_argument("--time-limit", type=positive_seconds, default=DEFAULT_TIME_LIMIT_S, metavar="S",
+                   help=f"the planning time (s, default {DEFAULT_TIME_LIMIT_S:g}): {TimeBudget().describe()}; a plan not "
+                        "proven optimal gets a second pass with the views around its own (--refine-views)")
     p.add_argument("--refine-views", type=non_negative_int, default=REFINE_ROUNDS, metavar="N",
                    help=f"for a plan not proven optimal, candidate views around its views, round by round, until N "
                         f"rounds in a row find no plan of fewer views (default {REFINE_ROUNDS}; 0: off)")
@@ -126,7 +127,7 @@ def _plan(args: argparse.Namespace, report: ReportJob | None, sink: JsonSink) ->
         with backend_for(args.ray) as backend:
             plan = plan_inspection(config, workpiece, spec, views=args.views, coverage=coverage,
                                    planner="given" if policy else args.planner,
-                                   candidates=policy or args.candidates, time_limit=args.time_limit,
+                                   candidates=policy or args.candidates, budget=TimeBudget(args.time_limit),
                                    progress=progress, visibility_backend=backend, visibility_workers=args.workers,
                                    occlusion=args.occlusion, refine_views=args.refine_views)
         if policy:

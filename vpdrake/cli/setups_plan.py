@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from vpdrake.cli.escape import printable
+from vpdrake.planning.time_budget import TimeBudget
 from vpdrake.util.errors import VpdrakeError
 
 MAX_AUTO_SETUPS = 3  # the part as given and its two most likely other resting faces
@@ -46,7 +47,7 @@ def plan_over_setups(args: argparse.Namespace, config, workpiece, spec, out: Pat
     progress, close = stage_progress()
     try:
         mplan = plan_setups(config, workpiece, spec, candidates, count=count, coverage=coverage or 0.95,
-                            planner=args.planner, time_limit=args.time_limit, setup_change_s=config.setup_change_s,
+                            planner=args.planner, budget=TimeBudget(args.time_limit), setup_change_s=config.setup_change_s,
                             search_yaw=kind != "file", strict=kind == "file", progress=progress)
         failed = [(k, name) for k, sp in enumerate(mplan.setups, 1) for name, ok in sp.plan.verified.items() if not ok]
         if failed:

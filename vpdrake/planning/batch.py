@@ -213,11 +213,13 @@ def plan_loaded(config, workpiece, spec, options: dict, workers: int | None = No
     from vpdrake.exports.plan_files import write_plan_outputs
     from vpdrake.exports.view_clouds import simulated_view_clouds
     from vpdrake.planning.pipeline import plan_inspection
+    from vpdrake.planning.time_budget import TimeBudget
 
     o = {k: options.get(k, default) for k, (_, default) in OPTIONS.items()}
     coverage = o["coverage"] if o["coverage"] is not None else (None if o["views"] else 0.95)
     plan = plan_inspection(config, workpiece, spec, views=o["views"], coverage=coverage, planner=o["planner"],
-                           candidates=o["candidates"], time_limit=o["time_limit"], visibility_workers=workers)
+                           candidates=o["candidates"], budget=TimeBudget(o["time_limit"]),
+                           visibility_workers=workers)
     if not all(plan.verified.values()):
         failed = [k for k, v in plan.verified.items() if not v]
         raise VpdrakeError(f"the plan failed verification ({', '.join(failed)}); try another pose or candidates")

@@ -17,6 +17,7 @@ import numpy as np
 
 from vpdrake.planning.movej import MotionParams, Timeline, move_time, program_timeline
 from vpdrake.planning.sequencing import Sequence, order_views, turn_variants
+from vpdrake.planning.time_budget import TimeBudget
 
 CLEARANCE_STEP_RAD = 0.05
 BLEND_STEP_S = 0.004      # s between samples of a blend's rounded corner (<= 0.01 rad at the cell's speed)
@@ -268,10 +269,6 @@ _NO_PATH_S = 1e4  # s: the cost of a move no path was found for, so the ordering
 # left (at least _MIN_REORDER_S): with a dozen rounds at the full limit a 27-view plan ordered for 58 s.
 _REORDER_BUDGET = 1.0
 _MIN_REORDER_S = 0.2
-# s of motion planning an ordering may spend on moves it has not planned before: a part the arm barely
-# reaches makes move after move a failed RRT search (4 runs x 5 s each); past this the moves left unplanned
-# count as without path, so such a plan fails in bounded time instead of after many minutes.
-CONNECT_BUDGET_S = 120.0
 
 
 def _known_detours(cache: dict, q_home: np.ndarray, branches: list[np.ndarray],
@@ -293,7 +290,7 @@ def _known_detours(cache: dict, q_home: np.ndarray, branches: list[np.ndarray],
 
 
 def order_and_connect(checker, q_home: np.ndarray, branches: list[np.ndarray], params: MotionParams, *,
-                      time_limit: float = 5.0, seed: int = 0, max_rounds: int = 12,
+                      budget: TimeBudget = TimeBudget(), seed: int = 0, max_rounds: int = 12,
                       vias: dict | None = None) -> tuple[Sequence, JointPath]:
     """Order the views (branch per view) for the least cycle time, with every colliding move at its planned time.
 
@@ -304,14 +301,17 @@ def order_and_connect(checker, q_home: np.ndarray, branches: list[np.ndarray], p
     Straight movej times are lower bounds of any via chain's (movej time is subadditive), so ordering
     on them, planning the tour's colliding moves, pricing those at their via chain's time and
     re-ordering until the tour has no unpriced colliding move ends at the best tour for these paths
-    (exactly so when the ordering is exact).
+    (exactly so when the ordering is exact). `budget`: the ordering's seconds and, since a part the arm barely
+    reaches makes move after move a failed RRT search, the motion planning's: past it the moves left
+    unplanned count as without path, so such a plan fails in bounded time.
     """
     q_home = np.asarray(q_home, dtype=float)
     lo, hi = checker.robot.lower, checker.robot.upper
     branches = [turn_variants(b, lo, hi) for b in branches]
     cache: dict = {} if vias is None else vias
     detours = _known_detours(cache, q_home, branches, params)
-    deadline = time.perf_counter() + CONNECT_BUDGET_S
+    deadline = time.perf_counter() + budget.connect_s
+    time_limit = budget.ordering_s
     left = _REORDER_BUDGET * time_limit
     best: tuple[float, Sequence] | None = None  # the tour of least movej time with every move planned
     for r in range(max_rounds):

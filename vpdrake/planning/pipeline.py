@@ -29,6 +29,7 @@ from vpdrake.planning.cover_plan import CoverPlan, InfeasibleTargetError, covera
 from vpdrake.planning.prepared import Prepared, Progress
 from vpdrake.planning.refinement import REFINE_ROUNDS, keep_own_views, refine_around
 from vpdrake.planning.selection import plan_views
+from vpdrake.planning.time_budget import TimeBudget
 from vpdrake.views.roll_search import complete_branches, search_rolls
 from vpdrake.views.reachability import ReachabilityChecker, count_reasons
 from vpdrake.cell.sensor import SensorSpec
@@ -213,12 +214,12 @@ def _lost_fraction(M, j: int, measured: np.ndarray) -> float:
 
 
 def _plan_pool(prep: Prepared, weights: np.ndarray, views: int | None, target: float | None, planner: str,
-               time_limit: float, candidates, start: np.ndarray | None = None,
+               budget: TimeBudget, candidates, start: np.ndarray | None = None,
                multipliers: np.ndarray | None = None) -> CoverPlan:
     """plan_views on the pool: `views` of most coverage, or the fewest reaching `target` (m2); clear errors."""
     if views is not None:
         return plan_views(prep.pool_matrix, weights, k=min(views, prep.pool_matrix.shape[1]), planner=planner,
-                          time_limit=time_limit, start=start)
+                          time_limit=budget.cover_s, polish_share=budget.polish_share, start=start)
     poolable = coverable_area(prep.pool_matrix, weights)
     if target > poolable * (1 + TARGET_RTOL):
         reachable = prep.basis.areas_m2()["reachable"]
@@ -227,7 +228,8 @@ def _plan_pool(prep: Prepared, weights: np.ndarray, views: int | None, target: f
                            "--candidates surface")
     try:
         return plan_views(prep.pool_matrix, weights, target_fraction=min(1.0, target / poolable), planner=planner,
-                          time_limit=time_limit, start=start, multipliers=multipliers)
+                          time_limit=budget.cover_s, polish_share=budget.polish_share, start=start,
+                          multipliers=multipliers)
     except InfeasibleTargetError as e:
         raise VpdrakeError(f"coverage target cannot be met: {e}") from None
 
@@ -242,7 +244,7 @@ def _better(views: np.ndarray, plan: CoverPlan, M, weights: np.ndarray) -> bool:
 
 def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, *, views: int | None = None,
                     coverage: float | None = 0.95, planner: str = "ilp", candidates: str | CandidateSet = "surface",
-                    time_limit: float = 15.0, progress: Progress | None = None,
+                    budget: TimeBudget | None = None, progress: Progress | None = None,
                     roll_search: bool = True, visibility_backend: str = "local",
                     visibility_workers: int | None = None, occlusion: str = "rays",
                     refine_views: int = REFINE_ROUNDS) -> InspectionPlan:
@@ -251,10 +253,12 @@ def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, 
     planner "given": `candidates` are the views to take (a policy's); the reachable ones that add coverage
     are kept, and only ordering, paths and verification run. `refine_views`: for a plan not proven optimal,
     rounds of views around its own (vpdrake.planning.refinement.refine_around); where they find fewer views
-    (more coverage with K views), a second planning pass within `time_limit` goes on from them and proves its
-    bound over the candidates and the plan's own views (refinement.keep_own_views).
+    (more coverage with K views), a second planning pass goes on from them and proves its bound over the
+    candidates and the plan's own views (refinement.keep_own_views). `budget`: each stage's seconds
+    (default: TimeBudget()).
     """
     t0 = time.perf_counter()
+    budget = TimeBudget() if budget is None else budget
     prep = prepare(config, workpiece, spec, candidates, progress, roll_search=roll_search,
                    visibility_backend=visibility_backend, visibility_workers=visibility_workers, occlusion=occlusion)
     basis, s = prep.basis, prep.engine.samples
@@ -277,27 +281,28 @@ def plan_inspection(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, 
         if views is not None and views < 1:
             raise VpdrakeError("--views must be at least 1")
         target = None if views is not None else coverage * areas["reachable"]
-        cover = _plan_pool(prep, weights, views, target, planner, time_limit, candidates)
+        cover = _plan_pool(prep, weights, views, target, planner, budget, candidates)
         if refine_views and not cover.optimal:  # within the planner's stage: a few hundred views a round, seconds
-            wider, found = refine_around(prep, weights, cover, target, refine_views, time_limit)
+            wider, found = refine_around(prep, weights, cover, target, refine_views, budget)
             if _better(found, cover, wider.pool_matrix, weights):
                 # The second pass: the search goes on from the views found and the bound is proven over the
                 # candidates and the plan's own views, from the first pass's multipliers.
                 own, start = keep_own_views(prep, wider, found)
-                again = _plan_pool(own, weights, views, target, planner, time_limit, candidates, start=start,
+                again = _plan_pool(own, weights, views, target, planner, budget, candidates, start=start,
                                    multipliers=cover.multipliers)
                 # Its seconds: both passes and the views around the first (plan.json planner.seconds).
                 prep, cover = own, replace(again, seconds=time.perf_counter() - t1)
     t2 = time.perf_counter()
     report("planner", 1, 1)
-    return execute_cover(prep, cover, config, time_limit, progress, {"planner_s": t2 - t1}, t0)
+    return execute_cover(prep, cover, config, budget, progress, {"planner_s": t2 - t1}, t0)
 
 
-def execute_cover(prep: Prepared, cover: CoverPlan, config: CellConfig, time_limit: float = 15.0,
+def execute_cover(prep: Prepared, cover: CoverPlan, config: CellConfig, budget: TimeBudget | None = None,
                   progress: Progress | None = None, timings: dict[str, float] | None = None,
                   t0: float | None = None) -> InspectionPlan:
     """Order, connect and verify the views a cover chose from `prep`'s pool: the plan as the robot runs it."""
     t0 = time.perf_counter() if t0 is None else t0
+    budget = TimeBudget() if budget is None else budget
     report = progress or (lambda stage, done, total: None)
     basis, s = prep.basis, prep.engine.samples
     t2 = time.perf_counter()
@@ -309,7 +314,7 @@ def execute_cover(prep: Prepared, cover: CoverPlan, config: CellConfig, time_lim
     vias: dict = {}  # the moves planned, for an ordering redone below
     report("ordering", 0, 1)
     seq, path = order_and_connect(prep.checker, prep.checker.robot.home, branches, motion,
-                                  time_limit=min(5.0, time_limit), vias=vias)
+                                  budget=budget, vias=vias)
     report("ordering", 1, 1)
     # Verification: the ordered joints re-rendered in the cell, the path's collisions and the joint limits.
     report("verification", 0, len(seq.joints))
@@ -323,7 +328,7 @@ def execute_cover(prep: Prepared, cover: CoverPlan, config: CellConfig, time_lim
             branches[j] = prep.pool_reach[chosen[j]].q[None, :]
         report("ordering", 0, 1)
         seq, path = order_and_connect(prep.checker, prep.checker.robot.home, branches, motion,
-                                      time_limit=min(5.0, time_limit), vias=vias)
+                                      budget=budget, vias=vias)
         report("ordering", 1, 1)
         report("verification", 0, len(seq.joints))
         replay, covered, masks = replay_views(prep.engine, basis, seq.joints, renders)

@@ -21,6 +21,7 @@ from vpdrake.coverage.matrix import build_visibility_matrix
 from vpdrake.planning.cover_plan import CoverPlan, union_mask
 from vpdrake.planning.greedy import CoverSearch, lazy_greedy, swap_search
 from vpdrake.planning.prepared import Prepared
+from vpdrake.planning.time_budget import TimeBudget
 from vpdrake.views.candidates import CandidateSet
 from vpdrake.views.neighbours import neighbour_views
 from vpdrake.views.reachability import count_reasons
@@ -29,12 +30,6 @@ from vpdrake.views.roll_search import search_rolls
 # Rounds in a row without a cover of fewer views before the views around a plan stop (plan_inspection's
 # refine_views, the CLI's --refine-views): abc_mesh_1_scale_4 24 -> 23 -> 22 -> 21 -> 20 views took 1-2 rounds each.
 REFINE_ROUNDS = 3
-# The views around a plan stop past this many times --time-limit (checked between rounds; each takes seconds).
-_TIME_SHARE = 2.0
-# Share of --time-limit that each swap polish around a refinement may take (the planner's own polish: a third).
-_POLISH_SHARE = 1 / 3
-# Share of --time-limit that each refinement round's cover search may take.
-_SEARCH_SHARE = 0.1
 
 
 def refine_pool(prep: Prepared, views: np.ndarray) -> Prepared:
@@ -63,21 +58,21 @@ def refine_pool(prep: Prepared, views: np.ndarray) -> Prepared:
 
 
 def refine_around(prep: Prepared, weights: np.ndarray, cover: CoverPlan, target: float | None, rounds: int,
-                  time_limit: float) -> tuple[Prepared, np.ndarray]:
+                  budget: TimeBudget) -> tuple[Prepared, np.ndarray]:
     """(The pool with views around the plan's, the best selection found in it) for a plan not proven optimal.
 
     With a target, the selection that matters is the incumbent cover's best n - 1 views (swap-polished),
     which fall short: each round adds the views around those not refined around yet (the cover's too) and
     polishes the selection with them; once it reaches the target it is the new cover and the rounds aim one
     view below it. They stop after `rounds` rounds in a row without a cover of fewer views, or past
-    `_TIME_SHARE` x `time_limit`; the result is the last cover (the plan's, if none was found). With K views:
+    `budget.refine_s` (checked between rounds); the result is the last cover (the plan's, if none was found). With K views:
     `rounds` rounds polishing the plan's views. A cover not proven optimal has two views or more (one view
     is optimal wherever a view is needed); at a cover of one view the rounds stop.
     """
     def polish(p: Prepared, R: sp.csr_matrix, sel: np.ndarray) -> np.ndarray:
-        return swap_search(p.pool_matrix, weights, sel, time.time() + _POLISH_SHARE * time_limit, R)
+        return swap_search(p.pool_matrix, weights, sel, time.time() + budget.polish_s, R)
 
-    stop = time.time() + _TIME_SHARE * time_limit
+    stop = time.time() + budget.refine_s
     best = np.asarray(cover.views, dtype=np.int64)
     sel = best if target is None else polish(prep, prep.pool_matrix.tocsr(), best[:-1])
     around = np.union1d(best, sel)
@@ -102,7 +97,7 @@ def refine_around(prep: Prepared, weights: np.ndarray, cover: CoverPlan, target:
             # Perturbed and polished for a while: what the new views allow beyond the nearest local optimum.
             # (The search looks below the cover it is given, from all but its last view: sel and one more.)
             search = CoverSearch(prep.pool_matrix, weights, target, np.append(sel, sel[0]), R)
-            found = search.run(time.time() + _SEARCH_SHARE * time_limit)
+            found = search.run(time.time() + budget.refine_search_s)
             sel = search.current
         if found is not None:  # the new cover, in greedy order: its last view adds least, the next aim drops it
             best = np.asarray(lazy_greedy(prep.pool_matrix, weights, candidates=found)[0], dtype=np.int64)

@@ -31,22 +31,22 @@ from vpdrake.planning.cover_plan import (
 from vpdrake.planning.greedy import greedy_plan, lazy_greedy, shrink_cover, swap_search
 from vpdrake.planning.core_cover import prove_cover
 from vpdrake.planning.mip import MIP_MAX_NNZ, MIP_REL_GAP, MipResult, MipTask, solve_mip
+from vpdrake.planning.time_budget import DEFAULT_TIME_LIMIT_S, TimeBudget
 
 PLANNERS = ("greedy", "ilp")
-_POLISH_SHARE = 1 / 3  # at most this share of an ILP's time goes to local search on its start
 # HiGHS's dual bound on the view count is a float within its feasibility tolerance (~1e-7) of an
 # integer: round it up only past this slack, or a bound of 4.0000001 would claim 5 views.
 _VIEW_BOUND_SLACK = 1e-6
 
 
 def select_views(A, weights, *, k: int | None = None, target_area: float | None = None, planner: str = "ilp",
-                 time_limit: float = 30.0, start: np.ndarray | None = None,
-                 multipliers: np.ndarray | None = None) -> CoverPlan:
+                 time_limit: float = DEFAULT_TIME_LIMIT_S, polish_share: float = TimeBudget.polish_share,
+                 start: np.ndarray | None = None, multipliers: np.ndarray | None = None) -> CoverPlan:
     """k views of largest coverage, or fewest views whose union covers target_area (m^2); one of the two.
 
     planner "greedy" or "ilp" (HiGHS from the polished greedy start, never worse than greedy; the
     bound is the tightest of greedy's, the MIP's and the Lagrangian's). `time_limit` (s) bounds the
-    whole call. `start`: views (column indices) known to be a plan, e.g. an earlier one on fewer columns;
+    whole call, `polish_share` of it the swap polish of the start (vpdrake.planning.time_budget). `start`: views (column indices) known to be a plan, e.g. an earlier one on fewer columns;
     the search goes on from it where it beats greedy's, so the result is never worse than it.
     `multipliers`: a set cover's Lagrangian multipliers per row of A (CoverPlan.multipliers of a plan on fewer
     columns) for the bound to start from; any such start is valid, a good one saves most of the descent.
@@ -57,11 +57,12 @@ def select_views(A, weights, *, k: int | None = None, target_area: float | None 
         raise ValueError("give exactly one of k (view budget) or target_area (m^2)")
     A, w = _inputs(A, weights, k, planner)
     return _select(A, w, coverable(A, w), k=k, target_area=target_area, planner=planner, time_limit=time_limit,
-                   t0=t0, start=start, multipliers=multipliers)
+                   polish_share=polish_share, t0=t0, start=start, multipliers=multipliers)
 
 
 def plan_views(A, weights, *, k: int | None = None, target_fraction: float | None = None,
-               planner: str = "ilp", time_limit: float = 30.0, start: np.ndarray | None = None,
+               planner: str = "ilp", time_limit: float = DEFAULT_TIME_LIMIT_S,
+               polish_share: float = TimeBudget.polish_share, start: np.ndarray | None = None,
                multipliers: np.ndarray | None = None) -> CoverPlan:
     """Select views: k views of largest coverage, or fewest views covering target_fraction of the coverable area.
 
@@ -76,7 +77,7 @@ def plan_views(A, weights, *, k: int | None = None, target_fraction: float | Non
     coverable_m2 = coverable(A, w)
     target_area = None if target_fraction is None else float(target_fraction) * coverable_m2
     return _select(A, w, coverable_m2, k=k, target_area=target_area, planner=planner, time_limit=time_limit,
-                   t0=t0, start=start, multipliers=multipliers)
+                   polish_share=polish_share, t0=t0, start=start, multipliers=multipliers)
 
 
 def _inputs(A, weights, k: int | None, planner: str) -> tuple[sp.csc_matrix, np.ndarray]:
@@ -90,7 +91,7 @@ def _inputs(A, weights, k: int | None, planner: str) -> tuple[sp.csc_matrix, np.
 
 
 def _select(A: sp.csc_matrix, w: np.ndarray, coverable_m2: float, *, k: int | None, target_area: float | None,
-            planner: str, time_limit: float, t0: float, start: np.ndarray | None = None,
+            planner: str, time_limit: float, polish_share: float, t0: float, start: np.ndarray | None = None,
             multipliers: np.ndarray | None = None) -> CoverPlan:
     """The driver: the greedy plan (or `start`, where better), then (planner "ilp", not proven optimal) the MIP from it."""
     deadline = t0 - time.perf_counter() + time.time() + time_limit  # the limit counts from the call's start
@@ -101,7 +102,7 @@ def _select(A: sp.csc_matrix, w: np.ndarray, coverable_m2: float, *, k: int | No
         return greedy
     try:
         return _improve_by_mip(A, w, greedy, coverable_m2, k=k, target_area=target_area, deadline=deadline, t0=t0,
-                               u_rows=multipliers)
+                               u_rows=multipliers, polish_share=polish_share)
     except RuntimeError:  # HiGHS failed outright: the greedy plan and its bound still stand
         return replace(greedy, seconds=time.perf_counter() - t0)
 
@@ -143,14 +144,14 @@ def _record(values: Iterator, into: list) -> Iterator:
 
 def _improve_by_mip(A: sp.csc_matrix, w: np.ndarray, greedy: CoverPlan, coverable_m2: float, *, k: int | None,
                     target_area: float | None, deadline: float, t0: float,
-                    u_rows: np.ndarray | None = None) -> CoverPlan:
+                    u_rows: np.ndarray | None = None, polish_share: float = TimeBudget.polish_share) -> CoverPlan:
     """The HiGHS plan from greedy's polished start, never worse than the start, with the tightest proven bound;
     `u_rows`: the set cover Lagrangian's start, per row of A."""
     R, wm, group = merged_row_groups(A, w)
     u0 = _to_merged(u_rows, group, len(wm))
     last_u: list = [None]  # set cover: the multipliers that raised the bound last, for the plan to carry
     M = R.tocsc()
-    polish_deadline = time.time() + (deadline - time.time()) * _POLISH_SHARE
+    polish_deadline = time.time() + (deadline - time.time()) * polish_share
     scale = float(wm.mean())  # objective in "mean merged row" units suits HiGHS's tolerances
     dual = CoverageDual(M, wm)
     if k is not None:

@@ -24,6 +24,7 @@ from vpdrake.planning.cover_plan import CoverPlan
 from vpdrake.planning.pipeline import InspectionPlan, execute_cover, prepare
 from vpdrake.planning.prepared import Prepared, Progress
 from vpdrake.planning.selection import plan_views
+from vpdrake.planning.time_budget import TimeBudget
 from vpdrake.setups.placement import Setup, setup_workpiece, with_yaw
 from vpdrake.util.errors import VpdrakeError
 
@@ -140,14 +141,16 @@ def _coverable(M: sp.csc_matrix, cols: np.ndarray, weights: np.ndarray) -> float
 
 
 def plan_setups(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, candidates: list[Setup], *,
-                count: int | None = None, coverage: float = 0.95, planner: str = "ilp", time_limit: float = 15.0,
+                count: int | None = None, coverage: float = 0.95, planner: str = "ilp", budget: TimeBudget | None = None,
                 setup_change_s: float = 30.0, search_yaw: bool = True, strict: bool = False,
                 progress: Progress | None = None) -> MultiSetupPlan:
     """Plan over `candidates` (setup 1 first): the fewest setups (or exactly `count`) whose views reach
     `coverage` of what all setups together reach, then the fewest views, each setup ordered and verified.
 
-    `strict`: a candidate that cannot be placed is an error (setups the user listed) rather than skipped."""
+    `strict`: a candidate that cannot be placed is an error (setups the user listed) rather than skipped.
+    `budget`: each stage's seconds (each subset's cover search gets a planning pass)."""
     t0 = time.perf_counter()
+    budget = TimeBudget() if budget is None else budget
     say = progress or (lambda stage, done, total: None)
     refused: list[tuple[Setup, str]] = []
     placed: list[Setup] = []
@@ -199,7 +202,7 @@ def plan_setups(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, cand
                 continue
             goal = min(target, coverable)
             cover = plan_views(M[:, cols], weights, target_fraction=min(1.0, goal / coverable) if coverable else 0.0,
-                               planner=planner, time_limit=time_limit)
+                               planner=planner, time_limit=budget.cover_s, polish_share=budget.polish_share)
             key = (len(cover.views), -cover.covered_area)
             if best is None or key < best[0]:
                 best = (key, subset, cols, cover)
@@ -218,7 +221,7 @@ def plan_setups(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, cand
         local = CoverPlan(np.asarray(mine, dtype=int), 0.0, np.zeros(len(mine)), "set_cover", cover.optimal,
                           cover.gap, cover.bound, cover.solver, cover.seconds, cover.bound_method)
         cfg, wp = cells[i]
-        plans.append(SetupPlan(placed[i], wp, cfg, execute_cover(preps[i], local, cfg, time_limit, progress)))
+        plans.append(SetupPlan(placed[i], wp, cfg, execute_cover(preps[i], local, cfg, budget, progress)))
     covered = np.zeros(len(weights), dtype=bool)
     for sp_ in plans:
         covered |= sp_.plan.covered
