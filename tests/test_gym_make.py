@@ -41,20 +41,14 @@ def part_mm(tmp_path_factory) -> Path:
     return path
 
 
-def test_import_vpdrake_registers_the_ids_in_either_order_without_importing_gymnasium():
+def test_import_vpdrake_registers_the_ids_without_importing_the_rl_wing_torch_or_drake():
     code = ("import json, sys\n"
-            "import vpdrake\n"
-            "before = 'gymnasium' in sys.modules\n"
-            "import gymnasium\n"
-            "print(json.dumps([before, sorted(k for k in gymnasium.registry if k.startswith('vpdrake/'))]))\n")
+            "import vpdrake, gymnasium\n"
+            "print(json.dumps([sorted(m for m in ('vpdrake.rl', 'torch', 'pydrake') if m in sys.modules), "
+            "sorted(k for k in gymnasium.registry if k.startswith('vpdrake/'))]))\n")
     ids = sorted(["vpdrake/DiscreteViews-v0", "vpdrake/ContinuousViews-v0"])
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True)
-    assert json.loads(out.stdout) == [False, ids]
-    code = ("import json, gymnasium, vpdrake, sys\n"
-            "print(json.dumps(['vpdrake.rl' in sys.modules, "
-            "sorted(k for k in gymnasium.registry if k.startswith('vpdrake/'))]))\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True)
-    assert json.loads(out.stdout) == [False, ids]  # registered, and the RL wing still not imported
+    assert json.loads(out.stdout) == [[], ids]
 
 
 def test_the_module_prefixed_id_imports_vpdrake_itself(discrete):

@@ -4,6 +4,6 @@ from vpdrake.util import gym_ids as _gym_ids
 
 __version__ = "0.1.0"
 
-# `gymnasium.make("vpdrake/DiscreteViews-v0", ...)` works after `import vpdrake`, without importing
-# Gymnasium here (see vpdrake.util.gym_ids).
+# `gymnasium.make("vpdrake/DiscreteViews-v0", ...)` works after `import vpdrake` where the `rl` extra is
+# installed (see vpdrake.util.gym_ids).
 _gym_ids.install()

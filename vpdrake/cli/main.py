@@ -13,12 +13,16 @@ from vpdrake import __version__
 from vpdrake.cli.escape import printable
 from vpdrake.cli.interrupts import GRACE_S, Interrupted, stop_on_signals
 from vpdrake.util.errors import VpdrakeError
+from vpdrake.util.extras import extra_of, install_line, require
 
 
 # Commands that only read bundled data; every other one may read and write the cache.
 _NO_CACHE = ("workpieces",)
 # Commands whose own interrupt handling takes its time (training saves a checkpoint to resume from).
 _NO_WATCHDOG = ("train",)
+# The optional extras (vpdrake.util.extras) a command needs; --ray and a learned --planner add theirs.
+_COMMAND_EXTRAS = {"train": ("rl",), "evaluate": ("rl",), "sweep": ("rl",), "dataset": ("dataset",)}
+_CLASSICAL_PLANNERS = (None, "greedy", "ilp")
 
 
 class _OneLineFormatter(logging.Formatter):
@@ -63,6 +67,24 @@ def _drake_log_level(verbose: bool) -> None:
     logging.getLogger("drake").setLevel(logging.DEBUG if verbose else logging.WARNING)
 
 
+def needed_extras(args: argparse.Namespace) -> list[tuple[str, str]]:
+    """(extra, what needs it) for the parsed command, in the order they are checked."""
+    command = f"vpdrake {args.command}"
+    needed = [(extra, command) for extra in _COMMAND_EXTRAS.get(args.command, ())]
+    planner = getattr(args, "planner", None)
+    if planner not in _CLASSICAL_PLANNERS and not needed:
+        needed.append(("rl", f"{command} --planner {planner}"))  # a trained model or the generalist
+    if getattr(args, "ray", False):
+        needed.append(("ray", f"{command} --ray"))
+    return needed
+
+
+def check_extras(args: argparse.Namespace) -> None:
+    """Refuse, in one line and before any work, a command whose optional extra is not installed."""
+    for extra, what in needed_extras(args):
+        require(extra, what)
+
+
 def interrupt_behind(exc: BaseException) -> KeyboardInterrupt | None:
     """The KeyboardInterrupt among exc's causes and contexts, if any."""
     seen = set()
@@ -95,6 +117,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         grace = None if args.command in _NO_WATCHDOG else GRACE_S
         with stop_on_signals(grace_s=grace) as say:
             try:
+                check_extras(args)
                 if args.command not in _NO_CACHE:  # every command but `workpieces` runs Drake
                     from vpdrake.cli.checks import check_cache_folder
 
@@ -112,6 +135,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                 return _interrupted(e, say)
     except VpdrakeError as e:
         print(f"vpdrake: error: {printable(e)}", file=sys.stderr)
+        return 2
+    except ModuleNotFoundError as e:
+        # A path the up-front check did not foresee reached an optional extra: still one line.
+        extra = extra_of(e.name or "")
+        if extra is None:
+            raise
+        print(f"vpdrake: error: {install_line(extra, f'vpdrake {args.command}', [e.name])}", file=sys.stderr)
         return 2
     except BrokenPipeError:
         # The reader stopped reading (`vpdrake workpieces --json | head`): nothing to report. Python's

@@ -11,6 +11,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 
 from vpdrake.util.errors import VpdrakeError
+from vpdrake.util.extras import install_line
 
 log = logging.getLogger(__name__)
 
@@ -30,7 +31,7 @@ def _import_ray(local: bool):
     try:
         import ray
     except ImportError:
-        raise VpdrakeError("--ray needs the ray package; install it with `pip install 'ray>=2.60'`") from None
+        raise VpdrakeError(install_line("ray", "--ray", ["ray"])) from None
     return ray
 
 
