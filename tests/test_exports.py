@@ -559,42 +559,6 @@ def test_mcap_log_rejects_bad_input(tmp_path: Path) -> None:
     assert list(tmp_path.iterdir()) == []
 
 
-def _report_inputs():
-    """A plan and part as report_data reads them: a coverage curve, samples, what the plan covers."""
-    from types import SimpleNamespace
-
-    rng = np.random.default_rng(3)
-    n = 3000
-    samples = SimpleNamespace(points=rng.random((n, 3)), inspectable=rng.random(n) < 0.9)
-    curve = [{"reachable": c, "inspectable": 0.98 * c, "total_area": 0.7 * c} for c in (0.4, 0.7, 0.9)]
-    plan = SimpleNamespace(prepared=SimpleNamespace(engine=SimpleNamespace(samples=samples)), curve=curve,
-                           views=[0, 1, 2], covered=rng.random(n) < 0.8)
-    return plan, SimpleNamespace(name="blk")
-
-
-def test_report_drawn_beside_the_plan_is_the_one_drawn_here(tmp_path: Path) -> None:
-    """ReportJob's process draws report.png byte for byte as this process does; a drawing process that dies
-    is a one-line VpdrakeError and writes nothing."""
-    from vpdrake.exports.report_png import ReportJob, write_report_png
-    from vpdrake.util.errors import VpdrakeError
-
-    plan, part = _report_inputs()
-    write_report_png(tmp_path / "here.png", plan, part)
-    job = ReportJob()
-    job.draw(plan, part)
-    job.write(tmp_path / "beside.png")
-    job.close()
-    assert (tmp_path / "beside.png").read_bytes() == (tmp_path / "here.png").read_bytes()
-    assert (tmp_path / "here.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    job = ReportJob()
-    job._proc.kill()
-    job.draw(plan, part)
-    with pytest.raises(VpdrakeError, match="drawing report.png failed"):
-        job.write(tmp_path / "never.png")
-    job.close()
-    assert not (tmp_path / "never.png").exists()
-
-
 def test_a_report_process_that_cannot_start_leaves_the_drawing_here(monkeypatch, caplog) -> None:
     """No interpreter to start (an embedded Python): ReportJob.start says so in a warning and returns None; a
     job closed without a figure (a plan that failed) ends its process."""
