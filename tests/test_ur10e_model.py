@@ -83,19 +83,10 @@ def random_q(rng: np.random.Generator, n: int) -> np.ndarray:
 
 
 @pytest.fixture(scope="module")
-def drake_arm():
-    """(diagram, plant, scene_graph, context) with base_link welded to world at identity."""
-    from pydrake.multibody.parsing import Parser
-    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
-    from pydrake.systems.framework import DiagramBuilder
-
-    builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-    Parser(plant).AddModels(str(UR10E_URDF))
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base_link"))
-    plant.Finalize()
-    diagram = builder.Build()
-    return diagram, plant, scene_graph, diagram.CreateDefaultContext()
+def drake_arm(ur10e_drake):
+    """(diagram, plant, scene_graph, context) with base_link welded to world at identity (conftest's plant)."""
+    a = ur10e_drake
+    return a.diagram, a.plant, a.scene_graph, a.context
 
 
 def _query(drake_arm, q):
@@ -305,19 +296,33 @@ def test_ik_without_reference_is_sorted_and_principal() -> None:
     assert [tuple(r) for r in sol] == sorted(tuple(r) for r in sol)
 
 
-def test_ik_batch_agrees_with_ik() -> None:
+def _same_branches(ours: np.ndarray, theirs: np.ndarray, tol: float) -> None:
+    """Every branch of one set is a branch of the other, angles compared modulo 2 pi."""
+    d = np.abs(wrapped(ours[:, None, :] - theirs[None, :, :])).max(axis=-1)
+    assert d.min(axis=1).max() < tol and d.min(axis=0).max() < tol
+
+
+def test_ik_batch_is_the_independent_solvers_branch_set(ur10e_drake) -> None:
+    """ik_batch against the C++ ur-analytic-ik (a second implementation): the same branches, each putting Drake's
+    tool0 at the pose, NaN where not valid; at q_ref each angle is the turn of it nearest q_ref."""
+    import ur_analytic_ik as uai
+
     rng = np.random.default_rng(11)
     Q = random_q(rng, 60)
-    X = fk_batch(Q)
+    X = np.array([ref_fk(q) for q in Q])
     qb, valid = ik_batch(X, q_ref=Q_HOME)
     assert qb.shape == (60, 8, 6) and valid.shape == (60, 8)
-    assert np.all(np.isnan(qb[~valid]))
+    assert np.all(np.isnan(qb[~valid])) and np.all(np.isfinite(qb[valid]))
     for k in range(60):
-        a = qb[k][valid[k]]
-        b = ik(X[k], q_ref=Q_HOME)
-        _assert_branches_solve(a, X[k])
-        d = np.abs(wrapped(a[:, None, :] - b[None, :, :])).max(axis=-1)
-        assert d.min(axis=1).max() < 1e-9 and d.min(axis=0).max() < 1e-9
+        ours = qb[k][valid[k]]
+        theirs = np.array(uai.ur10e.inverse_kinematics(X[k]))
+        assert 1 <= len(ours) == len(theirs) <= 8  # random poses: regular, every branch inside the +-2 pi limits
+        _same_branches(ours, theirs, 1e-7)
+        for qk in ours:
+            np.testing.assert_allclose(ur10e_drake.X_B(qk), X[k], atol=1e-9)
+        # Joints with +-2 pi limits: the turn nearest home; the elbow (+-pi) has one turn only.
+        assert np.all(np.abs(np.delete(ours - Q_HOME, 2, axis=1)) <= math.pi + 1e-9)
+        assert np.all(np.abs(ours[:, 2]) <= math.pi)
     assert list(ik_status_batch(X)) == ["ok"] * 60
 
 
@@ -419,18 +424,35 @@ def test_matches_ur_analytic_ik_package() -> None:
         assert d.min(axis=1).max() < 1e-7 and d.min(axis=0).max() < 1e-7
 
 
-def test_batched_solutions_are_the_per_pose_ones_and_distinct() -> None:
+def test_many_poses_solved_at_once_are_the_independent_solvers_and_distinct(ur10e_drake) -> None:
+    """ik_solutions over many poses against ur-analytic-ik pose by pose (regular poses: the same branches),
+    each branch checked by Drake's FK; at singular poses, where the two solvers report coinciding branches
+    differently, each of ours solves the pose by Drake's FK, none twice, on the same shoulder sides as theirs."""
+    import ur_analytic_ik as uai
+
     rng = np.random.default_rng(13)
-    Q = random_q(rng, 40)
-    # Add singular poses, where coinciding branches must be reported once.
-    Q = np.vstack([Q, [[0.0] * 6, [0.5, -1.2, 1.4, -1.0, 0.0, 0.3], [2.0, -2.0, math.pi, 0.5, 1.0, 0.0]]])
+    regular = random_q(rng, 40)
+    singular = np.array([[0.0] * 6, [0.5, -1.2, 1.4, -1.0, 0.0, 0.3], [2.0, -2.0, math.pi, 0.5, 1.0, 0.0]])
+    Q = np.vstack([regular, singular])
     X = np.array([ref_fk(q) for q in Q])
     for q_ref in (None, Q_HOME):
         together = ik_solutions(X, q_ref=q_ref)
         assert len(together) == len(X)
         for k, sols in enumerate(together):
-            alone = ik(X[k], q_ref=q_ref)
-            np.testing.assert_array_equal(sols, alone)
-            _assert_branches_solve(sols, X[k])
+            theirs = np.array(uai.ur10e.inverse_kinematics(X[k]))
+            assert sols.ndim == 2 and sols.shape[1] == 6 and len(sols) >= 1
+            for qk in sols:
+                np.testing.assert_allclose(ur10e_drake.X_B(qk), X[k], atol=1e-9)
             d = np.abs(wrapped(sols[:, None, :] - sols[None, :, :])).max(axis=-1)
             assert np.all(d[~np.eye(len(sols), dtype=bool)] > 1e-8)  # no solution twice
+            if k < len(regular):
+                assert len(sols) == len(theirs)
+                _same_branches(sols, theirs, 1e-7)
+            else:  # the same shoulder sides: the base angles of both solvers' branches, modulo 2 pi
+                d1 = np.abs(wrapped(sols[:, None, 0] - theirs[None, :, 0]))
+                assert d1.min(axis=1).max() < 1e-7 and d1.min(axis=0).max() < 1e-7
+            if q_ref is None:
+                assert np.all(np.abs(sols) <= math.pi + 1e-12)  # principal angles
+            else:
+                dist = np.linalg.norm(sols - q_ref, axis=1)
+                assert np.all(np.diff(dist) >= -1e-12)  # nearest q_ref first
