@@ -129,8 +129,7 @@ def prove_cover(dual: CoverageDual, M: sp.csc_matrix, start: np.ndarray, target:
             else:
                 core_size = len(core)
                 # Half the time left, not all: a core taken early (loose multipliers) can be far harder than
-                # the one a few more seconds of the Lagrangian leave (welded frame: 658 views for 41 at 5 s,
-                # HiGHS unfinished at 10 s; proven at once a second later, from the better multipliers).
+                # the one a few more seconds of the Lagrangian leave (docs/planning.md).
                 _core_mip(t, core, Mc, wc, target, time.time() + (deadline - time.time()) * LAGRANGIAN_SHARE, lag,
                           search)
         elif not lag.running:  # the descent has ended and no core fits: only a better cover can help now
@@ -178,8 +177,8 @@ def _turns(lag: _Descent, search: CoverSearch, turn: float, until: float, deadli
             lag.offer(shrink_cover(lag.M, lag.dual.w, found, lag.target, deadline, lag.R))
             search.aim_below(lag.cover)
         # A search that gained no area in its turn gets half the next (down to half the Lagrangian's):
-        # on workpiece_1 it stalls at 0.995 of the target while the bound still climbs; on the welded frame it
-        # gains in most turns until it finds its cover.
+        # on some parts it stalls just short of the target while the bound still climbs, on others it gains
+        # in most turns until it finds its cover (docs/planning.md).
         stalled = found is None and search.best_area <= before
         search_turn = max(turn * _LEAST_SEARCH_TURN, search_turn / 2) if stalled else turn
         yield

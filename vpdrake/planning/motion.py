@@ -158,9 +158,9 @@ def connect(checker, qa: np.ndarray, qb: np.ndarray, params: MotionParams, *, se
     if tuple(qb) < tuple(qa):  # plan every move in one direction, so b -> a is a -> b reversed
         back = connect(checker, qb, qa, params, seed=seed, restarts=restarts, time_limit=time_limit)
         return None if back is None else back[::-1]
-    # The runs are cheap next to the refinement, and refining the fastest shortcut chain alone ended
-    # 0-2.6 % slower than the best of four refinements (the bracket's colliding moves): refine it, the
-    # next only where the refined one misses the margin.
+    # The runs are cheap next to the refinement, and refining the fastest shortcut chain alone ends
+    # nearly as fast as the best of all refinements (docs/planning.md): refine it, the next only where
+    # the refined one misses the margin.
     shortcuts = []
     for r in range(restarts):
         qs = _rrt_connect(checker, qa, qb, seed * 1000 + r, time_limit)
@@ -266,7 +266,7 @@ def _blend_vias(checker, waypoints: list[Waypoint], params: MotionParams) -> tup
 
 _NO_PATH_S = 1e4  # s: the cost of a move no path was found for, so the ordering avoids it
 # The re-orderings after the first share this many times its time limit, each taking half of what is
-# left (at least _MIN_REORDER_S): with a dozen rounds at the full limit a 27-view plan ordered for 58 s.
+# left (at least _MIN_REORDER_S): rounds at the full limit each would make the ordering outlast the plan.
 _REORDER_BUDGET = 1.0
 _MIN_REORDER_S = 0.2
 
@@ -336,8 +336,8 @@ def order_and_connect(checker, q_home: np.ndarray, branches: list[np.ndarray], p
                 priced = False
             seen, total = seen + straight, total + detours.get((*a, *b), straight)
         # A later round searches a shorter time on a graph with more moves priced: its tour can come out
-        # slower than an earlier one (welded frame: 56.4 s first, 57.0-60.3 s in the last rounds), so the
-        # fastest is kept, its duration with its moves as planned (ties: the later round's).
+        # slower than an earlier one (docs/planning.md), so the fastest is kept, its duration with its
+        # moves as planned (ties: the later round's).
         if best is None or total <= best[0]:
             best = (total, replace(seq, duration=seq.duration - seen + total))
         if priced:

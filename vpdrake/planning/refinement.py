@@ -28,7 +28,7 @@ from vpdrake.views.reachability import count_reasons
 from vpdrake.views.roll_search import search_rolls
 
 # Rounds in a row without a cover of fewer views before the views around a plan stop (plan_inspection's
-# refine_views, the CLI's --refine-views): abc_mesh_1_scale_4 24 -> 23 -> 22 -> 21 -> 20 views took 1-2 rounds each.
+# refine_views, the CLI's --refine-views): each view fewer has taken one or two rounds (docs/planning.md).
 REFINE_ROUNDS = 3
 
 
@@ -84,8 +84,8 @@ def refine_around(prep: Prepared, weights: np.ndarray, cover: CoverPlan, target:
             break
         done.update(int(i) for i in prep.pool_index[new])
         prep = refine_pool(prep, new)
-        # The pool's rows once a round, for its polishes and search (each would convert them again: 0.46 s
-        # on abc_mesh_1_scale_4's 31 M entries, two or three times a round).
+        # The pool's rows once a round, for its polishes and search: each would convert them again, a
+        # large pool's conversion costing a good share of a round (docs/planning.md).
         R = prep.pool_matrix.tocsr()
         sel = polish(prep, R, sel)
         idle += 1
