@@ -1,7 +1,11 @@
 """Per-pose cost of the old scalar IK/FK twins against the batched implementation's thin wrappers and one batched call."""
+import os
+
+# The folder of this check's files (the old modules, the dumped pool): `export CHECK_DIR=$(mktemp -d)`.
+CHECK_DIR = os.environ['CHECK_DIR']
 import sys, timeit
 import numpy as np
-sys.path.insert(0, '/tmp/oldk')
+sys.path.insert(0, os.path.join(CHECK_DIR, 'oldk'))
 import old_urk as old
 from vpdrake.robot import ur_kinematics as new
 

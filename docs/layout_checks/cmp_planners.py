@@ -1,11 +1,15 @@
 """Old set_cover.plan_views vs new selection.plan_views on the default part's pool matrix (same inputs)."""
+import os
+
+# The folder of this check's files (the old modules, the dumped pool): `export CHECK_DIR=$(mktemp -d)`.
+CHECK_DIR = os.environ['CHECK_DIR']
 import pickle, sys, time
 import numpy as np
-sys.path.insert(0, '/tmp/oldsc')
+sys.path.insert(0, os.path.join(CHECK_DIR, 'oldsc'))
 import old_set_cover as old
 from vpdrake.planning import selection as new
 
-calls = pickle.load(open('/tmp/pool.pkl', 'rb'))
+calls = pickle.load(open(os.path.join(CHECK_DIR, 'pool.pkl'), 'rb'))
 for A, w, kw in calls:
     print(A.shape, A.nnz, kw)
     for label, mod in (("old", old), ("new", new), ("old", old), ("new", new)):

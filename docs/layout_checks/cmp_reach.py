@@ -1,7 +1,11 @@
 """Old per-pose scalar IK reachability vs the batched check_many on the default part's candidates."""
+import os
+
+# The folder of this check's files (the old modules, the dumped pool): `export CHECK_DIR=$(mktemp -d)`.
+CHECK_DIR = os.environ['CHECK_DIR']
 import sys, time
 import numpy as np
-sys.path.insert(0, '/tmp/oldk')
+sys.path.insert(0, os.path.join(CHECK_DIR, 'oldk'))
 import old_urk as old
 from dataclasses import replace
 from vpdrake.cell.config import CellConfig

@@ -1,7 +1,11 @@
 """Roll search with the old per-pose scalar IK vs the batched ik_solutions, same checker, 400 candidates, alternating."""
+import os
+
+# The folder of this check's files (the old modules, the dumped pool): `export CHECK_DIR=$(mktemp -d)`.
+CHECK_DIR = os.environ['CHECK_DIR']
 import sys, time
 import numpy as np
-sys.path.insert(0, '/tmp/oldk')
+sys.path.insert(0, os.path.join(CHECK_DIR, 'oldk'))
 import old_urk
 import old_roll_search
 old_roll_search.ik = old_urk.ik                      # the old scalar IK, pose by pose

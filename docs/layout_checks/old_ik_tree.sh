@@ -1,12 +1,13 @@
 #!/bin/sh
-# Two exports of one commit: /tmp/cur as committed, /tmp/curold with the old scalar IK behind the new names.
+# Two exports of one commit: $CHECK_DIR/cur as committed, $CHECK_DIR/curold with the old scalar IK behind the new names.
 set -e
+: "${CHECK_DIR:?set CHECK_DIR to a fresh folder first: export CHECK_DIR=$(mktemp -d)}"
 rev=${1:-HEAD}
-rm -rf /tmp/cur /tmp/curold
-git archive "$rev" --prefix=cur/ | tar -x -C /tmp
-git archive "$rev" --prefix=curold/ | tar -x -C /tmp
-cp /tmp/oldk/old_urk.py /tmp/curold/vpdrake/robot/ur_kinematics.py
-cat >> /tmp/curold/vpdrake/robot/ur_kinematics.py <<'PY'
+rm -rf "$CHECK_DIR"/cur "$CHECK_DIR"/curold
+git archive "$rev" --prefix=cur/ | tar -x -C "$CHECK_DIR"
+git archive "$rev" --prefix=curold/ | tar -x -C "$CHECK_DIR"
+cp "$CHECK_DIR"/oldk/old_urk.py "$CHECK_DIR"/curold/vpdrake/robot/ur_kinematics.py
+cat >> "$CHECK_DIR"/curold/vpdrake/robot/ur_kinematics.py <<'PY'
 
 
 UR_JOINT_NAMES = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",

@@ -1,4 +1,8 @@
-"""Run `vpdrake plan` while dumping every plan_views call's inputs (matrix, weights, kwargs) to /tmp/pool.pkl."""
+"""Run `vpdrake plan` while dumping every plan_views call's inputs (matrix, weights, kwargs) to $CHECK_DIR/pool.pkl."""
+import os
+
+# The folder of this check's files (the old modules, the dumped pool): `export CHECK_DIR=$(mktemp -d)`.
+CHECK_DIR = os.environ['CHECK_DIR']
 import pickle
 import sys
 
@@ -10,7 +14,7 @@ def _main() -> int:
 
     def wrapped(A, w, **kw):
         calls.append((A.copy(), w.copy(), kw))
-        with open('/tmp/pool.pkl', 'wb') as f:
+        with open(os.path.join(CHECK_DIR, 'pool.pkl'), 'wb') as f:
             pickle.dump(calls, f)
         return orig(A, w, **kw)
 
