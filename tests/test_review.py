@@ -1,5 +1,11 @@
-"""review.html in a real headless Chromium (Debian's `chromium`): loads offline without console errors, and
-the screenshot shows the robot and the coverage-coloured part; the capture times; `--meshcat` never blocks."""
+"""review.html in a real headless Chromium (Debian's `chromium`): loads offline without console errors, is
+titled with the part, its heads-up line says which view, what time and what coverage is shown, and the
+screenshot shows the robot and the coverage-coloured part framed in the middle; the capture times; the
+heads-up phases; `--meshcat` never blocks.
+
+Run as a script it screenshots a page for the docs:
+`.venv/bin/python tests/test_review.py REVIEW.html OUT.png [VIEW]` (during VIEW's capture, 1-based; default the last).
+"""
 
 from __future__ import annotations
 
@@ -20,7 +26,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from vpdrake.exports import review_html
+from vpdrake.exports import review_html, review_hud
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 UR_BLUE = (0.35, 0.55, 0.78)  # the robot's blue material in models/ur10e/ur10e.urdf
@@ -184,9 +190,14 @@ def _fake_plan():
     # Coverage by bands along x: a quarter uncovered, the rest split between the three views.
     first = np.digitize(points[:, 0], np.quantile(points[:, 0], [0.25, 0.5, 0.75])) - 1
     samples = SimpleNamespace(points=points, normals=mesh.face_normals[faces], spacing=0.004)
+    # Each view's cumulative coverage: the share of samples measured by it and the views before it (the even
+    # sampling makes shares of samples shares of area; every sample counts as reachable here).
+    coverage = [{"reachable": float(np.mean((first >= 0) & (first <= i)))} for i in range(3)]
     plan = SimpleNamespace(path=SimpleNamespace(waypoints=waypoints, timeline=timeline),
-                           views=[SimpleNamespace(X_WS=X_WB @ fk(q) @ spec.X_FS) for q in view_q],
-                           prepared=SimpleNamespace(engine=SimpleNamespace(samples=samples)), first_view=first)
+                           views=[SimpleNamespace(X_WS=X_WB @ fk(q) @ spec.X_FS, coverage=c)
+                                  for q, c in zip(view_q, coverage)],
+                           prepared=SimpleNamespace(engine=SimpleNamespace(samples=samples)), first_view=first,
+                           coverage=coverage[-1])
     return plan, workpiece, spec, config
 
 
@@ -205,11 +216,11 @@ def review(tmp_path_factory):
         meshcat.Delete(path)
     (out / "background.html").write_text(meshcat.StaticHtml())
     del meshcat
-    return out, plan
+    return out, plan, workpiece
 
 
 def test_review_page_is_one_offline_file(review):
-    out, _ = review
+    out, *_ = review
     html = (out / "review.html").read_text()
     assert sorted(p.name for p in out.iterdir()) == ["background.html", "review.html"]  # no temp file left
     # No <script src>, <link href> or <img src> pointing anywhere: three.js and the scene are inline.
@@ -218,13 +229,27 @@ def test_review_page_is_one_offline_file(review):
     assert not re.findall(r"<(?:script|link|img)\b[^>]*\b(?:src|href)\s*=", html, flags=re.I)
 
 
+def _seek(browser: Chromium, t: float) -> None:
+    """Stop the playback and go to time t (s) of the recording (Meshcat's own animator), then let it draw."""
+    browser.call("Runtime.evaluate", session=True, expression=f"viewer.animator.pause(); viewer.animator.seek({t});")
+    browser.idle(1.0)
+
+
+def _page_value(browser: Chromium, expression: str):
+    """The value of a JavaScript expression in the page."""
+    return browser.call("Runtime.evaluate", session=True, expression=expression, returnByValue=True)["result"]["value"]
+
+
 def test_review_page_in_headless_chromium(review, tmp_path):
-    """The page loads with no console error nor network request, and shows the robot and the coloured part."""
-    out, plan = review
-    end = plan.path.timeline.total_s
-    c1 = review_html.plan_captures(plan.path.timeline, np.array([v.X_WS for v in plan.views]))[1]
-    mid = round(0.5 * (c1.t_start + c1.t_end), 2)  # standing at view 1: views 0 and 1 measured, 2 not yet
-    shots = {}
+    """The page loads with no console error nor network request, is titled with the part, says view, time and
+    coverage, and shows the robot and the coloured part, framed in the middle of the picture."""
+    out, plan, workpiece = review
+    timeline = plan.path.timeline
+    end = timeline.total_s
+    c1 = review_html.plan_captures(timeline, np.array([v.X_WS for v in plan.views]))[1]
+    # During view 1's capture segment: views 0 and 1 measured, 2 not yet.
+    mid = round(0.5 * (c1.t_capture + c1.t_end), 2)
+    shots, hud = {}, {}
     browser = Chromium(tmp_path / "profile", size=SIZE)
     try:
         for name, times in (("review", (0.0, mid, end)), ("background", (end,))):
@@ -234,12 +259,12 @@ def test_review_page_in_headless_chromium(review, tmp_path):
             browser.idle(1.0)
             if name == "review":
                 assert problems(browser.events) == []
+                title = _page_value(browser, "document.title")
             for t in times:
-                # Stop the playback and go to time t of the recording (Meshcat's own animator).
-                browser.call("Runtime.evaluate", session=True,
-                             expression=f"viewer.animator.pause(); viewer.animator.seek({t});")
-                browser.idle(1.0)
+                _seek(browser, t)
                 shots[name, t] = browser.screenshot()
+                if name == "review":
+                    hud[t] = _page_value(browser, f"document.getElementById('{review_hud.HUD_ID}').textContent")
     finally:
         browser.close()
     from PIL import Image
@@ -247,12 +272,25 @@ def test_review_page_in_headless_chromium(review, tmp_path):
     for (name, t), img in shots.items():  # kept by pytest for a human look
         Image.fromarray(img).save(tmp_path / f"{name}_{t:.1f}.png")
     assert {img.shape for img in shots.values()} == {(SIZE[1], SIZE[0], 3)}
+    # The title names the part and the plan; the heads-up line says which view, when, and the coverage so far.
+    assert workpiece.name in title and f"{len(plan.views)} views" in title and "Drake MeshCat" not in title, title
+    n = len(plan.views)
+    assert f"moving to view 1 of {n}" in hud[0.0] and "coverage 0.0 %" in hud[0.0], hud[0.0]
+    assert f"capturing view 2 of {n}" in hud[mid], hud[mid]
+    assert f"coverage {100 * plan.views[1].coverage['reachable']:.1f} %" in hud[mid], hud[mid]
+    assert f"t {mid:.2f} / {end:.2f} s" in hud[mid], hud[mid]
+    assert f"coverage {100 * plan.views[-1].coverage['reachable']:.1f} %" in hud[end], hud[end]
+    # The page's script builds the line as review_hud.hud_text does (the unit test below checks that one).
+    phases = review_hud.hud_phases(timeline, [v.coverage["reachable"] for v in plan.views])
+    assert [hud[t] for t in (0.0, mid)] == [review_hud.hud_text(phases, n, end, t) for t in (0.0, mid)]
     colors = [tuple(c) for c in review_html.view_colors(3)]
 
+    def masks(img: np.ndarray) -> dict[str, np.ndarray]:
+        found = {"robot": _hue_mask(img, UR_BLUE), "uncovered": _hue_mask(img, review_html.UNCOVERED_RGB, tol=0.02)}
+        return found | {f"view {i}": _hue_mask(img, c) for i, c in enumerate(colors)}
+
     def count(img: np.ndarray) -> dict[str, int]:
-        found = {"robot": _hue_mask(img, UR_BLUE).sum(),
-                 "uncovered": _hue_mask(img, review_html.UNCOVERED_RGB, tol=0.02).sum()}
-        return found | {f"view {i}": _hue_mask(img, c).sum() for i, c in enumerate(colors)}
+        return {k: int(m.sum()) for k, m in masks(img).items()}
 
     start, now, done = (count(shots["review", t]) for t in (0.0, mid, end))
     bg = count(shots["background", end])
@@ -269,6 +307,14 @@ def test_review_page_in_headless_chromium(review, tmp_path):
     bg_img = shots["background", end]
     # And the page is not one flat canvas: the pictures differ where the robot and the part stand.
     assert (np.abs(img.astype(int) - bg_img.astype(int)).max(axis=2) > 30).mean() > 0.01
+    # Framed: at the end every sample is coloured, so the part is the union of the samples' colours; it lies
+    # around the picture's centre and spans a fair share of its width and height.
+    part = np.logical_or.reduce([m for k, m in masks(img).items() if k != "robot"])
+    ys, xs = np.nonzero(part)
+    h, w = part.shape
+    (x0, x1), (y0, y1) = np.percentile(xs, [1, 99]), np.percentile(ys, [1, 99])
+    assert abs(0.5 * (x0 + x1) - w / 2) < 0.15 * w and abs(0.5 * (y0 + y1) - h / 2) < 0.15 * h, (x0, x1, y0, y1)
+    assert x1 - x0 > 0.15 * w and y1 - y0 > 0.15 * h, (x0, x1, y0, y1)
 
 
 def test_captures_follow_the_movej_timeline():
@@ -286,6 +332,40 @@ def test_captures_follow_the_movej_timeline():
     got = review_html.plan_captures(timeline, np.array([x.X_WS for x in plan.views]))
     assert [c.view for c in got] == [0, 1, 2]
     np.testing.assert_allclose([(c.t_start, c.t_end) for c in got], expected, atol=1e-12)
+    # The capture segment starts once the sensor has settled.
+    np.testing.assert_allclose([c.t_capture for c in got], [a + settle for a, _ in expected], atol=1e-12)
+
+
+def test_heads_up_phases_follow_the_timeline():
+    """Moving to, settling at and capturing each view in turn, then home; the coverage steps up as each
+    capture segment starts (when that view's samples take its colour)."""
+    plan, *_ = _fake_plan()
+    timeline = plan.path.timeline
+    cov = [v.coverage["reachable"] for v in plan.views]
+    caps = review_html.plan_captures(timeline, np.array([x.X_WS for x in plan.views]))
+    expected, before, was = [], 0.0, 0.0
+    for c in caps:
+        expected += [(before, c.view, "moving to", was), (c.t_start, c.view, "settling at", was),
+                     (c.t_capture, c.view, "capturing", cov[c.view])]
+        before, was = c.t_end, cov[c.view]
+    expected.append((before, caps[-1].view, "returning home after", was))
+    phases = review_hud.hud_phases(timeline, cov)
+    assert [(p.view, p.doing) for p in phases] == [e[1:3] for e in expected]
+    np.testing.assert_allclose([(p.t0, p.coverage) for p in phases], [(e[0], e[3]) for e in expected], atol=1e-12)
+    n, total = len(plan.views), timeline.total_s
+    text = review_hud.hud_text(phases, n, total, caps[1].t_capture - 1e-6)
+    assert text.startswith(f"settling at view 2 of {n} ") and f"coverage {100 * cov[0]:.1f} %" in text, text
+    text = review_hud.hud_text(phases, n, total, caps[1].t_capture + 1e-6)
+    assert text.startswith(f"capturing view 2 of {n} ") and f"coverage {100 * cov[1]:.1f} %" in text, text
+    assert review_hud.hud_text(phases, n, total, total).startswith(f"returning home after view {n} of {n} ")
+
+
+def test_heads_up_page_escapes_the_title():
+    """The part's name goes into <title> escaped; the line, its style and script go before </body>."""
+    page = "<html><head><title>Drake MeshCat</title></head><body><div id=x></div></body></html>"
+    out = review_hud.add_heads_up(page, "a</title><b>&", [review_hud.Phase(0.0, 0, "moving to", 0.0)], 1, 1.0)
+    assert "<title>a&lt;/title&gt;&lt;b&gt;&amp;</title>" in out and "Drake MeshCat" not in out
+    assert out.index(f'<div id="{review_hud.HUD_ID}">') > out.index("<div id=x>") and out.endswith("</body></html>")
 
 
 def test_view_colours_avoid_red_and_the_robot_blue():
@@ -307,3 +387,37 @@ def test_meshcat_flag_waits_only_on_a_terminal(monkeypatch, capsys, tmp_path, tt
     assert len(asked) == (1 if tty else 0)
     if not tty:
         assert "stdin is not a terminal" in capsys.readouterr().out
+
+
+def screenshot_page(page: Path, png: Path, view: int | None = None, size: tuple[int, int] = SIZE) -> str:
+    """Save a PNG of `page` paused in the middle of a view's capture (1-based, default the last) and return its
+    heads-up line."""
+    from PIL import Image
+
+    with __import__("tempfile").TemporaryDirectory() as profile:
+        browser = Chromium(Path(profile), size=size)
+        try:
+            browser.call("Page.navigate", session=True, url=Path(page).resolve().as_uri())
+            browser.wait_for("Page.loadEventFired", timeout=120)
+            browser.idle(1.0)
+            phases = _page_value(browser, "vpdrakeHud.data.phases")
+            shot = [i for i, p in enumerate(phases) if p[2] == "capturing" and (view is None or p[1] == view - 1)]
+            if not shot:
+                raise SystemExit(f"{page} has no capture of view {view}")
+            i = shot[-1]
+            t_end = phases[i + 1][0] if i + 1 < len(phases) else _page_value(browser, "vpdrakeHud.data.total")
+            _seek(browser, 0.5 * (phases[i][0] + t_end))
+            img = browser.screenshot()
+            line = _page_value(browser, f"document.getElementById('{review_hud.HUD_ID}').textContent")
+        finally:
+            browser.close()
+    Image.fromarray(img).save(png, optimize=True)
+    return line
+
+
+if __name__ == "__main__":
+    import sys
+
+    if len(sys.argv) not in (3, 4):
+        raise SystemExit("usage: python tests/test_review.py REVIEW.html OUT.png [VIEW]")
+    print(screenshot_page(Path(sys.argv[1]), Path(sys.argv[2]), int(sys.argv[3]) if len(sys.argv) == 4 else None))

@@ -6,6 +6,8 @@ StaticHtml() then holds the scene and the animation in one self-contained file (
 that opens offline. The part's surface samples are drawn over it, each in the colour of the view
 that first measures it (a hue per view, appearing at that view's capture; red where no view
 measures it), and each capture shows both cameras' measured volume while the sensor stands still.
+The camera frames the part; the page is titled with the part and the plan and carries a heads-up
+line (view i of n, the time in the cycle, the coverage so far: vpdrake.exports.review_hud).
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import numpy as np
 from vpdrake.cell.config import CellConfig
 from vpdrake.cell.sensor import SensorSpec
 from vpdrake.exports.frustum import frustum_segments
+from vpdrake.exports.review_hud import COVERAGE_KEY, add_heads_up, hud_phases, review_title
 from vpdrake.mesh.workpieces import Workpiece
 from vpdrake.util.atomic import write_text_atomic
 
@@ -33,18 +36,30 @@ FRUSTUM_RGBA = (0.05, 0.05, 0.05, 1.0)  # black: no hue to mistake for a view, t
 # (~0.05-0.07; MeshcatVisualizer draws their URDFs' OBJ meshes as it does the UR's cylinders), so no
 # view reads as any of them.
 HUES = ((0.14, 0.48), (0.70, 0.92))
+# The camera (Meshcat's perspective camera: a 75 deg vertical field, meshcat.js create_camera) frames the part:
+# its bounding box spans PART_SHARE of the picture's half-height and half-width (a window of ASPECT width to
+# height; a wider one shows more round it), leaving room for the sensor and the arm reaching in. It looks from
+# the side of the robot base -> part line, turned VIEW_AZIMUTH_DEG away from the base (so the arm reaching in
+# stands beside the part, not in front of it), from VIEW_ELEVATION_DEG above.
+CAMERA_FOV_DEG = 75.0
+ASPECT = 1.6
+PART_SHARE = 0.75
+VIEW_AZIMUTH_DEG = 30.0
+VIEW_ELEVATION_DEG = 35.0
 # Samples sit this far off the surface (m, along their normals) so the grey part never hides them.
 _LIFT = 0.0005
 
 
 @dataclass(frozen=True)
 class Capture:
-    """One capture of the program: the view it takes, when the sensor stands still there (s) and its pose."""
+    """One capture of the program: the view it takes, when the sensor stands still there (settle start to capture
+    end, s), when its capture segment starts (s) and its pose."""
 
     view: int
     t_start: float
     t_end: float
     X_WS: np.ndarray
+    t_capture: float
 
 
 def view_colors(k: int) -> np.ndarray:
@@ -114,10 +129,11 @@ def _draw_coverage_and_frusta(meshcat, spec: SensorSpec, camera_model: str, capt
 
 def _animate_visibility(recording, captures: Sequence[Capture], first_view: np.ndarray, n_views: int,
                         last_frame: int) -> None:
-    """View i's samples appear at its capture (never, for a view without one); frustums show while still."""
+    """View i's samples appear at its capture segment's start (never, for a view without one), as the heads-up
+    line's coverage does (review_hud); frustums show while the sensor stands still."""
     for i in range(n_views):
         if np.any(first_view == i):
-            t_cap = next((c.t_start for c in captures if c.view == i), None)
+            t_cap = next((c.t_capture for c in captures if c.view == i), None)
             f_cap = last_frame + 1 if t_cap is None else _frame(t_cap)
             for f, shown in ((0, False), (f_cap, True)):
                 recording.SetProperty(f, f"{ROOT}/part/view_{i}", "visible", shown)
@@ -153,13 +169,23 @@ def record_review(meshcat, config: CellConfig, workpiece: Workpiece, spec: Senso
 
 
 def _aim_camera(meshcat, config: CellConfig, workpiece: Workpiece) -> None:
-    """Look at the cell from the front-left, above: the robot base and the part both in view."""
-    part = workpiece.mesh_in_world().bounds.mean(axis=0)
-    base = np.asarray(config.robot_base_xyzrpy[:3], dtype=float)
-    target = 0.5 * (part + base) + np.array([0.0, 0.0, 0.3])
-    reach = max(float(np.linalg.norm(part - base)), 0.5)
-    direction = np.array([0.45, -1.0, 0.6]) / np.linalg.norm([0.45, -1.0, 0.6])
-    meshcat.SetCameraPose(target + direction * (0.9 + 1.2 * reach), target)
+    """Frame the part: look at its bounding box's centre from the side, above, from the nearest distance at
+    which every corner of the box lies within PART_SHARE of the picture's half-height and half-width."""
+    lo, hi = workpiece.mesh_in_world().bounds
+    centre = 0.5 * (lo + hi)
+    out = centre[:2] - np.asarray(config.robot_base_xyzrpy[:2], dtype=float)  # robot base -> part, horizontal
+    out = out / np.linalg.norm(out) if np.linalg.norm(out) > 1e-9 else np.array([1.0, 0.0])
+    side = np.array([out[1], -out[0]])
+    az, el = np.radians(VIEW_AZIMUTH_DEG), np.radians(VIEW_ELEVATION_DEG)
+    back = np.array([*(np.cos(el) * (np.cos(az) * side + np.sin(az) * out)), np.sin(el)])  # centre -> camera
+    right = np.cross(-back, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, -back)  # Meshcat's camera keeps world z up
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]) - centre
+    # A corner q at depth d - q.back projects to (q.right, q.up) / depth in tangent units; each bound is linear in d.
+    tan_v = PART_SHARE * np.tan(np.radians(CAMERA_FOV_DEG / 2))
+    need = corners @ back + np.maximum(np.abs(corners @ up) / tan_v, np.abs(corners @ right) / (ASPECT * tan_v))
+    meshcat.SetCameraPose(centre + float(need.max()) * back, centre)
 
 
 def plan_captures(timeline, views_X_WS: np.ndarray) -> list[Capture]:
@@ -167,11 +193,14 @@ def plan_captures(timeline, views_X_WS: np.ndarray) -> list[Capture]:
     from vpdrake.planning.movej import CAPTURE, SETTLE
 
     still: dict[int, list[float]] = {}
+    shot: dict[int, float] = {}
     for s in timeline.segments:
         if s.kind in (SETTLE, CAPTURE):
             span = still.setdefault(s.view_index, [s.t0, s.t0 + s.duration])
             span[0], span[1] = min(span[0], s.t0), max(span[1], s.t0 + s.duration)
-    return [Capture(i, a, b, np.asarray(views_X_WS[i])) for i, (a, b) in sorted(still.items())]
+        if s.kind == CAPTURE:
+            shot[s.view_index] = min(shot.get(s.view_index, s.t0), s.t0)
+    return [Capture(i, a, b, np.asarray(views_X_WS[i]), shot.get(i, a)) for i, (a, b) in sorted(still.items())]
 
 
 def review_plan(meshcat, plan, workpiece: Workpiece, spec: SensorSpec, config: CellConfig) -> None:
@@ -199,7 +228,16 @@ def write_review_html(path: str | Path, plan, workpiece: Workpiece, spec: Sensor
     finally:
         drake_log.setLevel(level)
     review_plan(meshcat, plan, workpiece, spec, config)
-    write_text_atomic(path, meshcat.StaticHtml())
+    write_text_atomic(path, heads_up_page(meshcat.StaticHtml(), plan, workpiece))
+
+
+def heads_up_page(page: str, plan, workpiece: Workpiece) -> str:
+    """StaticHtml's page titled with the part and the plan, with the heads-up line (view, time, coverage)."""
+    timeline = plan.path.timeline
+    n, total = len(plan.views), float(timeline.total_s)
+    phases = hud_phases(timeline, [v.coverage[COVERAGE_KEY] for v in plan.views])
+    title = review_title(workpiece.name, n, total, float(plan.coverage[COVERAGE_KEY]))
+    return add_heads_up(page, title, phases, n, total)
 
 
 def show_plan(plan, workpiece: Workpiece, spec: SensorSpec, config: CellConfig):
