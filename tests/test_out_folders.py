@@ -277,7 +277,7 @@ NAMES = {
 
 @pytest.mark.parametrize("name", NAMES)
 def test_part_folders_are_unique_and_inside_the_batch(name, tmp_path):
-    from vpdrake.planning.batch import load_catalogue
+    from vpdrake.jobs.batch import load_catalogue
 
     parts, folders = NAMES[name]
     for p in parts:
@@ -306,7 +306,7 @@ def _dead_pid() -> int:
 
 
 def test_a_batch_writes_each_part_into_its_own_folder_whole(tmp_path, monkeypatch):
-    from vpdrake.planning import batch
+    from vpdrake.jobs import batch
 
     monkeypatch.setattr(batch, "_local_parts", _fake_parts)
     cat = tmp_path / "cat"
@@ -338,7 +338,7 @@ def test_a_batch_writes_each_part_into_its_own_folder_whole(tmp_path, monkeypatc
 
 
 def test_run_batch_checks_every_part_folder_before_any_work(tmp_path, monkeypatch):
-    from vpdrake.planning import batch
+    from vpdrake.jobs import batch
 
     planned = []
     monkeypatch.setattr(batch, "_local_parts", lambda pending: planned.extend(pending) or iter(()))

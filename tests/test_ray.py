@@ -217,7 +217,7 @@ def test_a_three_part_batch_with_a_bad_mesh(ray_local, parts, tmp_path):
     assert again[1]["error"] == bad["error"]
     # Changed inputs are not "done": the box with three views is planned again.
     catalogue.write_text(catalogue.read_text().replace("views: 2", "views: 3", 1))
-    from vpdrake.planning.batch import inputs_digest, load_catalogue
+    from vpdrake.jobs.batch import inputs_digest, load_catalogue
 
     entries = load_catalogue(catalogue)
     assert inputs_digest(entries[0]) != summary[0]["inputs_sha256"]
@@ -233,7 +233,7 @@ def test_a_three_part_batch_with_a_bad_mesh(ray_local, parts, tmp_path):
     ({"workpiece": "bracket"}, "list"),
 ])
 def test_a_bad_catalogue_is_refused_with_the_entry_and_the_fix(tmp_path, raw, message):
-    from vpdrake.planning.batch import load_catalogue
+    from vpdrake.jobs.batch import load_catalogue
 
     f = tmp_path / "parts.yaml"
     f.write_text(yaml.safe_dump(raw))
@@ -242,7 +242,7 @@ def test_a_bad_catalogue_is_refused_with_the_entry_and_the_fix(tmp_path, raw, me
 
 
 def test_a_part_listed_twice_gets_two_folders(tmp_path):
-    from vpdrake.planning.batch import load_catalogue
+    from vpdrake.jobs.batch import load_catalogue
 
     f = tmp_path / "parts.yaml"
     f.write_text(yaml.safe_dump(["flange", {"workpiece": "flange", "options": {"views": 3}}, "bracket"]))

@@ -21,7 +21,7 @@ def run(args: argparse.Namespace) -> int:
 
     from vpdrake.cli.checks import check_output_folder
     from vpdrake.cli.escape import printable
-    from vpdrake.planning.batch import SUMMARY, check_part_folders, load_catalogue, run_batch
+    from vpdrake.jobs.batch import SUMMARY, check_part_folders, load_catalogue, run_batch
     from vpdrake.util.cluster import backend_for
 
     # Everything checked before any work (Ray started, a part planned): the catalogue, --out, each part's folder.

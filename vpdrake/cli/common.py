@@ -6,11 +6,14 @@ import argparse
 import math
 import sys
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
-from vpdrake.cell.config import CellConfig, load_cell_config
 from vpdrake.util.errors import VpdrakeError
-from vpdrake.mesh.workpieces import Workpiece, load_workpiece
-from vpdrake.cell.sensor import SensorSpec, load_sensor_spec
+
+if TYPE_CHECKING:
+    from vpdrake.cell.config import CellConfig
+    from vpdrake.cell.sensor import SensorSpec
+    from vpdrake.mesh.workpieces import Workpiece
 
 
 def add_workpiece_args(p: argparse.ArgumentParser, positional: bool = False) -> None:
@@ -113,35 +116,12 @@ def parse_floats(values: list[float], name: str) -> list[float]:
 
 
 def load_setup(args: argparse.Namespace) -> tuple[CellConfig, Workpiece, SensorSpec]:
-    """The cell description, workpiece and sensor named by the common arguments."""
-    from dataclasses import replace
+    """The cell description, workpiece and sensor named by the common arguments (vpdrake.jobs.plan_job.load_part)."""
+    from vpdrake.jobs.plan_job import load_part
 
-    config = load_cell_config(args.cell) if getattr(args, "cell", None) else CellConfig()
-    changes = {}
-    if getattr(args, "robot", None):
-        from vpdrake.robot import load_robot
-
-        changes["robot"] = load_robot(args.robot).name
-    if getattr(args, "camera", None):
-        changes["camera_model"] = args.camera
-    if getattr(args, "no_noise", False):
-        changes["noise"] = False
-    if getattr(args, "seed", None) is not None:
-        changes["noise_seed"] = args.seed
-    if getattr(args, "sensor", None):
-        changes["sensor_file"] = args.sensor
-    name = args.workpiece if args.workpiece is not None else config.workpiece
-    pose = parse_floats(args.pose, "--pose") if args.pose is not None else config.workpiece_pose
-    units = args.units if args.units != "m" else config.workpiece_units
-    workpiece = load_workpiece(name, units=units, pose=pose, table_z=config.table.top_z)
-    if getattr(args, "on_table", False):
-        from vpdrake.cell.sanity import drop_on_table
-
-        workpiece = drop_on_table(workpiece, config.table.top_z)
-    changes.update(workpiece=str(workpiece.source), workpiece_units=units, workpiece_pose=tuple(workpiece.pose_xyzrpy))
-    config = replace(config, **changes)
-    from vpdrake.controllers import controller_of
-
-    controller_of(config)  # an arm without a controller is refused before any work
-    spec = load_sensor_spec(config.sensor_file)
-    return config, workpiece, spec
+    return load_part(args.workpiece, units=args.units,
+                     pose=parse_floats(args.pose, "--pose") if args.pose is not None else None,
+                     on_table=getattr(args, "on_table", False), cell=getattr(args, "cell", None),
+                     robot=getattr(args, "robot", None), camera=getattr(args, "camera", None),
+                     noise=not getattr(args, "no_noise", False), seed=getattr(args, "seed", None),
+                     sensor=getattr(args, "sensor", None))

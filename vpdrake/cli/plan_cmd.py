@@ -78,12 +78,9 @@ def _plan(args: argparse.Namespace, report: ReportJob | None, sink: JsonSink) ->
     """`run` with report.png's drawing process started (None: report.png is drawn here); plan.json to `sink`."""
     from vpdrake.cli.progress import stage_progress
     from vpdrake.util.cluster import backend_for
-    from vpdrake.coverage.scoring import seed_voxel_coverage
-    from vpdrake.exports.plan_files import write_plan_outputs
     from vpdrake.util.names import sanitize_name
     from vpdrake.util.folders import PROGRAMS_DIR
-    from vpdrake.planning.pipeline import plan_inspection
-    from vpdrake.exports.view_clouds import simulated_view_clouds
+    from vpdrake.jobs.plan_job import PlanRequest, coverage_target, plan_part, write_part
 
     policy, planner_info = None, None
     generalist = _is_generalist(args.planner)
@@ -103,7 +100,7 @@ def _plan(args: argparse.Namespace, report: ReportJob | None, sink: JsonSink) ->
     args.workers = cap_workers(args.workers, remote=args.ray)
     if args.out:
         check_output_folder(Path(args.out))  # before the setup is loaded or a policy rolled out
-    coverage = args.coverage if args.coverage is not None else (None if args.views else 0.95)
+    coverage = coverage_target(args.views, args.coverage)
     config, workpiece, spec = load_setup(args)
     if generalist:
         from vpdrake.rl import generalist_views
@@ -119,42 +116,23 @@ def _plan(args: argparse.Namespace, report: ReportJob | None, sink: JsonSink) ->
         status = plan_over_setups(args, config, workpiece, spec, out, coverage, policy)
         sink.write_file(out / "plan.json")
         return status
+    request = PlanRequest(views=args.views, coverage=coverage, planner=args.planner,
+                          candidates=policy or args.candidates, time_limit=args.time_limit,
+                          refine_views=args.refine_views, occlusion=args.occlusion, workers=args.workers,
+                          planner_info=planner_info)
     progress, close = stage_progress()
     # On Ray the build's processes are its actors; here, this one and its helpers.
     progress = with_build_estimate(progress, len(workpiece.mesh.faces), args.occlusion,
                                    workers=1 if args.ray else args.workers)
     try:
         with backend_for(args.ray) as backend:
-            plan = plan_inspection(config, workpiece, spec, views=args.views, coverage=coverage,
-                                   planner="given" if policy else args.planner,
-                                   candidates=policy or args.candidates, budget=TimeBudget(args.time_limit),
-                                   progress=progress, visibility_backend=backend, visibility_workers=args.workers,
-                                   occlusion=args.occlusion, refine_views=args.refine_views)
+            plan = plan_part(config, workpiece, spec, request, progress=progress, visibility_backend=backend)
         if policy:
             dropped = len(policy) - len(plan.views)
             print(f"policy {printable(args.planner)}: {len(policy)} views; {len(plan.views)} reachable and adding "
                   "coverage" + (f", {dropped} dropped (unreachable or seeing nothing new)" if dropped else ""))
-        if not all(plan.verified.values()):
-            failed = [k for k, v in plan.verified.items() if not v]
-            raise VpdrakeError(f"the plan failed verification ({', '.join(failed)}); no program written. "
-                               "Try another --pose or --candidates")
-        import numpy as np
-
-        if report is not None:
-            report.draw(plan, workpiece)  # drawn in its own process while the rest is computed
-        poses = np.array([v.X_WS for v in plan.views])
-        joints = np.array([v.joints for v in plan.views])
-        progress("seed voxel", 0, len(poses))
-        seed_voxel = seed_voxel_coverage(plan.prepared.engine, poses,
-                                         progress=lambda d, n: progress("seed voxel", d, n))
-        progress("view clouds", 0, len(joints))
-        points = simulated_view_clouds(config, workpiece, spec, joints,
-                                       progress=lambda d, n: progress("view clouds", d, n))
-        files = write_plan_outputs(out, plan, workpiece, spec, config,
-                                   candidates=policy.name if policy else args.candidates, planner=args.planner,
-                                   seed_voxel=seed_voxel, view_points=points, progress=progress,
-                                   planner_info=planner_info, report_job=report,
-                                   target=None if policy else coverage)
+        written = write_part(out, plan, config, workpiece, spec, request, progress=progress, report=report,
+                             retry="--pose or --candidates")
     finally:
         close()
     if args.meshcat:
@@ -177,7 +155,7 @@ def _plan(args: argparse.Namespace, report: ReportJob | None, sink: JsonSink) ->
            else f"proven optimal, {bound} by {cover.bound_method}")
     print(f"views: {len(plan.views)} ({args.planner}, {gap}); coverage {c['reachable']:.4f} of reachable, "
           f"{c['inspectable']:.4f} of inspectable, {c['total_area']:.4f} of the whole mesh (seed's normalisation), "
-          f"seed voxel method {seed_voxel:.4f}")
+          f"seed voxel method {written.seed_voxel:.4f}")
     print(f"one setup: {1 - c['total_area']:.1%} of the part's whole surface is not measured (it faces the table, "
           f"points away or lies out of reach in this placement); --setups auto plans more placements to measure it")
     from vpdrake.controllers import controller_of
@@ -191,7 +169,7 @@ def _plan(args: argparse.Namespace, report: ReportJob | None, sink: JsonSink) ->
           f"{cyc['capture_s']:.1f} s capture; {config.robot_model().label}, {timing})")
     print(f"path: min clearance {plan.path.min_clearance * 1000:.1f} mm, "
           f"{sum(w.kind == 'via' for w in plan.path.waypoints)} via-points; verified reachable and collision free")
-    for f in files:
+    for f in written.files:
         print(f"wrote {printable(f)}")
     sink.write_file(out / "plan.json")
     return 0

@@ -1,13 +1,17 @@
 """Plan a catalogue of parts (`vpdrake batch`): one program folder per part and a summary.json beside them.
 
 A catalogue is a YAML list of `{workpiece: NAME|FILE, units: m|mm, pose: [x, y, z, r, p, y],
-options: {views: K | coverage: C, planner, candidates, time_limit}}`, all but `workpiece` optional;
-a relative mesh path is read relative to the catalogue's folder. Each part's folder is named after
-its mesh (made safe, unique ignoring case, never outside the batch folder: `part_folder_name`),
-checked before any work (`check_part_folders`) and replaced as a whole when the part is planned.
-A part that fails is one line in the summary and the others go on. Each finished part's folder holds `batch.json` (its summary entry
-and a hash of its inputs: the entry, the mesh's bytes and vpdrake's version), so a re-run, also after
-an interrupt, skips the parts already done with the same inputs.
+options: {views: K | coverage: C, planner, candidates, time_limit}}`, all but `workpiece` optional
+(a bare string is a workpiece); a relative mesh path is read relative to the catalogue's folder. Each
+entry is read into its schema (`_EntryFile`, `PartOptions`) by vpdrake.util.typed_yaml before any
+work: an unknown key, a wrong type, a value out of range or a key given twice is one line naming the
+entry, the key and what it must be. Each part's folder is named after its mesh (made safe, unique
+ignoring case, never outside the batch folder: `part_folder_name`), checked before any work
+(`check_part_folders`) and replaced as a whole when the part is planned. A part is planned and written
+by the workflow `vpdrake plan` runs (vpdrake.jobs.plan_job), so its folder holds the same files. A part
+that fails is one line in the summary and the others go on. Each finished part's folder holds
+`batch.json` (its summary entry and a hash of its inputs: the entry, the mesh's bytes and vpdrake's
+version), so a re-run, also after an interrupt, skips the parts already done with the same inputs.
 
 On Ray (`backend="ray"`) each part is one task of one CPU (its visibility built in that process); the
 driver loads the meshes and writes every file, so the workers need no shared file system.
@@ -23,31 +27,62 @@ import shutil
 import tempfile
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any
-
-import yaml
+from typing import Annotated, Any, Literal, get_args
 
 from vpdrake import __version__
+from vpdrake.jobs.plan_job import PlanRequest, coverage_target, load_part, plan_part, write_part
+from vpdrake.planning.pipeline import CANDIDATE_SETS
+from vpdrake.planning.time_budget import DEFAULT_TIME_LIMIT_S
 from vpdrake.util.atomic import replace_folder, write_json_atomic
 from vpdrake.util.errors import VpdrakeError
+from vpdrake.util.typed_yaml import Must, Range, from_data, one_line, read_yaml, show
 
 log = logging.getLogger(__name__)
 
 SUMMARY = "summary.json"
 RECORD = "batch.json"
-UNITS = ("m", "mm")
-PLANNERS = ("greedy", "ilp")
-# Option -> (type, default), as `vpdrake plan` takes them.
-OPTIONS: dict[str, tuple[type, Any]] = {"views": (int, None), "coverage": (float, None), "planner": (str, "ilp"),
-                                        "candidates": (str, "surface"), "time_limit": (float, 10.0)}
 PartDone = Callable[[dict], None]
+
+# --- the catalogue's schema (vpdrake.util.typed_yaml reads an entry into it: one line per refusal)
+
+Planner = Literal["greedy", "ilp"]
+PLANNERS: tuple[str, ...] = get_args(Planner)
+Units = Literal["m", "mm"]
+UNITS: tuple[str, ...] = get_args(Units)
+# The cell file's bound on a pose; the Must only words it (type and Range check it) as users know it: "six numbers".
+_SIX = "six numbers [x, y, z, roll, pitch, yaw] (m, rad), each in [-100, 100]"
+_Pose = Annotated[tuple[float, float, float, float, float, float], Range(-100.0, 100.0), Must(lambda _: True, _SIX)]
+_Candidates = Annotated[str, Must(lambda v: v in CANDIDATE_SETS, "one of " + ", ".join(map(repr, CANDIDATE_SETS)))]
+
+
+@dataclass(frozen=True)
+class PartOptions:
+    """An entry's `options:`, as `vpdrake plan` takes them (--views K | --coverage C, --planner, ...)."""
+
+    views: Annotated[int, Range(1, None)] | None = None
+    coverage: Annotated[float, Range(0.0, 1.0, lo_open=True)] | None = None
+    planner: Planner = "ilp"
+    candidates: _Candidates = "surface"
+    time_limit: Annotated[float, Range(0.0, None, lo_open=True, unit="s")] = DEFAULT_TIME_LIMIT_S
+
+
+@dataclass(frozen=True)
+class _EntryFile:
+    """An entry as the catalogue writes it (a bare string is its `workpiece`)."""
+
+    workpiece: Annotated[str, one_line(4096)]
+    units: Units = "m"
+    pose: _Pose | None = None
+    options: PartOptions = field(default_factory=PartOptions)
 
 
 @dataclass(frozen=True)
 class CatalogueEntry:
-    """One part of a catalogue, validated; `folder` is its program folder's name (unique in the catalogue)."""
+    """One part of a catalogue, validated; `folder` is its program folder's name (unique in the catalogue).
+
+    `options` holds only the keys the entry gives (so its hash, `inputs_digest`, stays that of what was written)."""
 
     workpiece: str
     folder: str
@@ -56,55 +91,40 @@ class CatalogueEntry:
     options: dict[str, Any] = field(default_factory=dict)
 
     def as_dict(self) -> dict:
-        return {"workpiece": self.workpiece, "units": self.units,
-                "pose": list(self.pose) if self.pose is not None else None, "options": dict(sorted(self.options.items()))}
+        """The entry as summary.json's `inputs` and the inputs' hash hold it."""
+        return {"workpiece": self.workpiece, "units": self.units, "pose": list(self.pose) if self.pose is not None
+                else None, "options": dict(sorted(self.options.items()))}
 
 
-def _entry(raw: Any, i: int, base: Path) -> CatalogueEntry:
-    """Entry i (1-based, for messages) of the catalogue, checked; mesh paths made absolute."""
-    from vpdrake.planning.pipeline import CANDIDATE_SETS
+def _refuse_non_finite(raw: Any, where: str, key: str = "") -> None:
+    """VpdrakeError for the first NaN or infinity in an entry: said as such, where the schema would only say
+    "must be a number" (YAML's .nan and .inf read as numbers)."""
+    if isinstance(raw, dict):
+        for k, v in raw.items():
+            _refuse_non_finite(v, where, f"{key}{k}.")
+    elif isinstance(raw, list):
+        if any(isinstance(v, float) and not math.isfinite(v) for v in raw):
+            raise VpdrakeError(f"{where}: {key[:-1]} {show(raw)} holds NaN or infinity; give finite numbers")
+    elif isinstance(raw, float) and not math.isfinite(raw):
+        raise VpdrakeError(f"{where}: {key[:-1]} is {raw!r}; give a finite number")
 
-    where = f"catalogue entry {i}"
+
+def _entry(raw: Any, where: str, base: Path) -> CatalogueEntry:
+    """One catalogue entry, every key checked (`where` names it in messages); a mesh path made absolute."""
     if isinstance(raw, str):
         raw = {"workpiece": raw}
-    if not isinstance(raw, dict) or not isinstance(raw.get("workpiece"), str) or not raw["workpiece"].strip():
-        raise VpdrakeError(f"{where}: give a mapping with `workpiece: NAME|FILE` (and optional units, pose, options)")
-    unknown = set(raw) - {"workpiece", "units", "pose", "options"}
-    if unknown:
-        raise VpdrakeError(f"{where}: unknown keys {sorted(unknown)}; use workpiece, units, pose, options")
-    units = raw.get("units", "m")
-    if units not in UNITS:
-        raise VpdrakeError(f"{where}: units {units!r}; use m or mm")
-    pose = raw.get("pose")
-    if pose is not None:
-        if not (isinstance(pose, list) and len(pose) == 6
-                and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in pose)):
-            raise VpdrakeError(f"{where}: pose must be six numbers [x, y, z, roll, pitch, yaw] (m, rad)")
-        if not all(math.isfinite(v) for v in pose):
-            raise VpdrakeError(f"{where}: pose {[float(v) for v in pose]} holds NaN or infinity; give six finite "
-                               "numbers [x, y, z, roll, pitch, yaw] (m, rad)")
-        pose = tuple(float(v) for v in pose)
-    options = raw.get("options") or {}
-    if not isinstance(options, dict) or set(options) - set(OPTIONS):
-        raise VpdrakeError(f"{where}: options must be a mapping of {', '.join(OPTIONS)}")
-    if "views" in options and "coverage" in options:
+    _refuse_non_finite(raw, where)
+    e = from_data(raw, _EntryFile, where)
+    if e.options.views is not None and e.options.coverage is not None:
         raise VpdrakeError(f"{where}: give options.views or options.coverage, not both")
-    for key, value in options.items():
-        kind = OPTIONS[key][0]
-        if isinstance(value, bool) or not isinstance(value, (int, float) if kind is float else kind):
-            raise VpdrakeError(f"{where}: options.{key} {value!r} must be a{'n' if kind is int else ''} {kind.__name__}")
-        if kind is float and not math.isfinite(value):
-            raise VpdrakeError(f"{where}: options.{key} is {value!r}; give a finite number")
-    if options.get("views", 1) < 1 or not 0 < options.get("coverage", 0.5) <= 1 or options.get("time_limit", 1) <= 0:
-        raise VpdrakeError(f"{where}: views must be at least 1, coverage in (0, 1], time_limit positive")
-    if options.get("planner", "ilp") not in PLANNERS or options.get("candidates", "surface") not in CANDIDATE_SETS:
-        raise VpdrakeError(f"{where}: planner is one of {', '.join(PLANNERS)} and candidates one of "
-                           f"{', '.join(CANDIDATE_SETS)}")
-    name = raw["workpiece"].strip()
+    given = raw.get("options") or {}
+    name = e.workpiece.strip()
     path = Path(name).expanduser()
     if not path.is_absolute() and (base / path).exists():
         name = str((base / path).resolve())
-    return CatalogueEntry(name, "", units, pose, dict(options))
+    pose = tuple(float(v) for v in e.pose) if e.pose is not None else None  # floats: the hash as ever
+    return CatalogueEntry(name, "", e.units, pose, {f.name: getattr(e.options, f.name)
+                                                       for f in fields(PartOptions) if f.name in given})
 
 
 # Names a part's folder may not take: the batch's own files beside the part folders.
@@ -128,30 +148,23 @@ def part_folder_name(workpiece: str, taken: set[str]) -> str:
     return folder
 
 
-def _yaml_problem(e: yaml.YAMLError) -> str:
-    """A YAML error on one line: what is wrong and where (line, column)."""
-    problem = getattr(e, "problem", None) or (str(e).splitlines() or [type(e).__name__])[0]
-    mark = getattr(e, "problem_mark", None)
-    where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
-    return " ".join(f"{where}{problem}".split())
+def _label(item: Any) -> str:
+    """An entry's workpiece as its messages name it after its number, where it gives one."""
+    name = item if isinstance(item, str) else item.get("workpiece") if isinstance(item, dict) else None
+    return f" ({show(name)})" if isinstance(name, str) else ""
 
 
 def load_catalogue(path: str | Path) -> list[CatalogueEntry]:
-    """The parts of a catalogue file, each with a unique folder name (a part listed twice gets -2, -3, ...)."""
+    """The parts of a catalogue file, each with a unique folder name (a part listed twice gets -2, -3, ...);
+    VpdrakeError in one line naming the entry, the key and the fix for the first thing wrong."""
     path = Path(path)
-    try:
-        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except OSError as e:
-        raise VpdrakeError(f"catalogue {path}: {e.strerror or e}; give a readable YAML file") from None
-    except UnicodeDecodeError:
-        raise VpdrakeError(f"catalogue {path} is not UTF-8 text; give a YAML file") from None
-    except yaml.YAMLError as e:
-        raise VpdrakeError(f"catalogue {path} is not valid YAML ({_yaml_problem(e)}); fix it") from None
+    where = f"catalogue {path}"
+    raw = read_yaml(path, where)  # also refuses a key given twice in one entry
     if not isinstance(raw, list) or not raw:
-        raise VpdrakeError(f"catalogue {path}: expected a non-empty YAML list of parts (- workpiece: NAME|FILE)")
+        raise VpdrakeError(f"{where}: expected a non-empty YAML list of parts (- workpiece: NAME|FILE)")
     entries, taken = [], set()
     for i, item in enumerate(raw, start=1):
-        e = _entry(item, i, path.resolve().parent)
+        e = _entry(item, f"{where}: entry {i}{_label(item)}", path.resolve().parent)
         entries.append(replace(e, folder=part_folder_name(e.workpiece, taken)))
     return entries
 
@@ -193,48 +206,27 @@ def _one_line(e: BaseException) -> str:
 
 
 def _load(entry: CatalogueEntry):
-    """The cell, workpiece and sensor of an entry, as `vpdrake plan` loads them."""
-    from vpdrake.cell.config import CellConfig
-    from vpdrake.cell.sensor import load_sensor_spec
-    from vpdrake.mesh.workpieces import load_workpiece
-
-    config = CellConfig()
-    wp = load_workpiece(entry.workpiece, units=entry.units, pose=entry.pose, table_z=config.table.top_z)
-    config = replace(config, workpiece=str(wp.source), workpiece_units=entry.units,
-                     workpiece_pose=tuple(wp.pose_xyzrpy))
-    return config, wp, load_sensor_spec(config.sensor_file)
+    """The cell, workpiece and sensor of an entry, as `vpdrake plan` loads them (the seed's cell)."""
+    return load_part(entry.workpiece, units=entry.units, pose=entry.pose)
 
 
 def plan_loaded(config, workpiece, spec, options: dict, workers: int | None = None) -> tuple[dict, dict[str, bytes]]:
-    """Plan, verify and export one loaded part; (its figures, its program files' bytes). Raises on failure."""
-    import numpy as np
-
-    from vpdrake.coverage.scoring import seed_voxel_coverage
-    from vpdrake.exports.plan_files import write_plan_outputs
-    from vpdrake.exports.view_clouds import simulated_view_clouds
-    from vpdrake.planning.pipeline import plan_inspection
-    from vpdrake.planning.time_budget import TimeBudget
-
-    o = {k: options.get(k, default) for k, (_, default) in OPTIONS.items()}
-    coverage = o["coverage"] if o["coverage"] is not None else (None if o["views"] else 0.95)
-    plan = plan_inspection(config, workpiece, spec, views=o["views"], coverage=coverage, planner=o["planner"],
-                           candidates=o["candidates"], budget=TimeBudget(o["time_limit"]),
-                           visibility_workers=workers)
-    if not all(plan.verified.values()):
-        failed = [k for k, v in plan.verified.items() if not v]
-        raise VpdrakeError(f"the plan failed verification ({', '.join(failed)}); try another pose or candidates")
-    poses, joints = np.array([v.X_WS for v in plan.views]), np.array([v.joints for v in plan.views])
-    seed_voxel = seed_voxel_coverage(plan.prepared.engine, poses)
-    points = simulated_view_clouds(config, workpiece, spec, joints)
+    """Plan, verify and export one loaded part as `vpdrake plan` does (vpdrake.jobs.plan_job); (its figures, its
+    program files' bytes). Raises on failure."""
+    o = PartOptions(**options)
+    request = PlanRequest(views=o.views, coverage=coverage_target(o.views, o.coverage), planner=o.planner,
+                          candidates=o.candidates, time_limit=o.time_limit, workers=workers)
+    plan = plan_part(config, workpiece, spec, request)
+    # Written here and sent back as bytes: on Ray the driver writes the part's folder, not the worker.
     tmp = Path(tempfile.mkdtemp(prefix="vpdrake-batch-"))
     try:
-        files = write_plan_outputs(tmp / "program", plan, workpiece, spec, config, candidates=o["candidates"],
-                                   planner=o["planner"], seed_voxel=seed_voxel, view_points=points)
-        contents = {f.name: f.read_bytes() for f in files}
+        written = write_part(tmp / "program", plan, config, workpiece, spec, request,
+                             retry="pose or options.candidates")
+        contents = {f.name: f.read_bytes() for f in written.files}
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     figures = {"views": len(plan.views), "coverage": {**{k: float(v) for k, v in plan.coverage.items()},
-                                                       "seed_voxel": float(seed_voxel)},
+                                                       "seed_voxel": float(written.seed_voxel)},
                "cycle_time_s": float(plan.path.timeline.cycle["total_s"])}
     return figures, contents
 
