@@ -11,7 +11,9 @@ from pathlib import Path
 import vpdrake
 
 PACKAGE = Path(vpdrake.__file__).resolve().parent
-RL_STACK = ("vpdrake.rl", "torch", "stable_baselines3", "sb3_contrib", "gymnasium")
+# What a classical plan must not load. Gymnasium is not among them: `import vpdrake` registers its env ids
+# wherever it is installed (vpdrake.util.gym_ids; the registration imports no env, torch or Drake).
+RL_STACK = ("vpdrake.rl", "torch", "stable_baselines3", "sb3_contrib", "tensorboard")
 # A module past this many lines must say in its docstring why ("Long because ..."). 400 would be the
 # round limit, but several modules are past it today (the largest, planning/verification.py, ~480 lines)
 # and none says why: the limit is the largest module rounded up to the next 50, so that it binds the
