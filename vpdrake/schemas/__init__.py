@@ -47,6 +47,11 @@ def all_schemas() -> dict[str, dict[str, Any]]:
     return {s["$id"]: s for s in (load_schema(k) for k in SCHEMA_FILES)}
 
 
+def versions() -> dict[str, int]:
+    """Each document kind's schema_version, as its schema file states it (the `const` of its schema_version)."""
+    return {k: load_schema(k)["properties"]["schema_version"]["const"] for k in SCHEMA_FILES}
+
+
 def check_plan_version(doc: Any, path: str | Path) -> None:
     """Refuse (VpdrakeError) a plan.json whose schema_version this vpdrake does not read; one without it passes."""
     if not isinstance(doc, dict) or "schema_version" not in doc:
