@@ -100,7 +100,8 @@ CASES: dict[str, Case] = {
     "--coverage 0": Case(lambda t: ["plan", "--coverage", "0"], "(0, 1]"),
     "--coverage 1.5": Case(lambda t: ["plan", "--coverage", "1.5"], "(0, 1]"),
     "--coverage nan": Case(lambda t: ["plan", "--coverage", "nan"], "(0, 1]"),
-    "--planner unknown": Case(lambda t: ["plan", "--planner", "best"], "use greedy, ilp"),
+    "--planner unknown": Case(lambda t: ["plan", "--planner", "best"], "use greedy, ilp, generalist or a trained"),
+    "--planner typo": Case(lambda t: ["plan", "--planner", "gredy"], "did you mean 'greedy'?"),
     # --- pose files
     "poses: quaternion (2,0,0,0)": Case(lambda t: ["score", "--poses", str(t / "p.csv")], "has norm 2, not 1",
                                         _file("p.csv", "x,y,z,qx,qy,qz,qw\n1.25,-0.6,1.5,2,0,0,0\n")),

@@ -89,7 +89,12 @@ def _plan(args: argparse.Namespace, report: ReportJob | None, sink: JsonSink) ->
                            f"(default {GENERALIST_VIEWS})")
     if args.planner not in ("greedy", "ilp") and not generalist:
         if not args.planner.endswith(".zip") and not Path(args.planner).exists():
-            raise VpdrakeError(f"--planner {args.planner!r}: use greedy, ilp or a trained runs/NAME/model.zip")
+            import difflib
+
+            close = difflib.get_close_matches(args.planner.lower(), ("greedy", "ilp", "generalist"), n=1)
+            hint = f"did you mean {close[0]!r}? " if close else ""
+            raise VpdrakeError(f"--planner {args.planner!r}: {hint}use greedy, ilp, generalist or a trained "
+                               "runs/NAME/model.zip")
         if args.views or args.coverage is not None:
             raise VpdrakeError("--views and --coverage do not apply to a policy: it plans its own budget of views")
         policy = _policy_views(args)
