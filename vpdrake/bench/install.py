@@ -28,14 +28,17 @@ COLUMNS = ("python", "install s", "venv MB", "plan", "plan s", "train without th
 VERSIONS = ("3.11", "3.12", "3.13")
 
 
+def _runs(exe: str) -> bool:
+    """Whether `exe` starts (a pyenv shim of a version not selected exits 127)."""
+    return subprocess.run([exe, "-c", ""], capture_output=True).returncode == 0
+
+
 def find_interpreters() -> list[str]:
-    """One executable per version in VERSIONS: on PATH first, else the newest under ~/.pyenv/versions."""
+    """One executable per version in VERSIONS that starts: the newest under ~/.pyenv/versions, else on PATH."""
     found = []
     for v in VERSIONS:
-        exe = shutil.which(f"python{v}")
-        if exe is None:
-            pyenv = sorted(glob.glob(os.path.expanduser(f"~/.pyenv/versions/{v}.*/bin/python{v}")))
-            exe = pyenv[-1] if pyenv else None
+        pyenv = sorted(glob.glob(os.path.expanduser(f"~/.pyenv/versions/{v}.*/bin/python{v}")), reverse=True)
+        exe = next((e for e in [*pyenv, shutil.which(f"python{v}")] if e and _runs(e)), None)
         if exe:
             found.append(exe)
     return found
