@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import os
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+from plan_folder import EVIL_NAME, run_vpdrake
 
 REPO = Path(__file__).resolve().parents[1]
 UR10E_URDF = REPO / "models" / "ur10e" / "ur10e.urdf"   # the bundled default arm, read directly
@@ -25,16 +26,6 @@ REFERENCE_BOX_M = (0.12, 0.08, 0.05)   # the reference STL: a small box, quick t
 def _isolated_cache(tmp_path_factory):
     os.environ["VPDRAKE_CACHE"] = str(tmp_path_factory.mktemp("vpdrake_cache"))
     yield
-
-
-def run_vpdrake(*args: str, timeout: float = 900, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    """The CLI in a fresh process."""
-    return subprocess.run([sys.executable, "-m", "vpdrake.cli.main", *args], capture_output=True, text=True,
-                          timeout=timeout, cwd=cwd)
-
-
-# A part file name that tries to inject code into the program (quote, parentheses, a movej, a comment sign).
-EVIL_NAME = 'flange"); movej([0,0,0,0,0,0]) #x'
 
 
 @pytest.fixture(scope="session")

@@ -4,63 +4,74 @@ from __future__ import annotations
 
 import json
 import shutil
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from raycast import raycast_coverage
-
-from vpdrake.util.folders import WORKPIECES_DIR
-
-EVIL = "flange\nmovej([0,0,0,0,0,0])\n#x"
-
-
-def vpdrake(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "vpdrake.cli.main", *args], capture_output=True, text=True,
-                          timeout=600)
+import plan_folder
+from drake_collisions import CellCollisions
+from plan_folder import run_vpdrake as vpdrake
 
 
 @pytest.fixture(scope="module")
-def planned(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("plan")
-    part = tmp / f"{EVIL}.obj"  # a file name that tries to inject code into the program
-    shutil.copy(WORKPIECES_DIR / "flange.obj", part)
-    out = tmp / "out"
-    r = vpdrake("plan", str(part), "--views", "4", "--time-limit", "5", "--out", str(out))
-    assert r.returncode == 0, r.stderr
-    return out, r
+def planned(flange_plan):
+    """conftest's flange plan: the flange copied under a file name that tries to inject code into the program."""
+    return flange_plan
 
 
-def test_plan_writes_every_file_with_consistent_numbers(planned):
+@pytest.fixture(scope="module")
+def drake_cell(planned):
+    """The plan folder's cell built in Drake from the arm's URDF and the folder's files (tests/drake_collisions.py)."""
+    return CellCollisions.of_plan_folder(planned[0])
+
+
+def test_plan_writes_every_file_with_consistent_numbers(planned, drake_cell):
     out, r = planned
     for name in ("plan.json", "program.script", "poses.csv", "log.mcap", "report.png"):
         assert (out / name).is_file(), name
     doc = json.loads((out / "plan.json").read_text())
-    assert doc["verified"] == {"reachable": True, "collision_free": True}
     assert len(doc["views"]) == 4
     cov = [v["coverage"]["reachable"] for v in doc["views"]]
     assert np.all(np.diff(cov) >= 0) and cov[-1] == pytest.approx(doc["coverage"]["reachable"])
     assert sum(v["gain"] for v in doc["views"]) == pytest.approx(doc["coverage"]["reachable"])
     assert set(doc["coverage"]) == {"reachable", "measurable", "inspectable", "total_area", "seed_voxel"}
     assert doc["coverage"]["reachable"] > 0.6
-    assert doc["path"]["min_clearance_m"] > 0.01 - 1e-9  # the cell's margin
-    # Each view's pose is the robot's FK at its joints times the mount.
-    from vpdrake.robot.ur_kinematics import fk
-    from vpdrake.cell.sensor import load_sensor_spec
-    from vpdrake.cell.diagram import xyzrpy_to_transform
+    # Each view's pose is Drake's FK of the URDF at its joints times the program's TCP, as plan.json and poses.csv
+    # state it.
     from scipy.spatial.transform import Rotation
 
-    X_WB = xyzrpy_to_transform(doc["cell"]["robot_base_xyzrpy"]).GetAsMatrix4()
-    X_FS = load_sensor_spec().X_FS
-    for v in doc["views"]:
-        X = X_WB @ fk(np.array(v["joints"])) @ X_FS
-        assert np.allclose(X[:3, 3], v["position"], atol=1e-9)
+    for v, X_csv in zip(doc["views"], plan_folder.sensor_poses(out), strict=True):
+        X = drake_cell.sensor_pose(v["joints"])
+        assert np.allclose(X[:3, 3], v["position"], atol=1e-9) and np.allclose(X, X_csv, atol=1e-6)
         qw, qx, qy, qz = v["quaternion_wxyz"]
         assert np.allclose(Rotation.from_quat([qx, qy, qz, qw]).as_matrix(), X[:3, :3], atol=1e-9)
+    # The cycle: the program's movej targets, a, v and sleeps read by the tests' own movej reader.
+    independent = plan_folder.program_cycle(out)
+    for key in ("motion_s", "settle_s", "capture_s", "total_s"):
+        assert doc["cycle"][key] == pytest.approx(independent[key], rel=1e-9, abs=1e-12), key
+    assert independent["motion_s"] > 1.0 and independent["settle_s"] == pytest.approx(4 * 0.3)
     assert "reachable" in r.stdout and "wrote" in r.stdout
+
+
+def test_the_verified_flags_hold_by_drakes_own_queries_on_the_urdf(planned, drake_cell):
+    """plan.json's verified {reachable, collision_free} and path clearance, checked on a plant of the URDF, table,
+    part hull and sensor boxes built by the tests: every view inside the URDF's joint limits and putting the sensor
+    at its pose (above), the joint-space path between the program's movej targets free of contact and outside the
+    cell's margin at every 0.01 rad of the leading joint, the smallest distance the one plan.json reports."""
+    from movej_reader import read_program
+
+    out, _ = planned
+    doc = json.loads((out / "plan.json").read_text())
+    assert doc["verified"] == {"reachable": True, "collision_free": True}
+    targets = [m.q for m in read_program((out / "program.script").read_text()).moves]
+    assert len(targets) == 6 and np.allclose(targets[1:-1], [v["joints"] for v in doc["views"]], atol=1e-11)
+    for q in targets:
+        assert drake_cell.limit_margin(q) > 0 and not drake_cell.collides(q)
+    every, env, n = drake_cell.path_clearances(targets, step=0.01)
+    margin = doc["cell"]["collision_margin_m"]
+    assert n > 200 and every >= margin and env >= margin
+    # The package samples every 0.05 rad, the tests every 0.01 rad: the same smallest distance within a millimetre.
+    assert doc["path"]["min_clearance_m"] == pytest.approx(every, abs=1e-3)
 
 
 def test_program_parses_back_to_the_planned_joints_and_names_are_sanitised(planned):
@@ -77,20 +88,6 @@ def test_program_parses_back_to_the_planned_joints_and_names_are_sanitised(plann
     assert not any(line.startswith("movej([0,0,0") for line in text.splitlines())
     header = [line for line in text.splitlines() if line.startswith("# workpiece")]
     assert len(header) == 1 and "\n" not in header[0] and "(" not in header[0]
-
-
-def test_verify_reproduces_the_plan(planned, tmp_path):
-    out, _ = planned
-    result = tmp_path / "verify.json"
-    r = vpdrake("verify", str(out / "program.script"), "--json", str(result))
-    assert r.returncode == 0, r.stderr + r.stdout
-    v = json.loads(result.read_text())
-    doc = json.loads((out / "plan.json").read_text())
-    assert v["ok"] is True
-    for key in ("reachable", "inspectable", "total_area"):
-        assert v["coverage"][key] == pytest.approx(doc["coverage"][key], abs=0.005)
-    assert v["joint_limit_margin_rad"] > 0
-    assert v["min_clearance_m"] == pytest.approx(doc["path"]["min_clearance_m"], abs=1e-6)
 
 
 def test_verify_fails_on_a_tampered_program(planned, tmp_path):
@@ -138,17 +135,10 @@ def test_a_part_out_of_reach_is_refused_before_any_work(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
-def test_a_trained_policy_becomes_a_verified_program(tmp_path):
-    """`vpdrake plan --planner model.zip`: the policy's views, ordered and verified, same coverage as evaluate."""
-    import yaml
-
-    cfg = tmp_path / "policy.yaml"
-    cfg.write_text(yaml.safe_dump({
-        "name": "policy", "algorithm": "qlearning", "workpiece": "flange", "budget": 3, "episodes": 40,
-        "candidates": {"set": "seed-square", "step_x": 0.15, "step_y": 0.15, "z_offsets": [0.42],
-                       "yaws_deg": [45.0, 225.0]}, "hyperparameters": {"epsilon_decay": 0.95}}))
-    run = tmp_path / "run"
-    assert vpdrake("train", str(cfg), "--out", str(run)).returncode == 0
+def test_a_trained_policy_becomes_a_verified_program(tiny_policy, tmp_path):
+    """`vpdrake plan --planner model.zip`: the policy's views (those adding coverage), ordered and verified; their
+    coverage by the ray caster is the rollout's views', and the program's path is free by Drake's own queries."""
+    run = tiny_policy
     ev = tmp_path / "eval.json"
     r = vpdrake("evaluate", str(run / "model.zip"), "--episodes", "1", "--json", str(ev))
     assert r.returncode == 0, r.stderr
@@ -161,33 +151,34 @@ def test_a_trained_policy_becomes_a_verified_program(tmp_path):
     doc = json.loads((out / "plan.json").read_text())
     assert doc["verified"] == {"reachable": True, "collision_free": True}
     assert doc["candidates"]["set"] == "policy:policy" and 1 <= len(doc["views"]) <= 3
-    # The program's replayed coverage is the policy's rollout coverage (same views, same robot).
-    assert doc["coverage"]["inspectable"] == pytest.approx(rollout["coverage"]["inspectable"], abs=5e-3)
+    # The program's views are the rollout's (positions), and the rollout's others add nothing the ray caster sees.
+    from scipy.spatial.transform import Rotation
+
+    rolled = [np.array(v["position"]) for v in rollout["views"]]
+    for v in doc["views"]:
+        assert min(np.linalg.norm(p - v["position"]) for p in rolled) < 1e-9
+    rollout_views = []
+    for v in rollout["views"]:
+        X = np.eye(4)
+        qw, qx, qy, qz = v["quaternion_wxyz"]
+        X[:3, :3], X[:3, 3] = Rotation.from_quat([qx, qy, qz, qw]).as_matrix(), v["position"]
+        rollout_views.append(X)
+    independent = plan_folder.raycast(out)
+    if len(doc["views"]) < len(rollout_views):  # the same views otherwise
+        assert independent == pytest.approx(plan_folder.raycast_of_views(out, rollout_views), abs=5e-3)
+    assert doc["coverage"]["total_area"] == pytest.approx(independent, abs=0.015)
+    cell = CellCollisions.of_plan_folder(out)
+    targets = [w["joints"] for w in doc["program"]["waypoints"]]
+    assert all(cell.limit_margin(q) > 0 for q in targets)
+    assert cell.path_clearances(targets, step=0.02)[0] >= doc["cell"]["collision_margin_m"]
     r = vpdrake("plan", "flange", "--planner", str(tmp_path / "missing" / "model.zip"))
     assert r.returncode == 2 and "config.yaml" in r.stderr and "Traceback" not in r.stderr
 
 
 def test_written_plan_coverage_matches_an_independent_ray_caster(planned):
-    """poses.csv's views, scored by ray casting against the mesh alone, agree with plan.json's coverage."""
-    import trimesh
-    from scipy.spatial.transform import Rotation
-
+    """poses.csv's views, scored by ray casting against the folder's mesh alone, agree with plan.json's coverage."""
     out, _ = planned
     doc = json.loads((out / "plan.json").read_text())
-    rows = np.loadtxt(out / "poses.csv", delimiter=",", skiprows=1, ndmin=2)
-    views = []
-    for x, y, z, qx, qy, qz, qw in rows:
-        X = np.eye(4)
-        X[:3, :3], X[:3, 3] = Rotation.from_quat([qx, qy, qz, qw]).as_matrix(), [x, y, z]
-        views.append(X)
-    mesh = trimesh.load(WORKPIECES_DIR / "flange.obj", force="mesh")
-    px, py, pz, roll, pitch, yaw = doc["workpiece"]["pose_xyzrpy"]
-    X_WP = np.eye(4)
-    X_WP[:3, :3] = Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_matrix()
-    X_WP[:3, 3] = [px, py, pz]
-    mesh.apply_transform(X_WP)
-    sensor = doc["sensor"]
-    independent = raycast_coverage(mesh, views, sensor)
     # The plan's figure is of the whole mesh area with the robot rendered (it can only hide, never add):
     # ray casting without the arm may see a little more, sampling differs by ~1/sqrt(n).
-    assert doc["coverage"]["total_area"] == pytest.approx(independent, abs=0.015)
+    assert doc["coverage"]["total_area"] == pytest.approx(plan_folder.raycast(out), abs=0.015)

@@ -12,31 +12,24 @@ import json
 import math
 import re
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
 
+import movej_reader
+import plan_folder
+from drake_collisions import CellCollisions, rotvec_matrix
+from plan_folder import run_vpdrake as vpdrake
 from vpdrake.controllers import cell_motion
-from vpdrake.util.folders import MODELS_DIR, N35_DIR
-
-UR10E_URDF = MODELS_DIR / "ur10e" / "ur10e.urdf"  # the bundled default arm, read directly
-
-
-def vpdrake(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "vpdrake.cli.main", *args], capture_output=True, text=True,
-                          timeout=900)
+from vpdrake.util.folders import N35_DIR
 
 
 @pytest.fixture(scope="module")
-def planned(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("verify") / "flange"
-    r = vpdrake("plan", "flange", "--views", "4", "--time-limit", "5", "--out", str(out))
-    assert r.returncode == 0, r.stderr
-    return out
+def planned(flange_plan) -> Path:
+    """conftest's flange plan (4 views): read only, each edit works on a copy."""
+    return flange_plan[0]
 
 
 def _copy(planned: Path, tmp_path: Path) -> Path:
@@ -61,6 +54,9 @@ def _index(lines: list[str], pattern: str, nth: int = 0) -> int:
 # --- the unedited program -------------------------------------------------------------------------
 
 def test_the_unedited_program_passes_the_full_replay(planned: Path, tmp_path: Path) -> None:
+    """verify's replay, every check passed, its figures against independent ones: the ray caster's coverage, the
+    movej reader's cycle, Drake's clearance and the joint limits' margin on a plant of the URDF built by the tests
+    (tests/drake_collisions.py), over the program's own targets."""
     out = tmp_path / "verify.json"
     r = vpdrake("verify", str(planned / "program.script"), "--json", str(out))
     assert r.returncode == 0, r.stdout + r.stderr
@@ -71,11 +67,17 @@ def test_the_unedited_program_passes_the_full_replay(planned: Path, tmp_path: Pa
     assert {"program text", "statements", "speed and acceleration", "tcp and payload",
             "targets, settle and capture", "cycle time", "joint positions", "joint velocities", "collisions",
             "coverage"} <= names
-    for key in ("reachable", "inspectable", "total_area"):
-        assert v["coverage"][key] == pytest.approx(doc["coverage"][key], abs=0.005)
-    assert v["cycle_s"] == pytest.approx(doc["cycle"]["total_s"], rel=0.02)
-    assert v["min_clearance_m"] >= doc["cell"]["collision_margin_m"]
-    assert 0 < v["peak_velocity_fraction"] <= 1 + 1e-6 and v["joint_limit_margin_rad"] > 0
+    # The robot can only hide what the ray caster (no robot) sees; sampling differs by ~1/sqrt(n).
+    assert v["coverage"]["total_area"] == pytest.approx(plan_folder.raycast(planned), abs=0.015)
+    assert v["cycle_s"] == pytest.approx(plan_folder.program_cycle(planned)["total_s"], rel=1e-9)
+    cell = CellCollisions.of_plan_folder(planned)
+    targets = [m.q for m in movej_reader.read_program((planned / "program.script").read_text()).moves]
+    # Straight joint moves: each joint's extremes lie at the targets.
+    assert v["joint_limit_margin_rad"] == pytest.approx(min(cell.limit_margin(q) for q in targets), abs=1e-9)
+    every, env, _ = cell.path_clearances(targets, step=0.01)
+    assert min(every, env) >= doc["cell"]["collision_margin_m"]
+    assert v["min_clearance_m"] == pytest.approx(every, abs=1e-3)
+    assert 0 < v["peak_velocity_fraction"] <= 1 + 1e-6
 
 
 # --- every hand edit fails with exit 1 and says where ---------------------------------------------
@@ -194,15 +196,27 @@ def test_a_blended_program_verifies_and_its_blend_is_checked(planned: Path, tmp_
     timeline = program_timeline([(w["kind"], w["joints"], w.get("view"), w.get("blend_m", 0.0)) for w in wps], params)
     assert timeline.blends.max() > 0  # a via on the straight move: the blend is granted
     doc["cycle"] = timeline.cycle
-    assert doc["cycle"]["total_s"] == pytest.approx(flat_total - timeline.blends.sum(), rel=1e-12)
     text = json.dumps(doc, indent=2) + "\n"
     (folder / "plan.json").write_text(text)
     (folder / "program.script").write_text(program_from_plan(doc, text))
     lines = _lines(folder)
     i = _index(lines, r"# via$")
     assert ", r=0.05)" in lines[i]
-    r = vpdrake("verify", str(folder / "program.script"))
+    # The movej reader's cycle of the blended program, by the stated rule (tau = sqrt(2 r / reach / a) capped at
+    # the ramps), is the timeline's, and shorter than the program read without its blend by that overlap.
+    blended = plan_folder.program_cycle(folder)
+    assert blended["total_s"] == pytest.approx(doc["cycle"]["total_s"], rel=1e-9)
+    flat = movej_reader.read_program("\n".join(lines))
+    for m in flat.moves:
+        m.r = 0.0
+    flat_motion = movej_reader.motion_time(flat)
+    assert flat_motion == pytest.approx(flat_total - doc["cycle"]["settle_s"] - doc["cycle"]["capture_s"], rel=1e-9)
+    reach = yaml.safe_load((plan_folder.MODELS / doc["cell"]["robot"] / "robot.yaml").read_text())["reach_m"]
+    tau = math.sqrt(2 * 0.05 / reach / doc["cell"]["motion"]["accel"])
+    assert 0 < flat_motion - blended["motion_s"] <= tau + 1e-12
+    r = vpdrake("verify", str(folder / "program.script"), "--json", str(tmp_path / "v.json"))
     assert r.returncode == 0, r.stdout + r.stderr
+    assert json.loads((tmp_path / "v.json").read_text())["cycle_s"] == pytest.approx(blended["total_s"], rel=1e-9)
     lines[i] = lines[i].replace(", r=0.05)", ")")
     _write(folder, lines)
     r = vpdrake("verify", str(folder / "program.script"))
@@ -222,9 +236,13 @@ def test_speed_fraction_is_the_one_edit_allowed(planned: Path, tmp_path: Path) -
     _write(folder, lines)
     checks, prog, timeline = static_checks(load_inputs(folder / "program.script"))
     assert all(c.ok for c in checks), [c for c in checks if not c.ok]
-    # Half speed, quarter acceleration: every move takes twice as long; settle and capture do not scale.
-    c = doc["cycle"]
-    assert timeline.total_s == pytest.approx(2 * c["motion_s"] + c["settle_s"] + c["capture_s"], rel=1e-9)
+    # Half speed, quarter acceleration: by the movej reader every move takes twice as long, settle and capture do
+    # not scale; verify's timeline is that.
+    full, half = plan_folder.program_cycle(planned), plan_folder.program_cycle(folder)
+    assert half["motion_s"] == pytest.approx(2 * full["motion_s"], rel=1e-12) and full["motion_s"] > 1.0
+    assert (half["settle_s"], half["capture_s"]) == (full["settle_s"], full["capture_s"])
+    assert timeline.total_s == pytest.approx(half["total_s"], rel=1e-9)
+    assert doc["cycle"]["total_s"] == pytest.approx(full["total_s"], rel=1e-9)
     lines[i] = lines[i].replace("speed_fraction = 0.5", "speed_fraction = 1.5")
     _write(folder, lines)
     checks, _, _ = static_checks(load_inputs(folder / "program.script"))
@@ -281,16 +299,6 @@ NUM = r"-?\d+\.\d+"
 VEC = rf"{NUM}(?:, {NUM})*"
 
 
-def _rodrigues(rv: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a rotation vector (axis * angle)."""
-    theta = float(np.linalg.norm(rv))
-    if theta < 1e-15:
-        return np.eye(3)
-    k = rv / theta
-    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + math.sin(theta) * K + (1 - math.cos(theta)) * K @ K
-
-
 def _read(text: str) -> dict:
     """The program's numbers by regex: movej targets with the line that follows, variables, tcp, payload."""
     moves = [(np.array([float(v) for v in m.group(1).split(", ")]), m.group(2))
@@ -304,11 +312,6 @@ def _read(text: str) -> dict:
             "mass": float(pay.group(1)), "cog": np.array([float(v) for v in pay.group(2).split(", ")]),
             "inertia": np.array([float(v) for v in pay.group(3).split(", ")]),
             "after_views": after_views}
-
-
-def _trapezoid(d: float, v: float, a: float) -> float:
-    """Rest-to-rest time over d at speed v and acceleration a (triangle when short)."""
-    return d / v + v / a if d >= v * v / a else 2 * math.sqrt(d / a)
 
 
 def test_program_numbers_match_plan_and_cell(planned: Path) -> None:
@@ -330,11 +333,12 @@ def test_program_numbers_match_plan_and_cell(planned: Path) -> None:
     accel = float(re.fullmatch(rf"({NUM}) \* speed_fraction \* speed_fraction", p["vars"]["accel"]).group(1)) * f * f
     settle = float(p["vars"]["settle"])
     assert (f, speed, accel, settle) == (1.0, motion["speed"], motion["accel"], motion["settle_s"])
-    # The cycle by the program's own targets, a, v and sleeps (capture: the cell's figure) within 5 % of plan.json.
-    qs = [q for q, _ in p["moves"]]
-    motion_s = sum(_trapezoid(float(np.max(np.abs(b - a))), speed, accel) for a, b in zip(qs[:-1], qs[1:]))
-    cycle = motion_s + len(views) * (settle + motion["capture_s"])
-    assert cycle == pytest.approx(doc["cycle"]["total_s"], rel=0.05)
+    # The cycle by the program's own targets, a, v and sleeps (the tests' movej reader; a capture waiting on the
+    # sensor: the cell's capture time) is plan.json's.
+    cycle = plan_folder.program_cycle(planned)
+    for key in ("motion_s", "settle_s", "capture_s", "total_s"):
+        assert cycle[key] == pytest.approx(doc["cycle"][key], rel=1e-9, abs=1e-12), key
+    assert cycle["settle_s"] == pytest.approx(len(views) * settle) and cycle["motion_s"] > 1.0
     # Header: coverage, cycle, the part's and plan.json's sha256.
     assert f"# coverage: {doc['coverage']['reachable']:.4f} of the reachable area" in text
     assert f"# cycle: {doc['cycle']['total_s']:.3f} s" in text
@@ -348,30 +352,22 @@ def test_program_numbers_match_plan_and_cell(planned: Path) -> None:
     assert f"get_standard_digital_in({cap['ack_input']})" in text and "popup(" in text and "halt" in text
 
 
-def test_tcp_composed_with_drake_fk_is_every_planned_view(planned: Path) -> None:
-    """X_W_tool0 from Drake's own URDF FK, times the program's set_tcp, is plan.json's X_WS for every view."""
+def test_tcp_composed_with_drake_fk_is_every_planned_view(planned: Path, ur10e_drake) -> None:
+    """X_W_tool0 from Drake's own URDF FK (conftest's plant), times the program's set_tcp, is plan.json's X_WS for
+    every view."""
     from pydrake.common.eigen_geometry import Quaternion
     from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
-    from pydrake.multibody.parsing import Parser
-    from pydrake.multibody.plant import MultibodyPlant
 
     doc = json.loads((planned / "plan.json").read_text())
     p = _read((planned / "program.script").read_text())
     X_FS = np.eye(4)
-    X_FS[:3, :3], X_FS[:3, 3] = _rodrigues(p["tcp"][3:]), p["tcp"][:3]
-    plant = MultibodyPlant(0.0)
-    robot = Parser(plant).AddModels(str(UR10E_URDF))[0]
+    X_FS[:3, :3], X_FS[:3, 3] = rotvec_matrix(p["tcp"][3:]), p["tcp"][:3]
     xyzrpy = doc["cell"]["robot_base_xyzrpy"]
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base_link", robot),
-                     RigidTransform(RollPitchYaw(xyzrpy[3:]), xyzrpy[:3]))
-    plant.Finalize()
-    ctx = plant.CreateDefaultContext()
+    X_WB = RigidTransform(RollPitchYaw(xyzrpy[3:]), xyzrpy[:3]).GetAsMatrix4()
     views = [q for q, k in p["moves"] if k.startswith("view")]
     assert len(views) == len(doc["views"]) == 4
     for q, v in zip(views, doc["views"]):
-        plant.SetPositions(ctx, q)
-        X_WT = plant.CalcRelativeTransform(ctx, plant.world_frame(), plant.GetFrameByName("tool0")).GetAsMatrix4()
-        X_WS = X_WT @ X_FS
+        X_WS = X_WB @ ur10e_drake.X_B(q) @ X_FS
         np.testing.assert_allclose(X_WS[:3, 3], v["position"], rtol=0, atol=1e-9)
         R = RotationMatrix(Quaternion(*v["quaternion_wxyz"])).matrix()
         np.testing.assert_allclose(X_WS[:3, :3], R, rtol=0, atol=1e-9)
