@@ -173,11 +173,11 @@ def test_an_algorithm_for_the_other_action_space_gives_one_line(tmp_path):
 
 
 @pytest.mark.parametrize("keys, message", [
-    ({"extends": "seed-run14", "regions": 0}, "regions 0 must be a positive whole number"),
-    ({"extends": "seed-run14", "reward_growth": -1.5}, "reward_growth -1.5 must be a positive number"),
-    ({"extends": "seed-run14", "seeable_regions": "yes"}, "seeable_regions 'yes' must be true or false"),
-    ({"extends": "seed-run16", "regions": 32}, "apply to env: continuous only"),
-    ({"extends": "seed-run16", "observe_left": True}, "apply to env: continuous only")])
+    ({"extends": "seed-run14", "regions": 0}, "regions must be a whole number in [1, 100000], got 0"),
+    ({"extends": "seed-run14", "reward_growth": -1.5}, "reward_growth must be a number above 0, got -1.5"),
+    ({"extends": "seed-run14", "seeable_regions": "yes"}, "seeable_regions must be true or false, got 'yes'"),
+    ({"extends": "seed-run16", "regions": 32}, "regions applies to env: continuous only"),
+    ({"extends": "seed-run16", "observe_left": True}, "observe_left applies to env: continuous only")])
 def test_bad_continuous_keys_give_one_line(tmp_path, keys, message):
     cfg = tmp_path / "keys.yaml"
     cfg.write_text(yaml.safe_dump({"name": "keys", **keys}))

@@ -5,27 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import yaml
-
 from vpdrake.util.errors import VpdrakeError
-
-
-def is_generalist_config(config: str) -> bool:
-    """CONFIG names a generalist training config (bundled generalist-* or a YAML saying planner: generalist)."""
-    from vpdrake.rl.generalist.training import is_generalist_config as check
-
-    return check(config)
-
-
-def is_generalist_model(model: str) -> bool:
-    """MODEL is "generalist" (the shipped one) or a model.zip whose config.yaml says planner: generalist."""
-    if model == "generalist":
-        return True
-    config = Path(model).with_name("config.yaml")
-    if not config.is_file():
-        return False
-    raw = yaml.safe_load(config.read_text())
-    return isinstance(raw, dict) and raw.get("planner") == "generalist"
 
 
 def run_train(args: argparse.Namespace) -> int:

@@ -181,16 +181,14 @@ def _plan(args: argparse.Namespace, report: ReportJob | None, sink: JsonSink) ->
 
 
 def _is_generalist(planner: str) -> bool:
-    """--planner names the generalist: "generalist" (the shipped model) or a model.zip whose run says so."""
+    """--planner names the generalist: "generalist" (the shipped model) or a model zip of a generalist run."""
     if planner == "generalist":
         return True
-    config = Path(planner).with_name("config.yaml")
-    if not planner.endswith(".zip") or not config.is_file():
-        return False
-    import yaml
+    if not planner.endswith(".zip"):
+        return False  # a classical plan loads nothing of vpdrake.rl (tests/test_layout.py)
+    from vpdrake.rl import is_generalist
 
-    raw = yaml.safe_load(config.read_text())
-    return isinstance(raw, dict) and raw.get("planner") == "generalist"
+    return is_generalist(planner)
 
 
 def _policy_views(args: argparse.Namespace):

@@ -51,8 +51,9 @@ def run_train(args: argparse.Namespace) -> int:
     from vpdrake.rl.training import train
 
     from vpdrake.cli import generalist_cmd
+    from vpdrake.rl.generalist.kind import is_generalist
 
-    if generalist_cmd.is_generalist_config(args.config):
+    if is_generalist(args.config):
         return generalist_cmd.run_train(args)
     cfg = load_experiment(args.config)
     if args.steps is not None and args.steps < 1:
@@ -93,8 +94,9 @@ def run_evaluate(args: argparse.Namespace) -> int:
     from vpdrake.rl.model_safety import read_model
 
     from vpdrake.cli import generalist_cmd
+    from vpdrake.rl.generalist.kind import is_generalist
 
-    if generalist_cmd.is_generalist_model(args.model):
+    if is_generalist(args.model):
         return generalist_cmd.run_evaluate(args)
     model = Path(args.model)
     config_file = model.with_name("config.yaml")

@@ -21,6 +21,13 @@ class PolicyViews:
     pose_xyzrpy: list[float] | None
 
 
+def is_generalist(model: str | Path) -> bool:
+    """MODEL names the generalist (the shipped one or a generalist run's zip), by content; loads no torch."""
+    from vpdrake.rl.generalist.kind import is_generalist as by_content
+
+    return by_content(model)
+
+
 def policy_views(model: str | Path, workpiece_override: str | None = None, trust: bool = False) -> PolicyViews:
     """The best deterministic rollout of a trained model.zip on the part and pose of its config.
 

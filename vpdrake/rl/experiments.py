@@ -12,102 +12,191 @@ import re
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal, get_args
 
 import numpy as np
-import yaml
 
+from vpdrake.rl.generalist.kind import CONFIG_PREFIX as GENERALIST_PREFIX
 from vpdrake.views.candidates import CandidateSet, SeedGridParams, seed_grid, seed_random
 from vpdrake.util.errors import VpdrakeError
 from vpdrake.util.folders import REPO_ROOT, package_folder
+from vpdrake.util.typed_yaml import Must, Range, from_data, one_line, read_yaml, refusal
 
 CONFIG_DIR = package_folder("rl", "configs")  # package data, in a checkout and in a wheel alike
-ALGORITHMS = ("qlearning", "dqn", "maskable_ppo", "ppo", "sac")
+Algorithm = Literal["qlearning", "dqn", "maskable_ppo", "ppo", "sac"]
+ALGORITHMS: tuple[str, ...] = get_args(Algorithm)
 # Algorithms for the continuous box (the others take a discrete candidate set).
 CONTINUOUS_ALGORITHMS = ("ppo", "sac")
 # Off-policy: their replay buffer is checkpointed with the model so a resumed run learns as before.
 OFF_POLICY = ("dqn", "sac")
 # "robot": the robot is rendered and unreachable views are masked (what the cell can execute);
 # "seed": the seed paper's training setting, the sensor put straight at each pose, one viewpoint, 256 px.
-SETTINGS = ("robot", "seed")
+Setting = Literal["robot", "seed"]
+SETTINGS: tuple[str, ...] = get_args(Setting)
+# The continuous box's pose components (vpdrake.rl.envs.continuous.COMPONENTS, which imports Drake).
+Component = Literal["x", "y", "z", "roll", "pitch", "yaw"]
+
+# --- the config file's schema (vpdrake.util.typed_yaml reads it: one line per refusal, naming the key) ---
+_Name = Annotated[str, one_line()]
+_Path = Annotated[str, one_line(1000)]
+_Count = Annotated[int, Range(1, 1_000_000_000)]
+_Seed = Annotated[int, Range(0, 2**32 - 1)]
+_Metres = Annotated[float, Range(-100.0, 100.0, unit="m")]
+_Degrees = Annotated[float, Range(-720.0, 720.0, unit="deg")]
+_Step = Annotated[float, Range(0.0, 10.0, lo_open=True, unit="m")]
+
+
+def _some(unit: str, lo: float, hi: float) -> Any:
+    """A list of at least one number in [lo, hi] (the seed grid's heights and angles)."""
+    return Annotated[list[float], Range(lo, hi, unit=unit),
+                     Must(bool, f"a list of at least one number, each in [{lo:g}, {hi:g}] {unit}")]
+
+
+_Heights = _some("m", -10.0, 10.0)
+_Angles = _some("deg", -720.0, 720.0)
 
 
 @dataclass
 class ExperimentConfig:
-    name: str
-    algorithm: str
-    workpiece: str
-    budget: int
-    episodes: int
-    candidates: dict[str, Any]
-    pose_xyzrpy: list[float] | None = None
-    reward: str = "inspectable"          # or "total_area", the seed's normalisation
-    hyperparameters: dict[str, Any] = field(default_factory=dict)
+    """An experiment (YAML: vpdrake/rl/configs/seed-*.yaml, ours-*.yaml); the annotations are the file's schema."""
+
+    name: _Name
+    algorithm: Algorithm
+    workpiece: _Path                      # a bundled name or a mesh file (relative to the repository root)
+    budget: Annotated[int, Range(1, 10_000)]
+    episodes: _Count
+    candidates: dict[str, Any]            # discrete: the keys of _Candidates that the file gives
+    pose_xyzrpy: Annotated[list[float], Range(-100.0, 100.0), Must(
+        lambda v: len(v) == 6, "6 numbers x, y, z (m), roll, pitch, yaw (rad), each in [-100, 100]")] | None = None
+    reward: Literal["inspectable", "total_area"] = "inspectable"   # total_area: the seed's normalisation
+    hyperparameters: dict[str, Any] = field(default_factory=dict)  # passed to the agent, which checks them
     description: str = ""
     seed_result: dict[str, float] | None = None
-    seed: int = 0
-    env: str = "discrete"                 # or "continuous" (the seed's A4 box, rendered each step)
-    free: list[str] = field(default_factory=lambda: ["x", "y"])   # continuous: the components the agent sets
-    fixed: dict[str, float] = field(default_factory=dict)         # continuous: values of the others (deg for angles)
-    occlusion_width: int | None = None    # continuous: occlusion image width (the seed's ray caster: 256)
-    regions: int | None = None            # continuous: surface regions in the observed coverage state (default 16)
-    reward_growth: float = 1.0            # continuous: view t's training reward is its gain times reward_growth**t
+    seed: _Seed = 0
+    env: Literal["discrete", "continuous"] = "discrete"   # continuous: the seed's A4 box, rendered each step
+    # continuous: the components the agent sets
+    free: Annotated[list[Component], Must(lambda v: 0 < len(v) == len(set(v)), "a list of one or more of x, y, "
+                                          "z, roll, pitch, yaw, each once")] = field(default_factory=lambda: ["x", "y"])
+    fixed: dict[str, float] = field(default_factory=dict)  # continuous: the others' values (the keys of _Fixed given)
+    occlusion_width: Annotated[int, Range(8, 8192)] | None = None   # continuous: occlusion image width (seed: 256)
+    # continuous: surface regions in the observed coverage state (default 16)
+    regions: Annotated[int, Range(1, 100_000)] | None = None
+    # continuous: view t's training reward is its gain times reward_growth**t
+    reward_growth: Annotated[float, Range(0.0, None, lo_open=True)] = 1.0
     seeable_regions: bool = False         # continuous: regions over what the reference grid's views see
     relative_reward: bool = False         # continuous: reward = the view's share of the seeable area left
     observe_left: bool = False            # continuous: observe each region's share of the area left
-    n_envs: int = 1                       # vectorised environments (subprocesses when > 1)
-    coverage_target: float | None = None  # end an episode once coverage reaches it (budget = truncation)
-    setting: str = "robot"                # "robot" (rendered, unreachable masked) or "seed" (sensor alone)
-    checkpoint_every: int = 10_000        # environment steps between checkpoints
+    n_envs: Annotated[int, Range(1, 1024)] = 1    # vectorised environments (subprocesses when > 1)
+    # end an episode once coverage reaches it (budget = truncation)
+    coverage_target: Annotated[float, Range(0.0, 1.0, lo_open=True)] | None = None
+    setting: Setting = "robot"            # "robot" (rendered, unreachable masked) or "seed" (sensor alone)
+    checkpoint_every: _Count = 10_000     # environment steps between checkpoints
+
+
+@dataclass(frozen=True)
+class _Candidates:
+    """The discrete action set (candidate_set reads it); the defaults are SeedGridParams' and seed_random's."""
+
+    set: Literal["seed-square", "seed-triangle", "seed-random"] = "seed-square"
+    n: Annotated[int, Range(1, 100_000)] = 70   # seed-random: how many poses
+    step_x: _Step = 0.2
+    step_y: _Step = 0.2
+    eps: Annotated[float, Range(-10.0, 10.0, unit="m")] = 0.1   # margin around the part's box
+    z_offsets: _Heights = field(default_factory=lambda: [0.3])   # above the box centre
+    rolls_deg: _Angles = field(default_factory=lambda: [0.0])
+    pitches_deg: _Angles = field(default_factory=lambda: [255.0])
+    yaws_deg: _Angles = field(default_factory=lambda: [45.0, 135.0, 225.0, 315.0])
+
+
+@dataclass(frozen=True)
+class _Fixed:
+    """The continuous box's components the agent does not set (m, angles in degrees). Only the keys written
+    reach the env (which takes the box centre, looking straight down, for the others): the defaults are unused."""
+
+    x: _Metres = 0.0
+    y: _Metres = 0.0
+    z: _Metres = 0.0
+    roll: _Degrees = 0.0
+    pitch: _Degrees = 0.0
+    yaw: _Degrees = 0.0
+
+
+@dataclass
+class _ExperimentFile(ExperimentConfig):
+    """The file as read: candidates and fixed as sections whose every key is typed, and extends (resolved before)."""
+
+    candidates: _Candidates
+    fixed: _Fixed = field(default_factory=_Fixed)
+    extends: _Name | None = None   # listed so that a misspelt key's message names it
+
+
+# Keys that change only the continuous env; a discrete config giving one is refused.
+_CONTINUOUS_ONLY = {"regions": None, "reward_growth": 1.0, "seeable_regions": False, "relative_reward": False,
+                    "observe_left": False}
 
 
 def bundled_configs() -> list[str]:
     """Names of the configs shipped with vpdrake."""
     # generalist-* configs are another schema (vpdrake.rl.generalist.training), not experiments.
-    return sorted(p.stem for p in CONFIG_DIR.glob("*.yaml") if not p.stem.startswith("generalist-"))
+    return sorted(p.stem for p in CONFIG_DIR.glob("*.yaml") if not p.stem.startswith(GENERALIST_PREFIX))
 
 
 def load_experiment(name_or_path: str) -> ExperimentConfig:
-    """A bundled config by name or a YAML file."""
+    """A bundled config by name or a YAML file, every key checked (one-line VpdrakeError naming it otherwise)."""
+    return _load(_config_path(name_or_path), ())
+
+
+def _config_path(name_or_path: str, where: str = "") -> Path:
+    """The file a config argument (or an `extends:`) names: a YAML file, else a bundled config's."""
     path = Path(name_or_path)
     if not path.is_file():
         path = CONFIG_DIR / f"{name_or_path}.yaml"
     if not path.is_file():
-        raise VpdrakeError(f"no config {name_or_path!r}; use a file or one of: {', '.join(bundled_configs())}")
-    raw = yaml.safe_load(path.read_text()) or {}
+        raise VpdrakeError(f"{where}no config {name_or_path!r}; use a file or one of: {', '.join(bundled_configs())}")
+    return path
+
+
+def _load(path: Path, chain: tuple[Path, ...]) -> ExperimentConfig:
+    """The config at `path`; `chain`: the configs that extend it, so that a loop of extends is refused."""
+    where = f"experiment config {path}"
+    raw = read_yaml(path, where)
+    if raw is None:
+        raise VpdrakeError(f"{where} is empty; give at least name, algorithm, workpiece, budget, episodes and "
+                           "candidates, or extends: a config and the keys that differ")
     if not isinstance(raw, dict):
-        raise VpdrakeError(f"config {path}: expected a mapping of keys, got {type(raw).__name__}")
+        from_data(raw, _ExperimentFile, where)   # refuses it: not a mapping, in typed_yaml's words
+    if "planner" in raw:   # a generalist config (vpdrake.rl.generalist.kind decides by this key) with a typo
+        raise refusal(where, "planner", "'generalist' (a generalist config); an experiment config has no planner",
+                      raw["planner"])
     if "extends" in raw:
         # Same mesh, pose, action space and budget as the parent; the keys given here override.
         parent = raw.pop("extends")
-        if Path(str(parent)).stem == path.stem:
-            raise VpdrakeError(f"config {path} extends itself")
-        base = asdict(load_experiment(str(parent)))
+        if not isinstance(parent, str) or not parent.strip():
+            raise refusal(where, "extends", "a bundled config's name or a YAML file", parent)
+        parent_path = _config_path(parent, f"{where}: extends: ")
+        loop = [*chain, path.resolve()]
+        if parent_path.resolve() in loop:
+            raise VpdrakeError(f"{where}: extends {parent!r} leads back to it ({' -> '.join(p.stem for p in loop)} -> "
+                               f"{parent_path.stem}); extend a config that does not extend this one")
+        base = asdict(_load(parent_path, tuple(loop)))
         base.pop("seed_result", None)
         raw = {**base, **raw}
-    known = {f.name for f in fields(ExperimentConfig)}
-    if set(raw) - known:
-        raise VpdrakeError(f"config {path}: unknown keys {sorted(set(raw) - known)}; known: {sorted(known)}")
-    try:
-        cfg = ExperimentConfig(**raw)
-    except TypeError as e:
-        raise VpdrakeError(f"config {path}: {e}") from None
-    if cfg.setting not in SETTINGS:
-        raise VpdrakeError(f"config {path}: setting {cfg.setting!r} is not one of {', '.join(SETTINGS)}")
-    if cfg.regions is not None and (not isinstance(cfg.regions, int) or cfg.regions < 1):
-        raise VpdrakeError(f"config {path}: regions {cfg.regions!r} must be a positive whole number")
-    if not (isinstance(cfg.reward_growth, (int, float)) and 0 < cfg.reward_growth < float("inf")):
-        raise VpdrakeError(f"config {path}: reward_growth {cfg.reward_growth!r} must be a positive number")
-    for key in ("seeable_regions", "relative_reward", "observe_left"):
-        if not isinstance(getattr(cfg, key), bool):
-            raise VpdrakeError(f"config {path}: {key} {getattr(cfg, key)!r} must be true or false")
-    if cfg.env != "continuous" and (cfg.reward_growth != 1 or cfg.regions is not None or cfg.seeable_regions
-                                    or cfg.relative_reward or cfg.observe_left):
-        raise VpdrakeError(f"config {path}: regions, reward_growth, seeable_regions, relative_reward and "
-                           "observe_left apply to env: continuous only")
-    if cfg.algorithm not in ALGORITHMS:
-        raise VpdrakeError(f"config {path}: algorithm {cfg.algorithm!r} is not one of {', '.join(ALGORITHMS)}")
-    return cfg
+    file = from_data(raw, _ExperimentFile, where)
+    if file.env != "continuous":
+        for key, default in _CONTINUOUS_ONLY.items():
+            if getattr(file, key) != default:
+                raise VpdrakeError(f"{where}: {key} applies to env: continuous only (this config's env is "
+                                   f"{file.env}); remove it or set env: continuous")
+    else:
+        both = sorted(set(raw.get("fixed") or {}) & set(file.free))
+        if both:   # the env would ignore the fixed value
+            raise VpdrakeError(f"{where}: fixed.{both[0]} fixes {both[0]}, which free lets the agent set; remove it "
+                               "from fixed or from free")
+    values = {f.name: getattr(file, f.name) for f in fields(ExperimentConfig)}
+    # candidates and fixed stay the mappings written (their keys given, checked): what run folders save and compare.
+    for key in ("candidates", "fixed"):
+        values[key] = {k: getattr(values[key], k) for k in (raw.get(key) or {})}
+    return ExperimentConfig(**values)
 
 
 def workpiece_path(cfg: ExperimentConfig, override: str | None) -> str:

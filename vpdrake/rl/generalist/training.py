@@ -13,85 +13,79 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Annotated, Any, Literal
 
 import numpy as np
 import yaml
 
 from vpdrake.rl.experiments import earlier_seconds
+from vpdrake.rl.generalist.kind import CONFIG_DIR, PLANNER_KIND, bundled_generalist_configs
 from vpdrake.util.atomic import atomic_path, write_json_atomic, write_text_atomic
 from vpdrake.util.errors import VpdrakeError
-from vpdrake.util.folders import package_folder
+from vpdrake.util.typed_yaml import Must, Range, check_fields, from_data, one_line, read_yaml
 
-CONFIG_DIR = package_folder("rl", "configs")
-CONFIG_PREFIX = "generalist-"
-PLANNER_KIND = "generalist"  # the config key that marks a generalist run folder
+# The config file's schema is GeneralistConfig's annotations (vpdrake.util.typed_yaml reads them); a config
+# made in code is checked the same way, in __post_init__.
+_Count = Annotated[int, Range(1, 1_000_000_000)]
+_Seed = Annotated[int, Range(0, 2**32 - 1)]
+_Width = Annotated[int, Range(1, 4096)]
+# The 16^3 voxel grid takes a 4^3-patch layer and at most two 2^3-patch layers (vpdrake.rl.generalist.features).
+_Channels = Annotated[tuple[_Width, ...], Must(lambda v: 1 <= len(v) <= 3, "a list of 1 to 3 whole numbers, each in "
+                                               "[1, 4096] (the voxel grid's conv layers)")]
+_Layers = Annotated[tuple[_Width, ...], Range(1, 4096)]   # may be empty: no hidden layer
 
 
 @dataclass(frozen=True)
 class GeneralistConfig:
     """A generalist training run (YAML: vpdrake/rl/configs/generalist-*.yaml)."""
 
-    name: str
+    name: Annotated[str, one_line()]
     description: str = ""
-    planner: str = PLANNER_KIND
-    dataset: str = "runs/generalist-data"      # folder written by `vpdrake dataset build`
-    dataset_parts: int = 64
-    dataset_seed: int = 0
-    budgets: tuple[int, ...] = (5, 10, 20)      # an episode's budget is drawn from these
-    steps: int = 100_000
-    n_envs: int = 8                             # in this process: a step is a lookup, subprocesses would cost more
-    seed: int = 0
-    checkpoint_every: int = 10_000
-    cnn_channels: tuple[int, ...] = (32, 64)
-    features_dim: int = 256
-    net_arch: tuple[int, ...] = (256,)
-    head: str = "mlp"                           # "mlp": SB3's output layer; "per_action": one scorer shared by all actions
-    imitation_rounds: int = 0                   # DAgger rounds from greedy before PPO (vpdrake.rl.generalist.imitation)
-    imitation_epochs: int = 8
-    imitation_lr: float = 1e-3
-    hyperparameters: dict = field(default_factory=dict)
+    planner: Literal["generalist"] = PLANNER_KIND   # marks the config (and its run folder) as the generalist's
+    dataset: Annotated[str, one_line(1000)] = "runs/generalist-data"   # folder written by `vpdrake dataset build`
+    dataset_parts: Annotated[int, Range(1, 1_000_000)] = 64
+    dataset_seed: _Seed = 0
+    # an episode's budget is drawn from these
+    budgets: Annotated[tuple[int, ...], Range(1, 10_000), Must(
+        bool, "a list of at least one whole number, each in [1, 10000]")] = (5, 10, 20)
+    steps: _Count = 100_000
+    n_envs: Annotated[int, Range(1, 1024)] = 8   # in this process: a step is a lookup, subprocesses would cost more
+    seed: _Seed = 0
+    checkpoint_every: _Count = 10_000
+    cnn_channels: _Channels = (32, 64)
+    features_dim: _Width = 256
+    net_arch: _Layers = (256,)
+    # "mlp": SB3's output layer; "per_action": one scorer shared by all actions
+    head: Literal["mlp", "per_action"] = "mlp"
+    # DAgger rounds from greedy before PPO (vpdrake.rl.generalist.imitation)
+    imitation_rounds: Annotated[int, Range(0, 1000)] = 0
+    imitation_epochs: Annotated[int, Range(1, 100_000)] = 8
+    imitation_lr: Annotated[float, Range(0.0, 1.0, lo_open=True)] = 1e-3
+    hyperparameters: dict[str, Any] = field(default_factory=dict)   # passed to MaskablePPO, which checks them
+
+    def __post_init__(self) -> None:
+        check_fields(self, "generalist config")
 
 
 def load_config(name_or_path: str) -> GeneralistConfig:
-    """A bundled generalist config by name (generalist-*) or a YAML file."""
+    """A bundled generalist config by name (generalist-*) or a YAML file, every key checked (one line otherwise)."""
     path = Path(name_or_path)
     if not path.is_file():
         path = CONFIG_DIR / f"{name_or_path}.yaml"
     if not path.is_file():
         raise VpdrakeError(f"no generalist config {name_or_path!r}; use a file or one of: {', '.join(bundled())}")
-    raw = yaml.safe_load(path.read_text()) or {}
-    known = {f.name for f in fields(GeneralistConfig)}
-    if not isinstance(raw, dict) or set(raw) - known:
-        raise VpdrakeError(f"config {path}: unknown keys {sorted(set(raw) - known) if isinstance(raw, dict) else raw}; "
-                           f"known: {sorted(known)}")
-    for key in ("budgets", "cnn_channels", "net_arch"):
-        if key in raw:
-            raw[key] = tuple(int(v) for v in raw[key])
-    try:
-        cfg = GeneralistConfig(**raw)
-    except TypeError as e:
-        raise VpdrakeError(f"config {path}: {e}") from None
-    if cfg.planner != PLANNER_KIND:
-        raise VpdrakeError(f"config {path}: planner must be {PLANNER_KIND!r}")
-    return cfg
+    where = f"generalist config {path}"
+    raw = read_yaml(path, where)
+    if raw is None:
+        raise VpdrakeError(f"{where} is empty; give at least its name and planner: generalist")
+    return from_data(raw, GeneralistConfig, where)
 
 
 def bundled() -> list[str]:
     """Names of the bundled generalist configs."""
-    return sorted(p.stem for p in CONFIG_DIR.glob(f"{CONFIG_PREFIX}*.yaml"))
-
-
-def is_generalist_config(name_or_path: str) -> bool:
-    """True for a bundled generalist config name or a YAML file that says planner: generalist."""
-    if name_or_path in bundled():
-        return True
-    path = Path(name_or_path)
-    if path.suffix not in (".yaml", ".yml") or not path.is_file():
-        return False
-    raw = yaml.safe_load(path.read_text())
-    return isinstance(raw, dict) and raw.get("planner") == PLANNER_KIND
+    return bundled_generalist_configs()
 
 
 def make_env(cfg: GeneralistConfig, parts: list, n_envs: int):
@@ -116,8 +110,6 @@ def new_model(cfg: GeneralistConfig, env):
 
     from vpdrake.rl.generalist.features import VoxelCNN, VoxelCNNWithVector
 
-    if cfg.head not in ("mlp", "per_action"):
-        raise VpdrakeError(f"config {cfg.name}: head must be mlp or per_action, not {cfg.head!r}")
     per_action = cfg.head == "per_action"
     kwargs = {"features_extractor_class": VoxelCNNWithVector if per_action else VoxelCNN,
               "features_extractor_kwargs": {"channels": cfg.cnn_channels, "features_dim": cfg.features_dim},
