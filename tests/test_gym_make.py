@@ -26,7 +26,6 @@ from vpdrake.util.errors import VpdrakeError
 from vpdrake.views.reachability import ReachabilityChecker
 
 README = Path(__file__).resolve().parents[1] / "README.md"
-BOX_MM = (120.0, 80.0, 50.0)  # a small part: quick to sample and render
 
 
 @pytest.fixture(scope="module")
@@ -35,10 +34,9 @@ def discrete():
 
 
 @pytest.fixture(scope="module")
-def part_mm(tmp_path_factory) -> Path:
-    path = tmp_path_factory.mktemp("part") / "box_mm.stl"
-    trimesh.creation.box(BOX_MM).export(path)
-    return path
+def part_mm(reference_stl) -> Path:
+    """conftest's reference box, written in millimetres."""
+    return reference_stl["mm"]
 
 
 def test_import_vpdrake_registers_the_ids_without_importing_the_rl_wing_torch_or_drake():
@@ -143,7 +141,8 @@ def test_continuous_by_name_from_a_mm_file(part_mm):
     env = gym.make("vpdrake/ContinuousViews-v0", workpiece=str(part_mm), units="mm")
     check_env(env.unwrapped, skip_render_check=True)
     wp = env.unwrapped.engine.workpiece
-    np.testing.assert_allclose(wp.mesh.extents, np.array(BOX_MM) / 1000, atol=1e-12)
+    np.testing.assert_allclose(wp.mesh.extents, trimesh.load(part_mm).extents / 1000, atol=1e-12)
+    np.testing.assert_allclose(wp.mesh.extents, [0.12, 0.08, 0.05], atol=1e-12)
     layout = env.unwrapped.observation_layout
     assert list(layout) == ["action", "last_gain", "coverage", "region_coverage", "budget_used"]
     env.reset(seed=0)

@@ -9,6 +9,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 import scipy.sparse as sp
+from drake_collisions import CellCollisions, xyzrpy_transform
+from raycast import raycast_coverage
 
 from vpdrake.cell.config import CellConfig
 from vpdrake.cell.sensor import load_sensor_spec
@@ -74,31 +76,57 @@ def test_the_enlarged_pool_keeps_its_columns_and_adds_the_reachable_neighbours(f
     assert len(own.pool_reach) == len(own.pool_pending) == n0 + 3
 
 
+def _independent(plan, flange) -> float:
+    """Checks of a plan that share nothing with its verification: on a Drake plant of the URDF, table, part hull and
+    sensor boxes built by the tests, each view's joints inside the URDF's limits and putting the sensor at its pose,
+    the straight joint moves between the path's waypoints outside the cell's margin (every 0.02 rad); returns the
+    views' coverage of the whole mesh area by the test ray caster (no robot)."""
+    config, wp, spec = flange
+    t = config.table
+    cell = CellCollisions(config.robot, xyzrpy_transform(config.robot_base_xyzrpy),
+                          {"center_xy": t.center_xy, "size_xy": t.size_xy, "top_z": t.top_z, "thickness": t.thickness},
+                          wp.obj_path(), wp.X_WP(), spec.source, spec.X_FS)
+    targets = [w.q for w in plan.path.waypoints]
+    assert [w.kind for w in plan.path.waypoints][::len(targets) - 1] == ["home", "home"]
+    assert all(cell.limit_margin(q) > 0 for q in targets)
+    every, env, _ = cell.path_clearances(targets, step=0.02)
+    assert min(every, env) >= config.collision_margin_m
+    for v in plan.views:
+        np.testing.assert_allclose(cell.sensor_pose(v.joints), v.X_WS, atol=1e-9)
+    return raycast_coverage(wp.mesh_in_world(), [v.X_WS for v in plan.views], spec.to_dict())
+
+
 def test_a_refined_plan_has_fewer_views_or_is_the_plain_one(flange):
     """Greedy's plan (never proven optimal here) with and without views around it: the refined one has fewer
-    views, its verification (rendered) still reaches the target and its candidates hold only its own views
-    from around the plain plan's."""
+    views, which (by the ray caster and Drake's own collision queries, not the plan's verification) are free and
+    still see the target's area, and its candidates hold only its own views from around the plain plan's."""
     plain = plan_inspection(*flange, coverage=0.95, planner="greedy", refine_views=0)
     refined = plan_inspection(*flange, coverage=0.95, planner="greedy", refine_views=2)
     assert not plain.cover.optimal and plain.prepared.neighbours == 0
-    assert all(refined.verified.values())
+    assert all(refined.verified.values())  # what the plan claims; backed below
     # Greedy's 9 views become 8 here (the polish finds them deterministically: the flange's swaps end long
     # before their deadline).
     assert len(refined.views) < len(plain.views)
-    assert refined.coverage["reachable"] >= 0.95 - 0.005  # verification's tolerance on a replayed plan
+    seen = _independent(refined, flange)
+    # The target, 95 % of the reachable area, as a share of the whole mesh area (0.673 here; the ray caster sees
+    # 0.674, the plan claims 0.674): within 0.005, a third of the suite's tolerance for the ray caster.
+    areas = refined.prepared.basis.areas_m2()
+    assert seen >= 0.95 * areas["reachable"] / refined.prepared.engine.samples.areas.sum() - 0.005
+    assert refined.coverage["total_area"] == pytest.approx(seen, abs=0.015)
     # The candidates: the plain plan's and the refined plan's own views from around it, no others.
     assert len(refined.prepared.candidates) == len(plain.prepared.candidates) + refined.prepared.neighbours
     assert refined.prepared.neighbours <= len(refined.views)
 
 
 def test_a_refined_k_view_plan_covers_more_with_as_many_views(flange):
-    """Greedy's 3 views of most coverage with and without the rounds around them: still 3 views, verified, and
-    more area by the replay's rendering (0.724 -> 0.753 of the reachable area here), the candidates only the
-    plain plan's and the refined plan's own views."""
+    """Greedy's 3 views of most coverage with and without the rounds around them: still 3 views, free by Drake's own
+    queries, and more area by the ray caster (not the replay that chose them), the candidates only the plain plan's
+    and the refined plan's own views."""
     plain = plan_inspection(*flange, views=3, planner="greedy", refine_views=0)
     refined = plan_inspection(*flange, views=3, planner="greedy", refine_views=2)
     assert len(plain.views) == len(refined.views) == 3 and all(refined.verified.values())
-    assert refined.coverage["reachable"] > plain.coverage["reachable"] + 0.01
+    seen_plain, seen = _independent(plain, flange), _independent(refined, flange)
+    assert seen > seen_plain + 0.01  # 0.510 -> 0.532 of the whole area by the ray caster here
     assert len(refined.prepared.candidates) == len(plain.prepared.candidates) + refined.prepared.neighbours
     assert refined.prepared.neighbours <= 3
 
