@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, get_args
 
 from vpdrake.cell.sensor import CameraModel
+from vpdrake.cell.turntable import TurntableConfig
 from vpdrake.robot.catalog import DEFAULT_ROBOT, load_robot
 from vpdrake.robot.model import RobotModel
 from vpdrake.util.errors import VpdrakeError
@@ -110,9 +111,13 @@ class CellConfig:
     setup_change_s: Annotated[float, Range(0.0, 86400.0, unit="s")] = 30.0
     motion: MotionConfig = field(default_factory=MotionConfig)
     capture: CaptureConfig = field(default_factory=CaptureConfig)
+    # A rotary table the part sits on (vpdrake/cell/turntable.py; used by `vpdrake plan --turntable`).
+    turntable: TurntableConfig | None = None
 
     def __post_init__(self) -> None:
         check_fields(self, "cell")
+        if self.turntable is not None:
+            self.turntable.check_in(self)
         x, y = self.robot_base_xyzrpy[:2]
         (cx, cy), (sx, sy) = self.table.center_xy, self.table.size_xy
         if abs(x - cx) > sx / 2 or abs(y - cy) > sy / 2:
@@ -121,8 +126,11 @@ class CellConfig:
                                "move the base or the table")
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-data copy, for saving next to every output."""
-        return asdict(self)
+        """Plain-data copy, for saving next to every output (no turntable key in a cell without one)."""
+        d = asdict(self)
+        if d["turntable"] is None:   # a cell without a turntable writes what it wrote before there was one
+            del d["turntable"]
+        return d
 
     def robot_model(self) -> RobotModel:
         """The arm this cell holds (loaded once per process)."""
