@@ -1,4 +1,5 @@
-"""View selection: greedy and HiGHS plans checked against brute force on small instances, bounds and limits on a large one."""
+"""View selection: greedy and HiGHS plans checked against brute force on small instances and scipy's milp (the tests' own
+model) on mid-size ones, bounds and limits on a large one; areas by the tests' own dense union, not cover_plan's."""
 
 from __future__ import annotations
 
@@ -16,7 +17,6 @@ from vpdrake.planning.cover_plan import (
     column_sums,
     coverable_area,
     coverage_curve,
-    covered_area,
     merge_identical_rows,
 )
 from vpdrake.planning.greedy import greedy_max_coverage
@@ -58,6 +58,35 @@ def union_area(A: sp.csc_matrix, w: np.ndarray, views) -> float:
     return float(w[np.asarray(A[:, views].todense()).any(axis=1)].sum())
 
 
+def coverable(A: sp.csc_matrix, w: np.ndarray) -> float:
+    """Independent coverable area: the weights of the rows with any True in the dense matrix."""
+    return float(w[np.asarray(A.todense()).any(axis=1)].sum())
+
+
+def milp_reference(A: sp.csc_matrix, w: np.ndarray, *, k: int | None = None, target: float | None = None):
+    """The optimum by scipy.optimize.milp on the tests' own formulation (x_j: view j taken, y_i: row i covered,
+    y_i <= sum_j A_ij x_j), solved to a zero gap: (best union area for k views) or (fewest views reaching
+    target). Shares no code with vpdrake.planning (which builds its own model for highspy)."""
+    from scipy.optimize import Bounds, LinearConstraint, milp
+
+    m, n = A.shape
+    link = sp.hstack([-sp.csr_matrix(A, dtype=float), sp.eye(m)]).tocsr()   # y - A x <= 0
+    cons = [LinearConstraint(link, -np.inf, 0.0)]
+    integrality = np.concatenate([np.ones(n), np.zeros(m)])
+    if k is not None:
+        cons.append(LinearConstraint(np.concatenate([np.ones(n), np.zeros(m)])[None], -np.inf, k))
+        c = np.concatenate([np.zeros(n), -w])
+    else:
+        cons.append(LinearConstraint(np.concatenate([np.zeros(n), w])[None], target, np.inf))
+        c = np.concatenate([np.ones(n), np.zeros(m)])
+    r = milp(c, constraints=cons, integrality=integrality, bounds=Bounds(0, 1),
+             options={"mip_rel_gap": 0.0, "time_limit": 60})
+    assert r.status == 0, r.message
+    chosen = np.flatnonzero(r.x[:n] > 0.5)
+    # The reference's own answer, re-scored by the independent union (not by its objective value).
+    return (union_area(A, w, chosen), chosen) if k is not None else (len(chosen), chosen)
+
+
 def brute_max_coverage(A: sp.csc_matrix, w: np.ndarray, k: int) -> float:
     """Best k-view union area over all k-subsets."""
     return max(union_area(A, w, c) for c in itertools.combinations(range(A.shape[1]), k))
@@ -91,13 +120,21 @@ def test_max_coverage_matches_brute_force(seed):
     assert 0.0 <= greedy.gap <= 1.0 and greedy.solver == "greedy"
 
 
-def test_greedy_gains_are_non_increasing_and_curve_consistent():
+def test_greedy_takes_the_largest_gain_each_step_and_plans_report_their_union_increments():
+    """Greedy's step t adds the most area of any view given steps < t (every view's gain recomputed here by
+    the independent union); each plan's gains (greedy's and HiGHS's, in greedy-gain order) are the union
+    area's increments along its views, and its curve their running sum."""
     A, w = random_instance(3, n_samples=200, n_views=30, density=0.1)
-    for plan in (greedy_max_coverage(A, w, k=8), select_views(A, w, k=8, time_limit=10)):
-        curve = coverage_curve(A, w, plan.views)
-        assert np.all(np.diff(curve) >= 0)
-        assert curve[-1] == pytest.approx(plan.covered_area, rel=1e-12)
-        np.testing.assert_allclose(curve, np.cumsum(plan.gains), rtol=1e-12)
+    greedy = greedy_max_coverage(A, w, k=8)
+    for t, j in enumerate(greedy.views):
+        before = union_area(A, w, greedy.views[:t])
+        best_gain = max(union_area(A, w, [*greedy.views[:t], c]) - before for c in range(A.shape[1]))
+        assert union_area(A, w, greedy.views[:t + 1]) - before == pytest.approx(best_gain, rel=1e-12, abs=1e-18)
+    for plan in (greedy, select_views(A, w, k=8, time_limit=10)):
+        prefix = np.array([union_area(A, w, plan.views[:t + 1]) for t in range(len(plan.views))])
+        np.testing.assert_allclose(np.diff(prefix, prepend=0.0), plan.gains, rtol=1e-9, atol=1e-18)
+        assert prefix[-1] == pytest.approx(plan.covered_area, rel=1e-12)
+        np.testing.assert_allclose(coverage_curve(A, w, plan.views), prefix, rtol=1e-12)
         assert np.all(np.diff(plan.gains) <= 1e-15)  # greedy-gain order, ILP plans included
         assert np.all(plan.gains > 0)
 
@@ -124,7 +161,7 @@ def test_merge_identical_rows_keeps_the_optimum():
     assert np.all(wm > 0) and np.all(np.diff(M.tocsr().indptr) > 0)
     rows = {tuple(r) for r in np.asarray(M.todense())}
     assert len(rows) == M.shape[0]  # no two merged rows alike
-    assert wm.sum() == pytest.approx(coverable_area(A_big, w_big), rel=1e-12)
+    assert wm.sum() == pytest.approx(coverable(A_big, w_big), rel=1e-12)
     for k in (2, 3):
         best = brute_max_coverage(A_big, w_big, k)
         assert brute_max_coverage(M, wm, k) == pytest.approx(best, rel=1e-12)
@@ -134,7 +171,8 @@ def test_merge_identical_rows_keeps_the_optimum():
 @pytest.mark.parametrize("seed", range(6))
 def test_set_cover_matches_brute_force(seed):
     A, w = random_instance(seed + 100)
-    target = 0.85 * coverable_area(A, w)
+    assert coverable_area(A, w) == pytest.approx(coverable(A, w), rel=1e-12)
+    target = 0.85 * coverable(A, w)
     fewest = brute_set_cover(A, w, target)
     ilp = select_views(A, w, target_area=target, time_limit=10)
     greedy = greedy_max_coverage(A, w, target_area=target)
@@ -148,7 +186,7 @@ def test_set_cover_matches_brute_force(seed):
 
 def test_infeasible_target_raises():
     A, w = random_instance(1)
-    too_much = coverable_area(A, w) * 1.01
+    too_much = coverable(A, w) * 1.01
     with pytest.raises(ValueError, match="exceeds"):
         select_views(A, w, target_area=too_much)
     with pytest.raises(InfeasibleTargetError):
@@ -156,8 +194,9 @@ def test_infeasible_target_raises():
     with pytest.raises(ValueError):
         plan_views(A, w, target_fraction=1.2)
     # the whole coverable area is a feasible target
-    plan = select_views(A, w, target_area=coverable_area(A, w), time_limit=10)
-    assert plan.covered_area == pytest.approx(coverable_area(A, w), rel=1e-12)
+    plan = select_views(A, w, target_area=coverable(A, w), time_limit=10)
+    assert union_area(A, w, plan.views) == pytest.approx(union_area(A, w, range(A.shape[1])), rel=1e-12)
+    assert len(plan.views) == brute_set_cover(A, w, coverable(A, w))
 
 
 def test_plan_views_arguments_and_edge_cases():
@@ -173,7 +212,8 @@ def test_plan_views_arguments_and_edge_cases():
     empty = plan_views(A, w, k=0)
     assert len(empty.views) == 0 and empty.covered_area == 0.0
     every = plan_views(A, w, k=A.shape[1])  # budget for all views: covers all, trivially optimal
-    assert every.covered_area == pytest.approx(coverable_area(A, w)) and every.optimal and every.gap == 0.0
+    assert every.covered_area == pytest.approx(union_area(A, w, range(A.shape[1])), rel=1e-12)
+    assert every.optimal and every.gap == 0.0
     nothing = plan_views(A, w, target_fraction=0.0)
     assert len(nothing.views) == 0 and nothing.optimal
 
@@ -204,26 +244,52 @@ def test_plan_views_ilp_is_the_brute_force_optimum_where_greedy_is_not():
     assert ilp.covered_area == pytest.approx(best, rel=1e-9)
     assert greedy.covered_area < best * (1 - 1e-6)
     assert best * (1 - 1e-9) <= ilp.bound <= greedy.bound + 1e-15  # a true bound, the tighter of both
-    np.testing.assert_array_equal(ilp.views, plan_views(A, w, k=5).views)  # deterministic
-    target = 0.9 * coverable_area(A, w)
+    np.testing.assert_array_equal(ilp.views, plan_views(A, w, k=5).views)  # and deterministic
+    target = 0.9 * coverable(A, w)
     sc_greedy = plan_views(A, w, target_fraction=0.9, planner="greedy")
     sc_ilp = plan_views(A, w, target_fraction=0.9)
     fewest = len(sc_ilp.views)
     assert union_area(A, w, sc_ilp.views) >= target * (1 - 1e-9)
     assert not np.any(subset_union_areas(A, w, fewest - 1) >= target * (1 - 1e-12))  # no fewer views reach it
     assert len(sc_greedy.views) > fewest
-    assert covered_area(A, w, sc_ilp.views) == pytest.approx(sc_ilp.covered_area)
+    assert sc_ilp.covered_area == pytest.approx(union_area(A, w, sc_ilp.views), rel=1e-12)
 
 
-def test_worker_process_gives_the_in_process_optimum(monkeypatch):
+def test_worker_process_and_in_process_solves_give_the_brute_force_optimum(monkeypatch):
+    """The MIP in-process and in its worker process (forced by SUBPROCESS_MIN_NNZ = 0): both the best 4-view
+    union over all 1,001 subsets and the fewest views for 90 % by brute force."""
     A, w = random_instance(4, n_samples=120, n_views=14, density=0.15)
-    here_mc = select_views(A, w, k=4, time_limit=20)
-    here_sc = select_views(A, w, target_area=0.9 * coverable_area(A, w), time_limit=20)
-    monkeypatch.setattr(mip, "SUBPROCESS_MIN_NNZ", 0)
-    there_mc = select_views(A, w, k=4, time_limit=20)
-    there_sc = select_views(A, w, target_area=0.9 * coverable_area(A, w), time_limit=20)
-    assert there_mc.optimal and there_mc.covered_area == pytest.approx(here_mc.covered_area, rel=1e-9)
-    assert there_sc.optimal and len(there_sc.views) == len(here_sc.views)
+    target = 0.9 * coverable(A, w)
+    best, fewest = brute_max_coverage(A, w, 4), brute_set_cover(A, w, target)
+    for where in ("here", "worker"):
+        if where == "worker":
+            monkeypatch.setattr(mip, "SUBPROCESS_MIN_NNZ", 0)
+        mc = select_views(A, w, k=4, time_limit=20)
+        sc = select_views(A, w, target_area=target, time_limit=20)
+        assert mc.optimal and len(mc.views) <= 4, where
+        assert union_area(A, w, mc.views) == pytest.approx(best, rel=1e-9), where
+        assert sc.optimal and len(sc.views) == fewest and union_area(A, w, sc.views) >= target * (1 - 1e-9), where
+
+
+@pytest.mark.parametrize("seed", [40, 45])
+def test_plan_views_matches_scipy_milp_where_brute_force_is_out_of_reach(seed):
+    """60 views, 400 rows: C(60, 6) = 50 M subsets, so the reference is scipy's milp on the tests' own model,
+    solved to a zero gap. plan_views' 6-view union is that optimum (HiGHS may stop within MIP_REL_GAP) and
+    its bound bounds it; its cover of 90 % has the reference's count. Greedy misses both on these seeds."""
+    A, w = random_instance(seed, n_samples=400, n_views=60, density=0.05)
+    best, _ = milp_reference(A, w, k=6)
+    plan = plan_views(A, w, k=6, time_limit=20)
+    got = union_area(A, w, plan.views)
+    assert len(plan.views) <= 6 and best * (1 - MIP_REL_GAP) <= got <= best * (1 + 1e-12)
+    assert plan.bound >= best * (1 - 1e-9)
+    assert union_area(A, w, plan_views(A, w, k=6, planner="greedy").views) < best * (1 - MIP_REL_GAP)
+    target = 0.9 * coverable(A, w)
+    fewest, chosen = milp_reference(A, w, target=target)
+    assert union_area(A, w, chosen) >= target * (1 - 1e-9)
+    cover = plan_views(A, w, target_fraction=0.9, time_limit=20)
+    assert len(cover.views) == fewest and cover.optimal
+    assert len(plan_views(A, w, target_fraction=0.9, planner="greedy").views) > fewest
+    assert union_area(A, w, cover.views) >= target * (1 - 1e-9) and cover.bound <= fewest
 
 
 def test_large_instance_respects_time_limit_and_reports_a_gap():
@@ -243,7 +309,7 @@ def test_large_instance_respects_time_limit_and_reports_a_gap():
             assert plan.covered_area >= greedy.covered_area and plan.bound >= plan.covered_area
         else:
             assert len(plan.views) <= len(greedy.views) and plan.bound <= len(plan.views)
-            assert plan.covered_area >= 0.95 * coverable_area(A, w) * (1 - 1e-9)
+            assert union_area(A, w, plan.views) >= 0.95 * coverable(A, w) * (1 - 1e-9)
 
 
 def test_worker_is_killed_at_the_deadline(monkeypatch):
@@ -292,8 +358,8 @@ def test_large_model_route_respects_time_limit(monkeypatch):
     assert wall <= limit + 1.0, f"{wall:.2f} s for a {limit} s limit"
     assert len(plan.views) <= len(greedy.views) and greedy.bound <= plan.bound <= len(plan.views)
     assert plan.bound_method in ("counting", "lagrangian", "core", "core mip")
-    assert plan.covered_area >= 0.95 * coverable_area(A, w) * (1 - 1e-9)
     assert plan.covered_area == pytest.approx(union_area(A, w, plan.views), rel=1e-9)
+    assert union_area(A, w, plan.views) >= 0.95 * coverable(A, w) * (1 - 1e-9)
 
 
 def test_column_sums_match_the_dense_product_with_empty_columns_anywhere():
@@ -312,7 +378,7 @@ def test_a_start_better_than_greedy_is_kept_and_a_worse_one_is_not():
     kept_cover = kept_budget = 0
     for seed in range(300, 400):
         A, w = random_instance(seed)
-        target = 0.85 * coverable_area(A, w)
+        target = 0.85 * coverable(A, w)
         greedy = plan_views(A, w, target_fraction=0.85, planner="greedy")
         fewest = brute_set_cover(A, w, target)
         if len(greedy.views) > fewest and kept_cover < 3:
@@ -350,7 +416,7 @@ def test_a_plans_multipliers_refute_its_bound_and_start_a_plan_on_more_columns(m
     for seed in range(500, 540):
         A, w = random_instance(seed, n_samples=300, n_views=15, density=0.12)
         old = A[:, :10].tocsc()
-        target = 0.85 * coverable_area(old, w)
+        target = 0.85 * coverable(old, w)
         plan = plan_views(old, w, target_fraction=0.85, time_limit=1)
         if plan.bound_method != "lagrangian" or plan.bound < 2:
             continue
