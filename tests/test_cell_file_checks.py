@@ -32,6 +32,12 @@ BAD = [
     ({"capture": {"handshake": "serial"}}, "handshake"), ({"capture": {"trigger_output": 9}}, "trigger_output"),
     ({"capture": {"ack_input": -1}}, "ack_input"), ({"capture": {"pulse_s": 0}}, "pulse_s"),
     ({"capture": {"timeout_s": NAN}}, "timeout_s"), ({"colour": "red"}, "unknown key colour"), ([1, 2], "mapping"),
+    ({"sensor_mount": {"position_m": [0, 0, 0.1], "z_axis": [0, 0, 0], "x_axis": [1, 0, 0]}}, "sensor_mount.z_axis"),
+    ({"sensor_mount": {"position_m": [0, 0, 0.1], "z_axis": [0, 0, 1], "x_axis": [0, 0, 2]}}, "sensor_mount.x_axis"),
+    ({"sensor_mount": {"position_m": [0, 0, 0.1], "z_axis": [0, 0, 1]}}, "sensor_mount.x_axis"),
+    ({"sensor_mount": {"position_m": [0, 0, 3], "z_axis": [0, 0, 1], "x_axis": [1, 0, 0]}}, "sensor_mount.position_m"),
+    ({"sensor_mount": {"position_m": [0, 0, 0.1], "z_axis": [0, 0, 1], "x_axis": [1, 0, 0], "parent": "flange"}},
+     "sensor_mount.parent"),
 ]
 
 

@@ -37,7 +37,7 @@ def save(folder: Path, names: list[str]) -> None:
             continue
         workpiece = load_workpiece(part, pose=pose if pose is not None else config.workpiece_pose,
                                    table_z=config.table.top_z)
-        prep = prepare(config, workpiece, load_sensor_spec(config.sensor_file))
+        prep = prepare(config, workpiece, load_sensor_spec(config.sensor_file, config.sensor_mount))
         A = sp.csc_matrix(prep.pool_matrix)
         w = prep.engine.samples.areas * prep.basis.reachable
         fraction = min(1.0, COVERAGE * prep.basis.areas_m2()["reachable"] / coverable_area(A, w))

@@ -6,9 +6,10 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Annotated, Any, Literal, get_args
 
-from vpdrake.cell.sensor import CameraModel
+from vpdrake.cell.sensor import CameraModel, MountKeys, check_mount
 from vpdrake.cell.turntable import TurntableConfig
 from vpdrake.robot.catalog import DEFAULT_ROBOT, load_robot
+from vpdrake.robot.cell_arm import UrdfArm, arm_model, resolve
 from vpdrake.robot.model import RobotModel
 from vpdrake.util.errors import VpdrakeError
 from vpdrake.util.typed_yaml import Range, check_fields, from_data, one_line, read_yaml
@@ -90,12 +91,14 @@ class CaptureConfig:
 class CellConfig:
     """Everything that defines a cell; the seed's setup is the default.
 
-    `robot` is a bundled arm's name (`vpdrake robots`); `workpiece` is a bundled name or a mesh file
-    (None: the default part); `workpiece_pose` is (x, y, z, roll, pitch, yaw) of the part frame in the
+    `robot` is a bundled arm's name (`vpdrake robots`), a URDF's path or a `{urdf: FILE, ...}` mapping
+    (vpdrake.robot.cell_arm; FILE relative to the cell file); `sensor_mount` (the sensor file's `mount:` keys)
+    puts the sensor on the flange instead of the sensor file's mount; `workpiece` is a bundled name or a mesh
+    file (None: the default part); `workpiece_pose` is (x, y, z, roll, pitch, yaw) of the part frame in the
     world (None: the part's default pose).
     """
 
-    robot: _Name = DEFAULT_ROBOT
+    robot: _Name | UrdfArm = DEFAULT_ROBOT
     controller: _Name | None = None  # the program's controller (vpdrake.controllers); None: the arm's maker's
     robot_base_xyzrpy: _Pose = (0.5, -0.6, 1.02, 0.0, 0.0, 0.0)
     table: TableConfig = field(default_factory=TableConfig)
@@ -103,6 +106,7 @@ class CellConfig:
     workpiece_units: Literal["m", "mm"] = "m"
     workpiece_pose: _Pose | None = None
     sensor_file: _Name | None = None
+    sensor_mount: MountKeys | None = None  # the flange-to-sensor transform; None: the sensor file's mount
     camera_model: CameraModel = "stereo"  # "stereo" (both N35 cameras must see a point) or "single"
     noise: bool = True
     noise_seed: Annotated[int, Range(0, 2**32 - 1)] = 0
@@ -126,10 +130,11 @@ class CellConfig:
                                "move the base or the table")
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-data copy, for saving next to every output (no turntable key in a cell without one)."""
+        """Plain-data copy, for saving next to every output (no turntable or sensor_mount key in a cell without one)."""
         d = asdict(self)
-        if d["turntable"] is None:   # a cell without a turntable writes what it wrote before there was one
-            del d["turntable"]
+        for key in ("turntable", "sensor_mount"):   # a cell without one writes what it wrote before there was one
+            if d[key] is None:
+                del d[key]
         return d
 
     def robot_model(self) -> RobotModel:
@@ -137,11 +142,19 @@ class CellConfig:
         return load_robot(self.robot)
 
 
-def cell_config_from_dict(raw: Any, where: str = "cell") -> CellConfig:
-    """Build a CellConfig from plain data (a cell file, plan.json's "cell"), every key checked, one line if not."""
+def cell_config_from_dict(raw: Any, where: str = "cell", folder: Path | None = None) -> CellConfig:
+    """Build a CellConfig from plain data (a cell file, plan.json's "cell"), every key checked, one line if not.
+
+    `folder`: what a `robot: {urdf: FILE}` is relative to (the cell file's folder; None: the working directory)."""
     config = from_data(raw, CellConfig, where)
-    if isinstance(raw, dict) and "robot" in raw:   # a bundled arm's name or alias, as the catalogue spells it
+    if isinstance(config.robot, UrdfArm):   # every key checked against the URDF now, not when planning
+        arm = resolve(config.robot, folder)
+        arm_model(arm, where)
+        config = replace(config, robot=arm)
+    elif isinstance(raw, dict) and "robot" in raw:   # a bundled arm's name or alias, as the catalogue spells it
         config = replace(config, robot=load_robot(config.robot).name)
+    if config.sensor_mount is not None:
+        check_mount(config.sensor_mount, where, "sensor_mount.")
     if config.controller is not None:
         from vpdrake.controllers import controller_names
 
@@ -153,4 +166,4 @@ def cell_config_from_dict(raw: Any, where: str = "cell") -> CellConfig:
 def load_cell_config(path: str | Path) -> CellConfig:
     """Read a cell description YAML file (keys as in CellConfig)."""
     where = f"cell file {path}"
-    return cell_config_from_dict(read_yaml(path, where), where)
+    return cell_config_from_dict(read_yaml(path, where), where, Path(path).resolve().parent)

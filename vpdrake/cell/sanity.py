@@ -129,6 +129,74 @@ def check_clear_of_robot(config: CellConfig, workpiece: Workpiece, spec: SensorS
                        f"(base at x {bx:.2f}, y {by:.2f}) with --pose X Y Z")
 
 
+# How deep (m) the sensor's housing may reach into a link of the arm before it counts as inside
+# the arm: rounding only.
+MOUNT_TOLERANCE_M = 1e-6
+# Angles of the last joint at which the sensor is checked against the link before the wrist.
+MOUNT_SWEEP_ANGLES = 36
+
+
+def mount_intrusions(config: CellConfig, workpiece: Workpiece, spec: SensorSpec) -> list[tuple[str, float, bool]]:
+    """(arm link, signed distance m, at every angle) for each link the mounted sensor's housing lies inside.
+
+    The sensor is bolted to the wrist link (the flange's), so its distance to that link is the same in every
+    configuration; Drake's own cell filters that pair, so no planning query sees it. The link before the wrist
+    turns about the last joint's axis under it: the sensor is inside that one when it is inside at every angle of
+    the last joint within its limits (one turn). Convex hulls of the links' meshes, as Drake's proximity sees them.
+    The bracket is not asked: it is vpdrake's box from the flange to the housing, and a steeply tilted one dips its
+    corners behind the flange face where a real bracket would be shaped round the wrist.
+    """
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+    from pydrake.systems.framework import DiagramBuilder
+
+    from vpdrake.cell.diagram import populate_plant
+
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    handles = populate_plant(plant, config, workpiece, spec, mode="robot", workpiece_visual=False)
+    plant.Finalize()
+    context = builder.Build().CreateDefaultContext()
+    robot = config.robot_model()
+    wrist = plant.GetBodyByName(robot.wrist_link, handles.robot)
+    before = plant.GetJointByName(robot.joint_names[-1], handles.robot).parent_body()
+    inspector = scene_graph.model_inspector()
+    sensor = [g for g in plant.GetCollisionGeometriesForBody(plant.GetBodyByName(handles.sensor_body_name))
+              if "housing" in inspector.GetName(g)]
+    lo, hi = robot.q_lower[-1], min(robot.q_upper[-1], robot.q_lower[-1] + 2 * math.pi)
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    sg_context = scene_graph.GetMyMutableContextFromRoot(context)
+    out = []
+    for body, angles in ((wrist, [robot.home[-1]]), (before, np.linspace(lo, hi, MOUNT_SWEEP_ANGLES))):
+        worst: dict[tuple[int, int], float] = {}
+        for angle in angles:
+            q = robot.home
+            q[-1] = angle
+            plant.SetPositions(plant_context, handles.robot, q)
+            query = scene_graph.get_query_output_port().Eval(sg_context)
+            for i, a in enumerate(sensor):
+                for j, b in enumerate(plant.GetCollisionGeometriesForBody(body)):
+                    d = query.ComputeSignedDistancePairClosestPoints(a, b).distance   # filters do not apply here
+                    worst[i, j] = max(worst.get((i, j), -math.inf), d)   # the sensor's way out, if it has one
+        d = min(worst.values(), default=math.inf)
+        if d < -MOUNT_TOLERANCE_M:
+            out.append((body.name(), d, len(angles) > 1))
+    return sorted(out, key=lambda c: c[1])
+
+
+def check_mount_outside_arm(config: CellConfig, workpiece: Workpiece, spec: SensorSpec) -> None:
+    """Refuse a sensor mount that puts the sensor's housing or bracket inside the arm (mount_intrusions)."""
+    found = mount_intrusions(config, workpiece, spec)
+    if not found:
+        return
+    link, d, swept = found[0]
+    where = "the cell file's sensor_mount" if config.sensor_mount is not None else f"the mount of {spec.source}"
+    at = f" at every angle of {config.robot_model().joint_names[-1]}" if swept else ""
+    p = ", ".join(f"{1000 * v:.0f}" for v in spec.X_FS[:3, 3])
+    raise VpdrakeError(f"{where} puts the sensor inside the arm: its housing is {-1000 * d:.1f} mm deep in the robot's "
+                       f"{link}{at} (sensor origin at ({p}) mm in tool0, z out of the flange); move it out of the arm "
+                       "(position_m, z_axis)")
+
+
 def check_on_table_top(config: CellConfig, workpiece: Workpiece) -> None:
     """Refuse a part whose footprint overhangs the table's edge (nothing would hold it there)."""
     (cx, cy), (sx, sy) = config.table.center_xy, config.table.size_xy
@@ -145,4 +213,5 @@ def check_cell(config: CellConfig, workpiece: Workpiece, spec: SensorSpec) -> No
     check_on_table(config, workpiece)
     check_on_table_top(config, workpiece)
     check_within_reach(config, workpiece, spec)
+    check_mount_outside_arm(config, workpiece, spec)
     check_clear_of_robot(config, workpiece, spec)

@@ -210,7 +210,8 @@ def check_sensor_file(raw: Any, path: str | Path) -> SensorFile:
 
 
 def _check_together(v: SensorFile, where: str) -> None:
-    """The bounds one key puts on another (principal point in the image, ranges in order, axes apart, wall in bracket)."""
+    """The bounds one key puts on another (principal point in the image, ranges in order, axes apart, wall in
+    bracket)."""
     cam = v.camera
     for c, size in (("cx", "width"), ("cy", "height")):
         hi = getattr(cam, size) - 0.5
@@ -224,27 +225,24 @@ def _check_together(v: SensorFile, where: str) -> None:
     if not near <= lo < hi <= far:
         raise refusal(where, "depth_range_m", f"[min, max] with camera.clipping_near_m ({near:g}) <= min < max <= "
                       f"camera.clipping_far_m ({far:g}) m", v.depth_range_m)
-    z = np.asarray(v.mount.z_axis) / np.linalg.norm(v.mount.z_axis)
-    x = np.asarray(v.mount.x_axis) / np.linalg.norm(v.mount.x_axis)
-    if np.linalg.norm(np.cross(z, x)) < 1e-6:
-        raise refusal(where, "mount.x_axis", f"a direction not parallel to mount.z_axis {show(v.mount.z_axis)}",
-                      v.mount.x_axis)
+    check_mount(v.mount, where)
     width = v.housing.bracket_width_m
     if 2 * v.payload.bracket_wall_m > width:
         raise refusal(where, "payload.bracket_wall_m", f"in (0, {width / 2:g}] m, at most half of "
                       f"housing.bracket_width_m ({width:g} m)", v.payload.bracket_wall_m)
 
 
-def load_sensor_spec(path: str | Path | None = None) -> SensorSpec:
-    """Read a sensor description file (YAML); None reads the bundled Ensenso N35.
+def check_mount(m: MountKeys, where: str, prefix: str = "mount.") -> None:
+    """A mount's optical axis and image x apart (the rotation needs both); `prefix`: the keys' section."""
+    z = np.asarray(m.z_axis) / np.linalg.norm(m.z_axis)
+    x = np.asarray(m.x_axis) / np.linalg.norm(m.x_axis)
+    if np.linalg.norm(np.cross(z, x)) < 1e-6:
+        raise refusal(where, f"{prefix}x_axis", f"a direction not parallel to {prefix}z_axis {show(m.z_axis)}",
+                      m.x_axis)
 
-    Every value is checked (check_sensor_file) before anything uses the sensor: VpdrakeError, one line.
-    """
-    path = Path(path) if path is not None else DEFAULT_SENSOR_FILE
-    if not path.is_file():
-        raise VpdrakeError(f"sensor file {path} not found; pass --sensor with an existing YAML file")
-    v = check_sensor_file(read_yaml(path, f"sensor file {path}"), path)
-    m, cam = v.mount, v.camera
+
+def mount_transform(m: MountKeys) -> np.ndarray:
+    """X_FS (4x4): the sensor frame in the flange frame tool0 for a mount given in tool0 or ee_link."""
     R_PS = _frame_from_axes(m.z_axis, m.x_axis)
     p_PS = np.asarray(m.position_m, dtype=float)
     if m.parent == "ee_link":
@@ -253,6 +251,22 @@ def load_sensor_spec(path: str | Path | None = None) -> SensorSpec:
         R_FS, p_FS = R_PS, p_PS
     X_FS = np.eye(4)
     X_FS[:3, :3], X_FS[:3, 3] = R_FS, p_FS
+    return X_FS
+
+
+def load_sensor_spec(path: str | Path | None = None, mount: MountKeys | None = None) -> SensorSpec:
+    """Read a sensor description file (YAML); None reads the bundled Ensenso N35.
+
+    `mount` (the cell file's `sensor_mount`) replaces the file's own: the sensor is the file's, where it sits on
+    the flange is the cell's. Every value is checked (check_sensor_file) before anything uses the sensor:
+    VpdrakeError, one line.
+    """
+    path = Path(path) if path is not None else DEFAULT_SENSOR_FILE
+    if not path.is_file():
+        raise VpdrakeError(f"sensor file {path} not found; pass --sensor with an existing YAML file")
+    v = check_sensor_file(read_yaml(path, f"sensor file {path}"), path)
+    cam = v.camera
+    X_FS = mount_transform(mount if mount is not None else v.mount)
     # Numbers as floats whatever the file's spelling (1 or 1.0), as the description has always held them.
     return SensorSpec(
         name=v.name, width=cam.width, height=cam.height,

@@ -35,7 +35,7 @@ def run_build(args: argparse.Namespace) -> int:
     config = load_cell_config(args.cell) if args.cell else CellConfig()
     if args.camera:
         config = replace(config, camera_model=args.camera)
-    spec = load_sensor_spec(args.sensor or config.sensor_file)
+    spec = load_sensor_spec(args.sensor or config.sensor_file, config.sensor_mount)
     bar = tqdm(total=args.parts, desc="parts", unit="part")
 
     def progress(done: int, total: int) -> None:

@@ -64,7 +64,7 @@ def load_part(workpiece: str | None, *, units: str = "m", pose: Sequence[float] 
     from vpdrake.controllers import controller_of
 
     controller_of(config)  # an arm without a controller is refused before any work
-    return config, part, load_sensor_spec(config.sensor_file)
+    return config, part, load_sensor_spec(config.sensor_file, config.sensor_mount)
 
 
 def coverage_target(views: int | None, coverage: float | None) -> float | None:

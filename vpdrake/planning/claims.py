@@ -134,7 +134,7 @@ def _sensor_checks(inp: VerifyInputs) -> list[Check]:
     if want is not None and want != got:
         return [Check("sensor", False, f"{path.name} has sha256 {_sha(got)}, plan.json's sensor.sha256 {_sha(want)}: "
                                        "the sensor file changed since the plan was made; re-plan it")]
-    spec = load_sensor_spec(path)
+    spec = load_sensor_spec(path, config.sensor_mount)
     described = {k: v for k, v in doc["sensor"].items() if k not in ("source", "sha256")}
     diff = _first_difference(described, {k: v for k, v in spec.to_dict().items() if k != "source"})
     if diff is not None:
@@ -195,7 +195,8 @@ def _view_poses(run: ProgramRun, inp: VerifyInputs) -> Check:
     from vpdrake.mesh.workpieces import pose_to_matrix
 
     doc, config = inp.doc, inp.config
-    spec = load_sensor_spec(inp.folder / config.sensor_file if config.sensor_file else DEFAULT_SENSOR_FILE)
+    spec = load_sensor_spec(inp.folder / config.sensor_file if config.sensor_file else DEFAULT_SENSOR_FILE,
+                            config.sensor_mount)
     robot = config.robot_model()
     X_WB = pose_to_matrix(config.robot_base_xyzrpy)
     captured = [(v, np.asarray(q, float)) for kind, q, v, _ in run.waypoints if kind == "view"]

@@ -165,7 +165,7 @@ def replay(inp: VerifyInputs, run: ProgramRun, timeline: Timeline, progress: Pro
     sensor = inp.folder / config.sensor_file if config.sensor_file else None
     if sensor is not None and not sensor.is_file():
         raise VpdrakeError(f"the sensor file {sensor} is missing; copy the whole program folder or re-plan it")
-    spec = load_sensor_spec(sensor)
+    spec = load_sensor_spec(sensor, config.sensor_mount)
     # Verification needs the area basis, which is the same whatever set planned (reference and surface
     # views); a policy's views are not regenerated: the replay takes the program's own joints.
     name = doc["candidates"]["set"]

@@ -14,6 +14,7 @@ from typing import Any
 
 import yaml
 
+from vpdrake.robot.cell_arm import UrdfArm, arm_model
 from vpdrake.robot.model import RobotModel
 from vpdrake.robot.opw import OPWKinematics
 from vpdrake.robot.ur_kinematics import URParams
@@ -174,15 +175,18 @@ def _names_urdf(name: str | Path, known: list[str]) -> bool:
     return text.lower().endswith(".urdf") or (text.lower() not in known and Path(text).expanduser().is_file())
 
 
-def load_robot(name: str | Path | RobotModel | None = None) -> RobotModel:
+def load_robot(name: str | Path | UrdfArm | RobotModel | None = None) -> RobotModel:
     """The robot named `name` (a bundled name, case-insensitive; None: the default UR10e), or `name` itself.
 
     `name` may also be the path of any 6-axis arm's URDF (a name ending in .urdf, or an existing file):
     robot/urdf_arm.py reads it (its rules there); the model's `name` is then the file's absolute path, so
     loading that again (every process of a plan does) finds the same arm, re-read when the file changes.
+    A `UrdfArm` (a cell file's `robot: {urdf: FILE, ...}`) is that URDF with the mapping's figures (cell_arm.py).
     """
     if isinstance(name, RobotModel):
         return name
+    if isinstance(name, UrdfArm):
+        return arm_model(name)
     known = robot_names()
     if name is not None and _names_urdf(name, known):
         from vpdrake.robot.urdf_arm import read_urdf_chain
