@@ -16,6 +16,7 @@ import numpy as np
 from pydrake.geometry import (
     Box,
     ClippingRange,
+    Cylinder,
     CollisionFilterDeclaration,
     ColorRenderCamera,
     Convex,
@@ -31,7 +32,7 @@ from pydrake.geometry import (
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
-from pydrake.multibody.tree import ModelInstanceIndex, SpatialInertia, UnitInertia
+from pydrake.multibody.tree import FixedOffsetFrame, ModelInstanceIndex, RevoluteJoint, SpatialInertia, UnitInertia
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from pydrake.systems.sensors import CameraInfo, RgbdSensor
@@ -46,6 +47,8 @@ RENDERER = "vtk"
 WORKPIECE_RGBA = (0.72, 0.74, 0.78, 1.0)
 TABLE_RGBA = (0.45, 0.35, 0.25, 1.0)
 SENSOR_RGBA = (0.15, 0.15, 0.18, 1.0)
+TURNTABLE_RGBA = (0.3, 0.32, 0.36, 1.0)
+TURNTABLE_JOINT = "turntable_angle"
 
 
 def xyzrpy_to_transform(pose: tuple[float, ...] | np.ndarray) -> RigidTransform:
@@ -70,15 +73,19 @@ class CellHandles:
     X_FS: RigidTransform            # sensor frame in the flange frame tool0
     workpiece_geometry: list = field(default_factory=list)
     table_geometry: list = field(default_factory=list)
+    turntable_geometry: list = field(default_factory=list)   # the disc's visual and collision geometry
+    turntable_joint: object = None   # the seventh joint (RevoluteJoint) where populate_plant made one
 
 
 def populate_plant(plant: MultibodyPlant, config: CellConfig, workpiece: Workpiece,
                    spec: SensorSpec, mode: str = "robot", workpiece_visual: bool = True,
-                   bracket: bool | None = None) -> CellHandles:
+                   bracket: bool | None = None, turntable_joint: bool = False) -> CellHandles:
     """Add table, workpiece, sensor housing and (mode "robot") the cell's arm to an unfinalized plant.
 
     workpiece_visual=False leaves out the part's visual mesh (a plant that never renders or draws it);
-    `bracket`: the sensor's mounting bracket too (default: on the robot only)."""
+    `bracket`: the sensor's mounting bracket too (default: on the robot only). A cell with a turntable gets
+    its disc; `turntable_joint`: the disc and the part on a revolute joint about the table's axis (a seventh
+    position after the arm's, 0 = the part at its pose), else both welded where they are."""
     world = plant.world_body()
     friction = CoulombFriction(0.8, 0.6)
     t = config.table
@@ -87,12 +94,13 @@ def populate_plant(plant: MultibodyPlant, config: CellConfig, workpiece: Workpie
     table_geom = [plant.RegisterVisualGeometry(world, X_WTable, table_box, "table_visual", np.array(TABLE_RGBA)),
                   plant.RegisterCollisionGeometry(world, X_WTable, table_box, "table_collision", friction)]
 
-    X_WP = RigidTransform(workpiece.X_WP())
+    carrier, X_CW, tt_geom, joint = _add_turntable(plant, config, turntable_joint)
+    X_CP = X_CW @ RigidTransform(workpiece.X_WP())
     # Proximity queries see a mesh as its convex hull (conservative for robot/sensor clearance): give them the hull.
     hull = Convex(str(workpiece.hull_path()))
-    wp_geom = [plant.RegisterVisualGeometry(world, X_WP, Mesh(str(workpiece.obj_path())), "workpiece_visual",
+    wp_geom = [plant.RegisterVisualGeometry(carrier, X_CP, Mesh(str(workpiece.obj_path())), "workpiece_visual",
                                             np.array(WORKPIECE_RGBA)) if workpiece_visual else None,
-               plant.RegisterCollisionGeometry(world, X_WP, hull, "workpiece_collision", friction)]
+               plant.RegisterCollisionGeometry(carrier, X_CP, hull, "workpiece_collision", friction)]
 
     X_WB = xyzrpy_to_transform(config.robot_base_xyzrpy)
     X_FS = RigidTransform(spec.X_FS)
@@ -110,7 +118,35 @@ def populate_plant(plant: MultibodyPlant, config: CellConfig, workpiece: Workpie
     elif mode != "sensor":
         raise ValueError(f"mode must be 'robot' or 'sensor', not {mode!r}")
     return CellHandles(robot=robot, sensor_body_name="n35_sensor", X_WB=X_WB, X_FS=X_FS,
-                       workpiece_geometry=wp_geom, table_geometry=table_geom)
+                       workpiece_geometry=wp_geom, table_geometry=table_geom, turntable_geometry=tt_geom,
+                       turntable_joint=joint)
+
+
+def _add_turntable(plant: MultibodyPlant, config: CellConfig, joint: bool):
+    """(the body the part rides on, X_CW of that body's frame, the disc's geometry ids, the joint or None).
+
+    Without a turntable: the world. A disc is the same shape at every angle, so welded to the world it is the
+    table at any angle; only the part it carries turns (a joint when the angle must move within one plant)."""
+    tt = getattr(config, "turntable", None)
+    world = plant.world_body()
+    if tt is None:
+        return world, RigidTransform(), [], None
+    top = tt.top_z(config.table.top_z)
+    X_WAxis = RigidTransform([tt.axis_xy[0], tt.axis_xy[1], top])
+    carrier, X_CW, rev = world, RigidTransform(), None
+    if joint:
+        instance = plant.AddModelInstance("turntable")
+        carrier = plant.AddRigidBody("turntable", instance, SpatialInertia.SolidCylinderWithMass(
+            20.0, tt.radius, tt.height, [0.0, 0.0, 1.0]))
+        frame = plant.AddFrame(FixedOffsetFrame("turntable_axis", world.body_frame(), X_WAxis))
+        rev = plant.AddJoint(RevoluteJoint(TURNTABLE_JOINT, frame, carrier.body_frame(), [0.0, 0.0, 1.0]))
+        X_CW = X_WAxis.inverse()
+    disc = Cylinder(tt.radius, tt.height)
+    X_CDisc = X_CW @ RigidTransform([tt.axis_xy[0], tt.axis_xy[1], top - tt.height / 2])
+    geom = [plant.RegisterVisualGeometry(carrier, X_CDisc, disc, "turntable_visual", np.array(TURNTABLE_RGBA)),
+            plant.RegisterCollisionGeometry(carrier, X_CDisc, disc, "turntable_collision", CoulombFriction(0.8, 0.6))]
+    return carrier, X_CW, geom, rev
+
 
 
 def _add_housing_geometry(plant: MultibodyPlant, body, spec: SensorSpec, with_bracket: bool) -> None:

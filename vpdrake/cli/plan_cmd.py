@@ -48,6 +48,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="measure the whole part over several setups (placements): auto (the fewest of its stable "
                         "resting poses reaching the coverage of the whole surface), N (exactly N), or a setups.yaml "
                         "(pose:, matrix: or flip: per setup); default: one setup, the part as given")
+    p.add_argument("--turntable", action="store_true",
+                   help="the part sits on the cell's turntable (cell.yaml turntable:) and is measured at each of its "
+                        "angles, the program turning the table between them; with --setups, each setup is a fixture "
+                        "on it; alone, the part as given")
     p.add_argument("--out", default=None, metavar="DIR", help="output folder (default programs/<workpiece>)")
     p.add_argument("--meshcat", action="store_true", help="show the planned views in Meshcat")
     add_json_argument(p, "plan.json (a multi-setup plan: its top plan.json)", bare=True)
@@ -115,7 +119,7 @@ def _plan(args: argparse.Namespace, report: ReportJob | None, sink: JsonSink) ->
         policy, coverage = found.candidates, None
         planner_info = {"model": str(found.model), "model_sha256": found.sha256, "rollout_seconds": found.seconds}
     out = check_output_folder(Path(args.out) if args.out else PROGRAMS_DIR / sanitize_name(workpiece.name))
-    if args.setups is not None:
+    if args.setups is not None or args.turntable:
         from vpdrake.cli.setups_plan import plan_over_setups
 
         status = plan_over_setups(args, config, workpiece, spec, out, coverage, policy)

@@ -35,36 +35,53 @@ def plan_over_setups(args: argparse.Namespace, config, workpiece, spec, out: Pat
     from vpdrake.setups import candidate_setups, load_setups_file
     from vpdrake.setups.multi import plan_setups
 
-    kind, count, path = parse_setups(args.setups)
+    turntable = getattr(args, "turntable", False)
+    # --turntable alone: the part as given, one fixture on the table.
+    kind, count, path = parse_setups(args.setups) if args.setups is not None else ("given", 1, None)
+    if turntable:
+        from vpdrake.setups.turntable import require_turntable
+
+        require_turntable(config)
     if policy is not None or args.planner not in ("greedy", "ilp"):
         raise VpdrakeError("--setups plans with greedy or ilp; a policy or the generalist plans one setup")
     if args.views is not None:
         raise VpdrakeError("--setups plans the fewest views reaching --coverage; --views does not apply")
     if kind == "file":
         candidates = load_setups_file(path, workpiece, config.table.top_z)
+    elif kind == "given":
+        candidates = candidate_setups(workpiece, config.table.top_z, 1)
     else:
         candidates = candidate_setups(workpiece, config.table.top_z, max(MAX_AUTO_SETUPS, count or 0))
     progress, close = stage_progress()
     try:
         mplan = plan_setups(config, workpiece, spec, candidates, count=count, coverage=coverage or 0.95,
                             planner=args.planner, budget=TimeBudget(args.time_limit), setup_change_s=config.setup_change_s,
-                            search_yaw=kind != "file", strict=kind == "file", progress=progress)
+                            search_yaw=kind != "file", strict=kind == "file", progress=progress, turntable=turntable)
         failed = [(k, name) for k, sp in enumerate(mplan.setups, 1) for name, ok in sp.plan.verified.items() if not ok]
         if failed:
             raise VpdrakeError(f"setup {failed[0][0]} failed verification ({failed[0][1]}); no program written")
-        files = write_setup_outputs(out, mplan, workpiece, spec, config, planner=args.planner, progress=progress)
+        if turntable:
+            from vpdrake.setups.turntable_files import write_turntable_outputs
+
+            files = write_turntable_outputs(out, mplan, workpiece, spec, config, planner=args.planner,
+                                            progress=progress)
+        else:
+            files = write_setup_outputs(out, mplan, workpiece, spec, config, planner=args.planner, progress=progress)
     finally:
         close()
     c = mplan.coverage
-    print(f"setups: {len(mplan.setups)} of {mplan.considered} placed ({len(mplan.refused)} refused); views: "
+    print(f"setups: {len(mplan.fixtures)} of {mplan.considered} placed ({len(mplan.refused)} refused); views: "
           f"{mplan.views} (>= {mplan.bound:.0f} for these setups); whole surface {c['whole_surface']:.4f} measured, "
           f"geometric limit {c['geometric_limit']:.4f}, reachable over the setups {c['reachable_union']:.4f}")
-    for k, sp in enumerate(mplan.setups, start=1):
-        print(f"setup {k} ({sp.setup.source}): {len(sp.plan.views)} views, cycle {sp.plan.path.duration:.1f} s, "
-              f"coverage {sp.plan.coverage['total_area']:.4f} of the whole part alone")
+    for k, groups in enumerate(mplan.fixtures, start=1):
+        for sp in groups:
+            at = "" if sp.angle_deg is None else f", turntable at {sp.angle_deg:g} deg"
+            print(f"setup {k} ({sp.setup.source}{at}): {len(sp.plan.views)} views, cycle {sp.plan.path.duration:.1f} s, "
+                  f"coverage {sp.plan.coverage['total_area']:.4f} of the whole part alone")
     for s, why in mplan.refused:
         print(f"refused: {s.source}: {printable(why)}")
-    print(f"total {mplan.total_s:.1f} s (robot cycles + {mplan.setup_change_s:g} s per re-fixture); how to place "
-          f"the part: {printable(str(out / SHEET))}")
+    turns = f" + {mplan.turntable_s:.1f} s of table turns" if turntable else ""
+    print(f"total {mplan.total_s:.1f} s (robot cycles{turns} + {mplan.setup_change_s:g} s per re-fixture); how to "
+          f"place the part: {printable(str(out / SHEET))}")
     print(f"wrote {len(files)} files under {printable(str(out))}")
     return 0

@@ -173,8 +173,9 @@ def replay(inp: VerifyInputs, run: ProgramRun, timeline: Timeline, progress: Pro
     if isinstance(doc.get("setup"), dict):
         # A setup of a multi-setup plan measures the part's own samples placed in this setup (vpdrake.setups).
         from vpdrake.setups.multi import part_samples, placed_samples
+        from vpdrake.setups.turntable import support_z
 
-        samples = placed_samples(part_samples(workpiece), workpiece.X_WP(), config.table.top_z)
+        samples = placed_samples(part_samples(workpiece), workpiece.X_WP(), support_z(config))
     prep = prepare(config, workpiece, spec, name if name in CANDIDATE_SETS else "surface", progress,
                    samples=samples)
     seg_lines = segment_lines(run, [seg.kind for seg in timeline.segments])

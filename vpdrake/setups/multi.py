@@ -42,6 +42,8 @@ class SetupPlan:
     workpiece: Workpiece
     config: CellConfig
     plan: InspectionPlan
+    fixture: int | None = None        # with a turntable: the fixture (1-based) this angle group belongs to
+    angle_deg: float | None = None    # with a turntable: the table's angle for these views
 
 
 @dataclass(frozen=True)
@@ -57,11 +59,32 @@ class MultiSetupPlan:
     coverage: dict[str, float]              # whole_surface, geometric_limit, reachable_union
     setup_change_s: float
     seconds: float
+    turntable: object = None                # the cell's TurntableConfig where the plan turns the table
+
+    @property
+    def fixtures(self) -> list[list[SetupPlan]]:
+        """The plan's setups as the operator fixtures them: one per setup, or each fixture's angle groups."""
+        if self.turntable is None:
+            return [[s] for s in self.setups]
+        out: dict[int, list[SetupPlan]] = {}
+        for s in self.setups:
+            out.setdefault(s.fixture, []).append(s)
+        return [out[k] for k in sorted(out)]
+
+    @property
+    def turntable_s(self) -> float:
+        """The table's rotation time over all fixtures (0 without a turntable)."""
+        if self.turntable is None:
+            return 0.0
+        from vpdrake.setups.turntable import turntable_seconds
+
+        return sum(turntable_seconds(self.turntable, [g.angle_deg for g in f]) for f in self.fixtures)
 
     @property
     def total_s(self) -> float:
-        """Robot cycles plus the operator's re-fixtures between setups."""
-        return sum(s.plan.path.duration for s in self.setups) + self.setup_change_s * (len(self.setups) - 1)
+        """Robot cycles plus the table's turns plus the operator's re-fixtures between setups."""
+        return (sum(s.plan.path.duration for s in self.setups) + self.turntable_s
+                + self.setup_change_s * (len(self.fixtures) - 1))
 
 
 def part_samples(workpiece: Workpiece) -> SurfaceSamples:
@@ -70,7 +93,8 @@ def part_samples(workpiece: Workpiece) -> SurfaceSamples:
 
 
 def placed_samples(samples_P: SurfaceSamples, X_WP: np.ndarray, table_z: float) -> SurfaceSamples:
-    """samples_P in the world as X_WP places them; those lying on the table top, facing down, not inspectable."""
+    """samples_P in the world as X_WP places them; those lying on the table top (or the turntable's, where the part
+    rests: table_z), facing down, not inspectable."""
     points = samples_P.points @ X_WP[:3, :3].T + X_WP[:3, 3]
     normals = samples_P.normals @ X_WP[:3, :3].T
     inspectable = ~((points[:, 2] <= table_z + TABLE_CONTACT_TOL_M) & (normals[:, 2] < -0.9))
@@ -143,20 +167,32 @@ def _coverable(M: sp.csc_matrix, cols: np.ndarray, weights: np.ndarray) -> float
 def plan_setups(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, candidates: list[Setup], *,
                 count: int | None = None, coverage: float = 0.95, planner: str = "ilp", budget: TimeBudget | None = None,
                 setup_change_s: float = 30.0, search_yaw: bool = True, strict: bool = False,
-                progress: Progress | None = None) -> MultiSetupPlan:
+                progress: Progress | None = None, turntable: bool = False) -> MultiSetupPlan:
     """Plan over `candidates` (setup 1 first): the fewest setups (or exactly `count`) whose views reach
     `coverage` of what all setups together reach, then the fewest views, each setup ordered and verified.
 
     `strict`: a candidate that cannot be placed is an error (setups the user listed) rather than skipped.
-    `budget`: each stage's seconds (each subset's cover search gets a planning pass)."""
+    `budget`: each stage's seconds (each subset's cover search gets a planning pass). `turntable`: each setup is
+    a fixture on the cell's turntable, seen at each of its angles (vpdrake.setups.turntable); the fewest fixtures
+    first, then the fewest views over all their angles."""
     t0 = time.perf_counter()
     budget = TimeBudget() if budget is None else budget
     say = progress or (lambda stage, done, total: None)
     refused: list[tuple[Setup, str]] = []
     placed: list[Setup] = []
+    if turntable:
+        from vpdrake.setups import turntable as tt_setups
+
+        tt = tt_setups.require_turntable(config)
+        candidates = [tt_setups.on_turntable(s, workpiece, config) for s in candidates]
+        search_yaw = False  # the table turns the part: no yaw to search
     for s in candidates:
         say("setups", len(placed) + len(refused), len(candidates))
-        if search_yaw and s.source != "as given":
+        if turntable:
+            why = _placement_problem(config, workpiece, spec, s) or tt_setups.footprint_problem(s, workpiece, config) \
+                or tt_setups.sweep_problem(config, workpiece, spec, s, list(tt.angles()))
+            turned = None if why else s
+        elif search_yaw and s.source != "as given":
             turned, why = best_yaw(config, workpiece, spec, s)
         else:  # taken as it lies: only its placement is checked, no reach probed
             why = _placement_problem(config, workpiece, spec, s)
@@ -175,13 +211,19 @@ def plan_setups(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, cand
                            f"({len(refused)} refused); ask for fewer")
     samples_P = part_samples(workpiece)
     preps, cells = [], []
-    for s in placed:
+    # One cell per setup, or per (fixture, table angle): `fixture_of` maps a cell to its setup.
+    views_of = [(i, None, s) for i, s in enumerate(placed)] if not turntable else \
+        [(c.fixture, c.angle_deg, c.setup) for i, s in enumerate(placed) for c in tt_setups.angle_cells(i, s, tt)]
+    for _, angle, s in views_of:
         cfg, wp = _placed(config, workpiece, s)
-        samples = placed_samples(samples_P, wp.X_WP(), config.table.top_z)
+        rest_z = config.table.top_z if not turntable else tt_setups.support_z(config)
+        samples = placed_samples(samples_P, wp.X_WP(), rest_z)
         preps.append(prepare(cfg, wp, spec, "surface", progress, samples=samples))
         cells.append((cfg, wp))
+    fixture_of = np.array([f for f, _, _ in views_of])
     weights = samples_P.areas
-    M, owner = _union(preps)
+    M, cell_owner = _union(preps)
+    owner = fixture_of[cell_owner]
     reach_all = np.zeros(len(weights), dtype=bool)
     measurable_all = np.zeros(len(weights), dtype=bool)
     for p in preps:
@@ -213,15 +255,18 @@ def plan_setups(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, cand
     _, subset, cols, cover = best
     chosen_cols = cols[cover.views]
     plans = []
-    for i in subset:
-        offset = int(np.flatnonzero(owner == i)[0])
-        mine = [int(c) - offset for c in chosen_cols if owner[c] == i]
-        if not mine:
+    for i in [c for c in range(len(views_of)) if fixture_of[c] in subset]:
+        if not np.any(cell_owner[chosen_cols] == i):
             continue
+        offset = int(np.flatnonzero(cell_owner == i)[0])
+        mine = [int(c) - offset for c in chosen_cols if cell_owner[c] == i]
         local = CoverPlan(np.asarray(mine, dtype=int), 0.0, np.zeros(len(mine)), "set_cover", cover.optimal,
                           cover.gap, cover.bound, cover.solver, cover.seconds, cover.bound_method)
         cfg, wp = cells[i]
-        plans.append(SetupPlan(placed[i], wp, cfg, execute_cover(preps[i], local, cfg, budget, progress)))
+        fixture, angle, s = views_of[i]
+        plan = execute_cover(preps[i], local, cfg, budget, progress)
+        plans.append(SetupPlan(s, wp, cfg, plan) if not turntable else
+                     SetupPlan(replace(s, index=fixture + 1), wp, cfg, plan, fixture + 1, angle))
     covered = np.zeros(len(weights), dtype=bool)
     for sp_ in plans:
         covered |= sp_.plan.covered
@@ -230,4 +275,5 @@ def plan_setups(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, cand
                "reachable_union": float(weights[reach_all].sum() / total),
                "of_reachable_union": float(weights[covered & reach_all].sum() / weights[reach_all].sum())}
     return MultiSetupPlan(plans, refused, len(placed), int(sum(len(p.plan.views) for p in plans)), cover.bound,
-                          cover.gap, figures, setup_change_s, time.perf_counter() - t0)
+                          cover.gap, figures, setup_change_s, time.perf_counter() - t0,
+                          tt if turntable else None)

@@ -12,6 +12,7 @@ from vpdrake.controllers import Check
 from vpdrake.util.errors import VpdrakeError
 
 COVERAGE_TOLERANCE = 0.005  # of the whole area, absolute (as a setup's own coverage check)
+CYCLE_TOLERANCE_S = 0.01    # the header prints milliseconds; the groups' cycles are their replays'
 
 
 def multi_plan_of(path: Path) -> tuple[Path, dict] | None:
@@ -41,6 +42,9 @@ def verify_setups(folder: Path, doc: dict, progress=None, *, coverage_target: fl
         program = folder / str(s.get("program", ""))
         if not program.is_file() or folder.resolve() not in program.resolve().parents:
             raise VpdrakeError(f"setup {s.get('index')}: its program {program} is missing; copy the whole folder")
+        if isinstance(s.get("turntable"), dict):
+            results += _turntable_setup(folder, s, progress, cell)
+            continue
         # A setup has no target of its own (the union has): a given target is not applied to each.
         result, _ = verify_program(program, progress, cell=cell)
         results.append((int(s["index"]), result))
@@ -64,3 +68,44 @@ def verify_setups(folder: Path, doc: dict, progress=None, *, coverage_target: fl
                                                       f"{reach:.4f} all setups reach")
     return results, Check("whole surface", ok, f"{got:.4f} of the part's whole area over {len(results)} setups "
                                                f"(a sample measured in several counts once), plan.json {claimed:.4f}")
+
+
+def _turntable_setup(folder: Path, entry: dict, progress, cell) -> list[tuple[int, object]]:
+    """A fixture on the turntable: each angle group's program folder verified (replayed in its cell), then the
+    fixture's program against what vpdrake writes for its groups, its turns re-timed, and its cycle: the groups'
+    replayed cycles plus the turns, against turntable.json and the program's header."""
+    import json
+    from dataclasses import replace
+
+    from vpdrake.controllers import load_controller
+    from vpdrake.controllers.base import header_claims
+    from vpdrake.planning.verification import verify_program
+    from vpdrake.setups.turntable_program import DOC, check_program
+
+    k = int(entry["index"])
+    setup_dir = folder / str(entry["folder"])
+    text = (setup_dir / DOC).read_text(encoding="utf-8")
+    tdoc = json.loads(text)
+    out = []
+    main_file = load_controller(str(tdoc["controller"])).program_files[0]
+    for g in tdoc["groups"]:
+        program = setup_dir / str(g["folder"]) / main_file
+        if not program.is_file() or folder.resolve() not in program.resolve().parents:
+            raise VpdrakeError(f"setup {k}: its group's program {program} is missing; copy the whole folder")
+        result, _ = verify_program(program, progress, cell=cell)
+        out.append((k, result))
+    checks, turn_s = check_program(setup_dir, tdoc, text, cell)
+    replayed = [r.cycle_s for _, r in out]
+    if turn_s is None or any(c is None for c in replayed):
+        checks.append(Check("turntable cycle", False, "a group did not replay or the turns are unreadable"))
+    else:
+        got = float(sum(replayed)) + turn_s
+        header = header_claims((setup_dir / main_file).read_bytes()).get("cycle")
+        stated = [float(tdoc["cycle"]["total_s"])] + ([header["total_s"]] if isinstance(header, dict) else [])
+        ok = isinstance(header, dict) and all(abs(got - v) <= CYCLE_TOLERANCE_S for v in stated)
+        checks.append(Check("turntable cycle", ok, f"{got:.3f} s: the groups' replayed cycles {sum(replayed):.3f} s "
+                                                   f"plus {turn_s:.3f} s of turns; turntable.json and the program's "
+                                                   f"header state {', '.join(f'{v:.3f}' for v in stated)} s"))
+    last = out[-1][1]
+    out[-1] = (k, replace(last, checks=[*last.checks, *checks]))
+    return out

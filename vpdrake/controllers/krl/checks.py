@@ -322,3 +322,12 @@ def read_krl(files: Mapping[str, bytes], doc: Mapping[str, Any], plan_text: str,
     if not all(c.ok for c in checks[1:]) or params is None:
         return checks, None
     return checks, _run(src, dat, params, fraction)
+
+
+TURN_LINE = re.compile(r"^  VP_TURN_TABLE\((?P<angle>-?[0-9]+\.[0-9]+)\)(?:  ;.*)?$")
+
+
+def read_turns(files: Mapping[str, bytes]) -> list[tuple[int, float]]:
+    """(line, angle deg) of every turntable command in program.src, in program order (the controller's lines)."""
+    return [(n, float(m.group("angle"))) for n, line in enumerate(program_lines(files[MAIN_FILE]), start=1)
+            if (m := TURN_LINE.match(line))]

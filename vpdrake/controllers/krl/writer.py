@@ -268,3 +268,64 @@ def krl_from_plan(doc: Mapping[str, Any], plan_text: str, speed_fraction: float 
     except (KeyError, TypeError, ValueError, IndexError) as e:
         raise VpdrakeError(f"plan.json cannot make a KRL program ({type(e).__name__}: "
                            f"{' '.join(str(e).split())[:120]}); re-run `vpdrake plan`") from None
+
+
+# --- the turntable (vpdrake.setups.turntable_program composes a fixture's angle groups into one program) ----
+
+TURN_NAME, TURN_TIMER = "VP_TURN_TABLE", 2
+
+
+def _turn_subprogram(command) -> list[str]:
+    """VP_TURN_TABLE(ANGLE) for the cell's turntable command (vpdrake.cell.turntable)."""
+    head = [f"DEF {TURN_NAME}(ANGLE:IN)"]
+    if command.kind == "function":
+        return head + [f"  ; The integrator's {command.function}(ANGLE) turns the table to ANGLE (deg), returning "
+                       "in position.", "  DECL REAL ANGLE", f"  {command.function}(ANGLE)", "END"]
+    if command.pulse_s < PULSE_MIN_S:
+        raise VpdrakeError(f"turntable command pulse_s {command.pulse_s:g} s is shorter than KRL's shortest PULSE "
+                           f"({PULSE_MIN_S:g} s); lengthen it in the cell file")
+    out, inp = command.output + 1, command.ack_input + 1
+    ms = int(round(1000 * command.timeout_s))
+    return head + [
+        f"  ; Step the table to its next programmed angle: a pulse on $OUT[{out}] (the cell's output {command.output}),",
+        f"  ; then $IN[{inp}] (its input {command.ack_input}, in position) low, then high, each within "
+        f"{scalar(command.timeout_s)} s by $TIMER[{TURN_TIMER}].",
+        "  DECL REAL ANGLE",
+        "  DECL BOOL LEVEL",
+        "  LEVEL = FALSE",
+        "  REPEAT",
+        "    REPEAT",
+        f"      $TIMER_STOP[{TURN_TIMER}] = TRUE",
+        f"      $TIMER[{TURN_TIMER}] = -{ms}",
+        f"      $TIMER_STOP[{TURN_TIMER}] = FALSE",
+        f"      WAIT FOR ($IN[{inp}] == LEVEL) OR $TIMER_FLAG[{TURN_TIMER}]",
+        f"      $TIMER_STOP[{TURN_TIMER}] = TRUE",
+        f"      IF $IN[{inp}] <> LEVEL THEN",
+        f"        HALT  ; the turntable is not in position on $IN[{inp}]: check it, then press Start",
+        "      ENDIF",
+        f"    UNTIL $IN[{inp}] == LEVEL",
+        "    IF NOT LEVEL THEN",
+        f"      PULSE($OUT[{out}], TRUE, {scalar(command.pulse_s)})",
+        "    ENDIF",
+        "    LEVEL = NOT LEVEL",
+        "  UNTIL NOT LEVEL",
+        "END",
+    ]
+
+
+def turn_line(angle_deg: float) -> str:
+    """The program.src line that turns the table to angle_deg."""
+    return f"  {TURN_NAME}({angle_deg:.6f})  ; turntable"
+
+
+def with_turntable(texts: Mapping[str, str], turns: Sequence[tuple[int, float]], command) -> dict[str, str]:
+    """program.src with the table turned to each angle after PTP k (turns: (k, angle deg)), the arm at home."""
+    lines = texts[MAIN_FILE].rstrip("\n").split("\n")
+    moves = [n for n, line in enumerate(lines) if line.startswith("  PTP XP")]
+    after = {moves[k]: a for k, a in turns}
+    out = []
+    for n, line in enumerate(lines):
+        out.append(line)
+        if n in after:
+            out.append(turn_line(after[n]))
+    return {MAIN_FILE: "\n".join([*out, "", *_turn_subprogram(command)]) + "\n", DATA_FILE: texts[DATA_FILE]}

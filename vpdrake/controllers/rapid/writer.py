@@ -229,3 +229,53 @@ def rapid_from_plan(doc: Mapping[str, Any], plan_text: str, speed_fraction: floa
     except (KeyError, TypeError, ValueError, IndexError) as e:
         raise VpdrakeError(f"plan.json cannot make a RAPID program ({type(e).__name__}: "
                            f"{' '.join(str(e).split())[:120]}); re-run `vpdrake plan`") from None
+
+
+# --- the turntable (vpdrake.setups.turntable_program composes a fixture's angle groups into one program) ----
+
+TURN_NAME = "VpTurnTable"
+
+
+def _turn_proc(command) -> list[str]:
+    """PROC VpTurnTable(num angle) for the cell's turntable command (vpdrake.cell.turntable)."""
+    if command.kind == "function":
+        return [f"  PROC {TURN_NAME}(num angle)",
+                f"    ! The integrator's {command.function} turns the table to angle (deg), returning in position.",
+                f"    {command.function} angle;", "  ENDPROC"]
+    return [
+        f"  PROC {TURN_NAME}(num angle)",
+        "    ! Step the table to its next programmed angle: a pulse on doVpTable (map it to the cell's output "
+        f"{command.output}),",
+        f"    ! then diVpTableInPos (the cell's input {command.ack_input}) low, then high, each within "
+        f"{scalar(command.timeout_s)} s.",
+        f"    WaitDI diVpTableInPos, 0 \\MaxTime:={scalar(command.timeout_s)};",
+        f"    PulseDO \\PLength:={scalar(command.pulse_s)}, doVpTable;",
+        f"    WaitDI diVpTableInPos, 1 \\MaxTime:={scalar(command.timeout_s)};",
+        "  ERROR",
+        "    IF ERRNO = ERR_WAIT_MAXTIME THEN",
+        '      ErrWrite "vpdrake turntable", "the turntable is not in position; check it, then press Start";',
+        "      Stop;",
+        "      RETRY;",
+        "    ENDIF",
+        "  ENDPROC",
+    ]
+
+
+def turn_line(angle_deg: float) -> str:
+    """The program.mod line that turns the table to angle_deg."""
+    return f"    {TURN_NAME} {angle_deg:.6f};  ! turntable"
+
+
+def with_turntable(texts: Mapping[str, str], turns: Sequence[tuple[int, float]], command) -> dict[str, str]:
+    """program.mod with the table turned to each angle after MoveAbsJ k (turns: (k, angle deg)), the arm at home."""
+    lines = texts[MAIN_FILE].rstrip("\n").split("\n")
+    moves = [n for n, line in enumerate(lines) if line.startswith("    MoveAbsJ ")]
+    after = {moves[k]: a for k, a in turns}
+    out = []
+    for n, line in enumerate(lines):
+        if line == "ENDMODULE":
+            out += ["", *_turn_proc(command)]
+        out.append(line)
+        if n in after:
+            out.append(turn_line(after[n]))
+    return {MAIN_FILE: "\n".join(out) + "\n"}

@@ -248,3 +248,12 @@ def read_urscript(files: Mapping[str, bytes], doc: Mapping[str, Any], plan_text:
     if not all(c.ok for c in checks[1:]) or params is None:
         return checks, None
     return checks, _run(prog, params, fraction)
+
+
+TURN_LINE = re.compile(r"^  turn_table\((?P<angle>-?[0-9]+\.[0-9]+)\)(?:  #.*)?$")
+
+
+def read_turns(files: Mapping[str, bytes]) -> list[tuple[int, float]]:
+    """(line, angle deg) of every turntable command in program.script, in program order (the controller's lines)."""
+    return [(n, float(m.group("angle"))) for n, line in enumerate(program_lines(files[PROGRAM_FILE]), start=1)
+            if (m := TURN_LINE.match(line))]

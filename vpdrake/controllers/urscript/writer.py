@@ -225,3 +225,66 @@ def parse_urscript(text: str) -> list[tuple[str, np.ndarray]]:
     from vpdrake.controllers.urscript.reader import read_program
 
     return [(m.marker_kind, m.q) for m in read_program(text).moves]
+
+
+# --- the turntable (vpdrake.setups.turntable_program composes a fixture's angle groups into one program) ----
+
+TURN_FUNCTION = "turn_table"
+
+
+def _turn_function(command) -> list[str]:
+    """turn_table(angle) (and its wait) for the cell's turntable command (vpdrake.cell.turntable)."""
+    if command.kind == "function":
+        return [f"  def {TURN_FUNCTION}(angle):",
+                f"    # The integrator's {command.function}(angle) turns the table to angle (deg) and returns in position.",
+                '    textmsg("vpdrake turntable to ", angle)',
+                f"    {command.function}(angle)",
+                "  end"]
+    out, inp, timeout = command.output, command.ack_input, command.timeout_s
+    message = (f"vpdrake: the turntable is not in position (standard digital input {inp}) within "
+               f"{_scalar(timeout)} s; check the table, then restart the program")
+    return [
+        "  def await_table(level):",
+        f"    # Wait until standard digital input {inp} (the turntable's in-position line) reads level;",
+        f"    # after {_scalar(timeout)} s stop the program with an error popup.",
+        "    waited = 0.0",
+        f"    while get_standard_digital_in({inp}) != level:",
+        f"      if waited >= {_scalar(timeout)}:",
+        f'        popup("{message}", "vpdrake turntable", error=True, blocking=True)',
+        "        halt",
+        "      end",
+        "      sleep(0.01)",
+        "      waited = waited + 0.01",
+        "    end",
+        "  end",
+        f"  def {TURN_FUNCTION}(angle):",
+        f"    # Step the table to its next programmed angle (angle, deg): a pulse on standard digital output {out},",
+        f"    # then wait for its in-position line (low first, so a stuck line is caught).",
+        '    textmsg("vpdrake turntable to ", angle)',
+        "    await_table(False)",
+        f"    set_standard_digital_out({out}, True)",
+        f"    sleep({_scalar(command.pulse_s)})",
+        f"    set_standard_digital_out({out}, False)",
+        "    await_table(True)",
+        "  end",
+    ]
+
+
+def turn_line(angle_deg: float) -> str:
+    """The program line that turns the table to angle_deg."""
+    return f"  {TURN_FUNCTION}({angle_deg:.6f})  # turntable"
+
+
+def with_turntable(texts: Mapping[str, str], turns: Sequence[tuple[int, float]], command) -> dict[str, str]:
+    """program.script with the table turned to each angle after move k (turns: (k, angle deg)), the arm at home."""
+    lines = texts["program.script"].split("\n")
+    moves = [n for n, line in enumerate(lines) if line.startswith("  movej(")]
+    after = {moves[k]: a for k, a in turns}
+    out = []
+    for n, line in enumerate(lines):
+        if n == moves[0]:
+            out += _turn_function(command)   # nested functions come before the first move, as capture()'s
+        out.append(line)
+        if n in after:
+            out.append(turn_line(after[n]))
+    return {"program.script": "\n".join(out)}
