@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from independent_checks import raycast_seen, raycast_union, ur10e_arm
 from raycast import raycast_coverage
 
 from vpdrake.cell.config import CellConfig
@@ -13,6 +14,22 @@ from vpdrake.coverage.matrix import build_visibility_matrix
 from vpdrake.rl.envs.continuous import ContinuousViewEnv
 from vpdrake.mesh.workpieces import load_workpiece
 from vpdrake.cell.sensor import load_sensor_spec
+
+
+def ray_gains(env, actions, cameras: str = "stereo", arm: bool = True) -> np.ndarray:
+    """(len(actions),) what each action's view adds, as a fraction of the inspectable area, by trimesh rays from
+    the env's samples (tests/independent_checks.py): the gains the rewards are made of. With `arm`, the UR10e's
+    URDF shapes at the env's joints for the view, posed by the tests' own Drake plant, are in the way too."""
+    s = env.engine.samples
+    poses = [env.pose_of(a) for a in actions]
+    arms = None
+    if arm:
+        meshes = ur10e_arm(tuple(env.engine.config.robot_base_xyzrpy))
+        arms = [meshes.at(env.checker.check(X).q) for X in poses]
+    seen = raycast_seen(env.engine.workpiece.mesh_in_world(), s.points, s.normals, poses, env.engine.spec.to_dict(),
+                        cameras, arms)
+    union = np.logical_or.accumulate(seen, axis=0) & s.inspectable
+    return np.diff(union @ s.areas, prepend=0.0) / s.inspectable_area
 
 
 @pytest.fixture(scope="module")
@@ -30,10 +47,17 @@ def test_check_env_and_reset(env):
 def test_coverage_agrees_with_an_independent_ray_caster_and_the_cached_matrix(env):
     actions = [np.array([-0.3, 0.2]), np.array([0.4, -0.1]), np.array([0.0, 0.5])]
     env.reset(seed=0)
+    rewards = []
     for a in actions:
-        _, _, _, _, info = env.step(a)
+        _, r, _, _, info = env.step(a)
         assert info["reachable"]
-    # The discrete route: the same poses, robot at the same IK branch, through the cached matrix.
+        rewards.append(r)
+    # Each reward is the view's gain: what the ray caster's union, the arm in the way, gains from it on the
+    # env's samples.
+    gains = ray_gains(env, actions)
+    assert gains[1] > 0.05 and gains[2] > 0.005
+    np.testing.assert_allclose(rewards, gains, atol=0.003)
+    # The package's second route: the same poses, robot at the same IK branch, through the cached matrix.
     e = env.engine
     poses = np.array([env.pose_of(a) for a in actions])
     qs = np.array([env.checker.check(X).q for X in poses])
@@ -72,8 +96,11 @@ def test_a_finer_coverage_state_and_growing_rewards():
         obs, r, _, _, info = env.step(a)
         rewards.append(r)
         covs.append(info["coverage"])
-    # View t's reward is its gain times 2**t; the coverage itself is not scaled.
+    # View t's reward is its gain times 2**t; the coverage itself is not scaled. The gains by the ray caster.
     assert rewards == pytest.approx([covs[1], 2.0 * (covs[2] - covs[1])], rel=1e-9) and covs[2] > covs[1] > 0
+    gains = ray_gains(env, [np.array([-0.3, 0.2]), np.array([0.4, -0.1])])
+    assert gains[1] > 0.05
+    np.testing.assert_allclose(rewards, gains * [1.0, 2.0], atol=0.006)
     # Observation: action (2), last gain, coverage, six regions, budget used. The regions split the
     # inspectable samples: their area-weighted coverage is the whole's.
     s = env.engine.samples
@@ -87,15 +114,16 @@ def test_seeable_regions_and_relative_rewards():
     """Regions over what the reference grid's views see, and rewards as shares of what they see still uncovered."""
     env = ContinuousViewEnv(CellConfig(), load_workpiece("flange"), load_sensor_spec(), budget=3, regions=6,
                             occlusion_width=256, seeable_regions=True, relative_reward=True, observe_left=True)
-    # Seeable, measured view by view with the engine (not through the visibility matrix).
+    # Seeable: what the ray caster sees from any of the grid's reachable views, sample by sample (not the
+    # engine's measurement, through which the env's visibility matrix goes). The robot, absent there, hides
+    # next to nothing in that union (0.04 % of the area apart).
     _, poses, qs = env.grid_views()
     assert 100 < len(poses) <= 256
-    seen = np.zeros(len(env.engine.samples), dtype=bool)
-    for X, q in zip(poses, qs):
-        seen |= env.engine.measure(X, q)
     s = env.observed_samples
+    seen = raycast_union(env.engine.workpiece.mesh_in_world(), s.points, s.normals, poses, env.engine.spec.to_dict())
     seen &= s.inspectable
-    np.testing.assert_array_equal(env.seeable, seen)
+    assert s.areas[env.seeable ^ seen].sum() <= 0.005 * s.areas[seen].sum()
+    seen = env.seeable  # the regions and rewards below are exactly of the env's own seeable set
     assert 0 < s.areas[seen].sum() < s.inspectable_area
     assert np.array_equal(s.region >= 0, seen) and set(np.unique(s.region[seen])) == set(range(6))
     seeable = s.areas[seen].sum() / s.inspectable_area
@@ -108,6 +136,10 @@ def test_seeable_regions_and_relative_rewards():
         rewards.append(r)
         covs.append(info["coverage"])
     assert covs[2] > covs[1] > 0
+    # The gains by the ray caster: the arm hides 2.5 % of the area from the first of these views (0.3223 with
+    # it, 0.3475 without), which the check sees.
+    np.testing.assert_allclose(np.diff(covs), ray_gains(env, [np.array([g[7], g[7]]), np.array([g[10], g[5]])]),
+                               atol=0.003)
     assert rewards == pytest.approx([covs[1] / seeable, (covs[2] - covs[1]) / (seeable - covs[1])], rel=1e-9)
     # A region's fraction is of its seeable area: weighted by those areas they give coverage / seeable.
     area = np.bincount(s.region[seen], weights=s.areas[seen], minlength=6)
@@ -143,6 +175,9 @@ def test_the_seed_setting_measures_every_view_with_the_sensor_alone():
     assert info["coverage"] == pytest.approx(s.areas[both & s.inspectable].sum() / s.inspectable_area, rel=1e-9)
     assert rewards[0] == pytest.approx(s.areas[first & s.inspectable].sum() / s.inspectable_area, rel=1e-9)
     assert rewards[0] > 0.05
+    # By the ray caster from the sensor's own optical centre (the single camera; both N35 cameras would give
+    # 0.349 and 0.040 here, not 0.372 and 0.058).
+    np.testing.assert_allclose(rewards, ray_gains(env, actions, cameras="single", arm=False), atol=0.005)
     name, poses, qs = env.grid_views()
     assert name == "16^2 actions" and poses.shape == (256, 4, 4) and qs is None
     check_env(env, skip_render_check=True)
