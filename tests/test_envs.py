@@ -7,6 +7,7 @@ import types
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from independent_checks import raycast_seen
 from raycast import raycast_coverage
 
 import vpdrake.rl.envs  # noqa: F401  (registers the ids)
@@ -57,26 +58,33 @@ def test_masking_prevents_repeats_and_unreachable(prepared):
     assert len(taken) == len(set(taken)) == 6
 
 
-def test_env_coverage_equals_the_engine(prepared):
+def test_env_rewards_and_coverage_are_what_a_ray_caster_sees(prepared):
+    """Each reward is the view's gain and the coverage their sum, by trimesh rays from the engine's samples to
+    both cameras (tests/independent_checks.py; the pool's views are the sensor alone) and from the ray
+    caster's own samples (tests/raycast.py); the engine's measurement only as the route the env should take."""
     env = discrete_env_from_prepared(prepared, budget=3)
     env.reset(seed=1)
     views = prepared.pool_index[[0, 4, 9]]
-    total = 0.0
+    rewards = []
     for a in views:
         _, r, _, _, info = env.step(int(a))
-        total += r
+        rewards.append(r)
     e = prepared.engine
     s = e.samples
+    poses = prepared.candidates.poses[views]
+    seen = raycast_seen(e.workpiece.mesh_in_world(), s.points, s.normals, poses, e.spec.to_dict())
+    gains = np.diff(np.logical_or.accumulate(seen, axis=0) @ s.areas, prepend=0.0) / s.inspectable_area
+    assert not (seen & ~s.inspectable).any() and gains.sum() > 0.2  # the first view sees nothing, the others 1/8
+    np.testing.assert_allclose(rewards, gains, atol=0.003)
+    assert info["coverage"] == pytest.approx(gains.sum(), abs=0.005)
+    # The route: the env's matrix column per view, as the engine measures it now.
     covered = np.zeros(len(s), dtype=bool)
     for a in views:
         covered |= e.measure(prepared.candidates.poses[a])
-    expected = s.areas[covered & s.inspectable].sum() / s.inspectable_area
-    assert info["coverage"] == pytest.approx(expected, rel=1e-9)
-    assert total == pytest.approx(expected, rel=1e-9)
-    # Backed by a method that shares nothing with the engine: ray casting the same views against the
-    # mesh, as a fraction of the whole mesh area.
+    assert info["coverage"] == pytest.approx(s.areas[covered & s.inspectable].sum() / s.inspectable_area, rel=1e-9)
+    # From the ray caster's own samples, as a fraction of the whole mesh area.
     whole = info["coverage"] * s.inspectable_area / s.areas.sum()
-    independent = raycast_coverage(e.workpiece.mesh_in_world(), prepared.candidates.poses[views], e.spec.to_dict())
+    independent = raycast_coverage(e.workpiece.mesh_in_world(), poses, e.spec.to_dict())
     assert whole == pytest.approx(independent, abs=0.015)
 
 
