@@ -38,6 +38,8 @@ BAD = [
     ({"sensor_mount": {"position_m": [0, 0, 3], "z_axis": [0, 0, 1], "x_axis": [1, 0, 0]}}, "sensor_mount.position_m"),
     ({"sensor_mount": {"position_m": [0, 0, 0.1], "z_axis": [0, 0, 1], "x_axis": [1, 0, 0], "parent": "flange"}},
      "sensor_mount.parent"),
+    ({"turntable": {"speed_deg_s": -1}}, "turntable.speed_deg_s"), ({"turntable": {"limits_deg": [90, 0]}}, "reversed"),
+    ({"turntable": {"axis_xy": [9, 9]}}, "overhangs the table"),
 ]
 
 
