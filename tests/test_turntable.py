@@ -187,6 +187,18 @@ def test_plan_turntable_bad_input_exits_2_in_one_line_before_any_work(tmp_path, 
     assert not (tmp_path / "o").exists()
 
 
+def _validates(kind: str, doc: dict) -> None:
+    from jsonschema import Draft202012Validator
+    from referencing import Registry, Resource
+
+    from vpdrake.schemas import all_schemas, load_schema
+
+    registry = Registry().with_resources((i, Resource.from_contents(s)) for i, s in all_schemas().items())
+    errors = [f"{'/'.join(map(str, e.absolute_path))}: {e.message}"
+              for e in Draft202012Validator(load_schema(kind), registry=registry).iter_errors(doc)]
+    assert not errors, errors[:5]
+
+
 @pytest.fixture(scope="module")
 def turntable_plan(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("turntable_plan")
@@ -210,6 +222,9 @@ def test_a_turntable_plan_verifies_and_counts_the_turns_in_its_time(turntable_pl
     assert doc["total_s"] == pytest.approx(cycles + turns, abs=1e-9)       # one fixture: no re-fixture
     script = (out / s["program"]).read_text()
     assert script.count("turn_table(180.000000)") == 1 and script.count("turn_table(0.000000)") == 1
+    _validates("setups_plan", doc)
+    for g in groups:
+        _validates("plan", g)
     v = subprocess.run(CLI + ["verify", str(out)], capture_output=True, text=True, timeout=1200)
     assert v.returncode == 0, v.stdout[-3000:]
     assert "ok: turntable turns" in v.stdout and "ok: turntable cycle" in v.stdout

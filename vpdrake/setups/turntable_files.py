@@ -106,7 +106,8 @@ def write_turntable_outputs(out_dir: Path, mplan, workpiece, spec, config, *, pl
                             "probability": home.probability,
                             "X_WP": _at_home(mplan.turntable, groups[0]),
                             "folder": f"setup_{k}", "program": f"setup_{k}/{controller.program_files[0]}",
-                            "views": int(sum(len(g.plan.views) for g in groups)), "cycle": fdoc["cycle"],
+                            "views": int(sum(len(g.plan.views) for g in groups)),
+                            "cycle": {k: v for k, v in fdoc["cycle"].items() if k != "turntable_s"},
                             "turntable": {"angles_deg": [g["angle_deg"] for g in fdoc["groups"]],
                                           "groups": [f"setup_{k}/{f}" for f in folders],
                                           "turns": fdoc["turns"], "seconds": fdoc["turntable_s"]}})
