@@ -1,4 +1,5 @@
-"""The coverage engine against closed-form geometry: footprints, occlusion, stereo, incidence, cache."""
+"""The coverage engine against closed-form geometry (footprints, shadows, stereo bands) and the tests' own ray caster
+(incidence, the arm in the way); the cache, helpers and unions against the one-process build."""
 
 from __future__ import annotations
 
@@ -129,18 +130,33 @@ def test_stereo_shadow_band_at_a_step_has_the_predicted_width(tmp_path, spec, h,
 
 
 @METHODS
-@pytest.mark.parametrize("tilt_deg, seen", [(60.0, True), (75.0, False)])
-def test_incidence_beyond_the_maximum_is_not_measured(tmp_path, spec, tilt_deg, seen, method):
+@pytest.mark.parametrize("tilt_deg", [60.0, 68.0, 72.0, 75.0])
+def test_incidence_beyond_the_maximum_is_not_measured(tmp_path, spec, tilt_deg, method):
+    """A plate tilted about x, seen from above its centre: the area measured on its upper face is the tests' own
+    ray caster's (tests/independent_checks.py, its incidence test from the sensor file's 70 degrees). The rays
+    to the camera fan out across the plate, so the limit cuts the face part way at 68 and 72 degrees (against
+    the same caster without a limit) and wholly at 75."""
+    from independent_checks import raycast_seen
+
     plate = trimesh.creation.box((0.3, 0.3, 0.004))
     plate.apply_transform(trimesh.transformations.rotation_matrix(np.radians(tilt_deg), [1, 0, 0]))
     wp = _part(tmp_path, plate, f"tilted{tilt_deg:g}")
     engine = CoverageEngine(CellConfig(noise=False), wp, spec, spacing=0.003, camera_model="single")
     centre = wp.mesh_in_world().bounds.mean(axis=0)
-    m = _measure(engine, _down(centre[2] + 0.39, xy=centre[:2]), method)
+    X = _down(centre[2] + 0.39, xy=centre[:2])
+    m = _measure(engine, X, method)
     s = engine.samples
     # The plate's upper face: its normal is tilted by tilt_deg from +z.
     upper = s.normals[:, 2] > np.cos(np.radians(tilt_deg)) - 0.01
-    assert (s.areas[m & upper].sum() > 0.01) == seen
+    assert not (m & ~upper).any()
+    ref, unlimited = (raycast_seen(wp.mesh_in_world(), s.points, s.normals, [X], {**spec.to_dict(), **limit},
+                                   cameras="single")[0] for limit in ({}, {"max_incidence_deg": 89.0}))
+    expected, without = s.areas[ref & upper].sum(), s.areas[unlimited & upper].sum()
+    assert s.areas[m].sum() == pytest.approx(expected, rel=0.01, abs=1e-4)
+    if tilt_deg == 75.0:
+        assert expected == 0.0 and without > 0.01
+    elif tilt_deg > 65.0:
+        assert 0.005 < expected < 0.9 * without
 
 
 def test_a_pose_two_metres_away_is_out_of_reach(spec):
@@ -190,8 +206,12 @@ def test_geometric_mask_matches_projecting_each_point(spec):
     assert 100 < expected.sum() < 3900 and np.array_equal(got, expected)
 
 
-def test_rays_and_rendered_images_agree_with_the_robot_in_view(spec):
-    """Two occlusion methods, one definition: on the default part, views reached by the robot, < 1 % apart."""
+def test_rays_and_rendered_images_agree_with_a_ray_caster_with_the_arm_in_the_way(spec):
+    """Two occlusion methods of the package (Embree rays, rendered depth images) on the default part from views
+    the robot reaches, each against the tests' own reference (tests/independent_checks.py: trimesh rays to the
+    part, the URDF's shapes at the same joints posed by the tests' Drake plant, segment by segment in closed
+    form), on every fifth sample; the arm hides the whole of one view, which both methods must see."""
+    from independent_checks import raycast_seen, ur10e_arm
     from vpdrake.views.candidates import surface_views
 
     config, wp = CellConfig(noise=False), load_workpiece("bracket")
@@ -202,13 +222,25 @@ def test_rays_and_rendered_images_agree_with_the_robot_in_view(spec):
     assert len(ok) >= 20
     poses, qs = cands.poses[::41][ok], np.array([reaches[i].q for i in ok])
     cols = engine.ray_measurer().measure_many(poses, qs)
-    differ = total = 0
-    for X, q, col in zip(poses, qs, cols):
-        rendered = np.flatnonzero(engine.measure(X, q))
-        differ += len(np.setxor1d(rendered, col))
-        total += len(rendered)
-        assert len(np.setxor1d(rendered, col)) <= 0.02 * max(1, len(rendered))
-    assert total > 20 * 1000 and differ <= 0.01 * total
+    s = engine.samples
+    sub = np.arange(0, len(s), 5)
+    arm = ur10e_arm(tuple(config.robot_base_xyzrpy))
+    ref = raycast_seen(wp.mesh_in_world(), s.points[sub], s.normals[sub], poses, spec.to_dict(),
+                       arms=[arm.at(q) for q in qs])
+    few = sub[::3]   # the arm is in the way of some view (the check sees the robot, not the part alone):
+    no_arm = raycast_seen(wp.mesh_in_world(), s.points[few], s.normals[few], poses, spec.to_dict())
+    assert (no_arm & ~ref[:, ::3]).sum(axis=1).max() > 15
+    differ = {"rays": 0, "render": 0}
+    per_view = {"rays": 0.005, "render": 0.03}   # edge samples: a few for the rays, the images' pixels more
+    for X, q, col, expected in zip(poses, qs, cols, ref):
+        rays = np.zeros(len(s), dtype=bool)
+        rays[col] = True
+        for name, got in (("rays", rays[sub]), ("render", engine.measure(X, q)[sub])):
+            n = int((got ^ expected).sum())
+            assert n <= 3 + per_view[name] * expected.sum(), (name, n, int(expected.sum()))
+            differ[name] += n
+    total = int(ref.sum())
+    assert total > 20 * 200 and differ["rays"] <= 0.002 * total and differ["render"] <= 0.01 * total
 
 
 def test_a_batch_of_ray_views_gives_each_view_its_own_closed_form_area(tmp_path, spec):
