@@ -55,6 +55,25 @@ def parts(tmp_path_factory) -> dict[str, Path]:
     return {p.stem: p for p in d.iterdir()}
 
 
+def _raycast_plan(folder: Path, mesh: Path) -> tuple[float, float]:
+    """(the plan's total_area coverage, the same views scored by the independent trimesh ray caster): poses.csv's
+    views against the mesh alone at plan.json's pose (no robot, which can only hide), as fractions of the whole
+    mesh area."""
+    from scipy.spatial.transform import Rotation
+
+    from vpdrake.mesh.workpieces import load_workpiece
+
+    doc = json.loads((folder / "plan.json").read_text())
+    views = []
+    for x, y, z, qx, qy, qz, qw in np.loadtxt(folder / "poses.csv", delimiter=",", skiprows=1, ndmin=2):
+        X = np.eye(4)
+        X[:3, :3], X[:3, 3] = Rotation.from_quat([qx, qy, qz, qw]).as_matrix(), [x, y, z]
+        views.append(X)
+    assert len(views) == len(doc["views"])
+    wp = load_workpiece(mesh, pose=tuple(doc["workpiece"]["pose_xyzrpy"]))
+    return doc["coverage"]["total_area"], raycast_coverage(wp.mesh_in_world(), views, doc["sensor"])
+
+
 def _entry(f: Path) -> dict[str, np.ndarray]:
     """A visibility cache entry's arrays."""
     with np.load(f) as z:
@@ -64,10 +83,7 @@ def _entry(f: Path) -> dict[str, np.ndarray]:
 def test_determinism_ray_and_local_plans_have_the_same_matrix_and_views(ray_local, parts, tmp_path):
     """A determinism check (Ray and one machine run the same measurer, so they must agree bit for bit), and the
     plan's coverage against the independent trimesh ray caster."""
-    from scipy.spatial.transform import Rotation
-
     from vpdrake.cli.main import main
-    from vpdrake.mesh.workpieces import load_workpiece
     from vpdrake.util.folders import cache_dir
 
     args = ["plan", str(parts["box"]), "--views", "2", "--planner", "greedy"]
@@ -98,16 +114,11 @@ def test_determinism_ray_and_local_plans_have_the_same_matrix_and_views(ray_loca
     a, b = (json.loads((tmp_path / d / "plan.json").read_text()) for d in ("local", "ray"))
     assert [(v["position"], v["joints"]) for v in a["views"]] == [(v["position"], v["joints"]) for v in b["views"]]
     assert all(a["coverage"][k] == b["coverage"][k] for k in ("reachable", "inspectable", "total_area"))
-    # What both agree on is right: poses.csv's views scored by ray casting against the mesh alone (no robot, which
-    # can only hide), as a fraction of the whole mesh area, within the suite's tolerance for that ray caster.
-    views = []
-    for x, y, z, qx, qy, qz, qw in np.loadtxt(tmp_path / "ray" / "poses.csv", delimiter=",", skiprows=1, ndmin=2):
-        X = np.eye(4)
-        X[:3, :3], X[:3, 3] = Rotation.from_quat([qx, qy, qz, qw]).as_matrix(), [x, y, z]
-        views.append(X)
-    assert len(views) == 2
-    independent = raycast_coverage(load_workpiece(parts["box"]).mesh_in_world(), views, b["sensor"])
-    assert b["coverage"]["total_area"] == pytest.approx(independent, abs=0.015)
+    # What both agree on is right: the plan's coverage against the independent ray caster, within the suite's
+    # tolerance for it.
+    assert len(b["views"]) == 2
+    reported, independent = _raycast_plan(tmp_path / "ray", parts["box"])
+    assert reported == pytest.approx(independent, abs=0.015) and independent > 0.2
 
 
 def _actor_pids() -> set[int]:
@@ -207,6 +218,10 @@ def test_a_three_part_batch_with_a_bad_mesh(ray_local, parts, tmp_path):
         assert s["views"] == len(doc["views"]) == 2 and s["coverage"] == doc["coverage"]
         assert s["cycle_time_s"] > 0 and s["seconds"] > 0 and s["error"] is None
     assert json.loads((out / "cube" / "plan.json").read_text())["workpiece"]["pose_xyzrpy"][5] == pytest.approx(0.3)
+    # The coverage each part reports, against the independent ray caster (the cube turned 0.3 rad at its pose).
+    for folder, mesh in (("box", parts["box"]), ("cube", parts["cube"])):
+        reported, independent = _raycast_plan(out / folder, mesh)
+        assert reported == pytest.approx(independent, abs=0.015) and independent > 0.2, folder
     # Interrupted after two parts (no summary left) and re-run here: nothing done is planned again.
     stamp = (out / "box" / "program.script").stat().st_mtime_ns
     (out / "summary.json").unlink()
