@@ -66,7 +66,9 @@ def verify_setups(folder: Path, doc: dict, progress=None, *, coverage_target: fl
         return results, Check("whole surface", False, f"{got:.4f} of the part's whole area over {len(results)} "
                                                       f"setups, below the target {coverage_target:g} of the "
                                                       f"{reach:.4f} all setups reach")
-    return results, Check("whole surface", ok, f"{got:.4f} of the part's whole area over {len(results)} setups "
+    over = len({k for k, _ in results})
+    groups = f" ({len(results)} turntable angle groups)" if len(results) != over else ""
+    return results, Check("whole surface", ok, f"{got:.4f} of the part's whole area over {over} setups{groups} "
                                                f"(a sample measured in several counts once), plan.json {claimed:.4f}")
 
 
