@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 import trimesh
 from gymnasium.utils.env_checker import check_env
+from independent_checks import raycast_seen, ur10e_arm
 from raycast import raycast_coverage
 from sb3_contrib.common.maskable.utils import get_action_masks
 
@@ -109,22 +110,33 @@ def test_the_observation_layout_names_what_each_slice_holds(discrete):
 
 
 def test_coverage_by_name_agrees_with_an_independent_ray_caster(discrete):
-    """The env's coverage against trimesh ray casting of the same views (no engine, no robot), and against the
-    engine measuring them afresh with the robot at their IK."""
+    """The env's every reward against trimesh rays from its samples, the arm in the way (the URDF's shapes at
+    a fresh checker's IK, posed by the tests' own Drake plant: tests/independent_checks.py); its coverage
+    against tests/raycast.py's own samples (no robot); the engine measuring the views afresh as the route."""
     env = discrete.unwrapped
     discrete.reset(seed=0)
     views = np.flatnonzero(discrete.get_wrapper_attr("action_masks")())[[1, 2, 5]]
+    rewards = []
     for a in views:
-        _, _, _, _, info = discrete.step(int(a))
+        _, r, _, _, info = discrete.step(int(a))
+        rewards.append(r)
     prep = by_name._prepared("flange", "m", None, "seed-square", "robot", 0)
-    checker = ReachabilityChecker(CellConfig(noise=False), load_workpiece("flange"), load_sensor_spec())
+    config = CellConfig(noise=False)
+    checker = ReachabilityChecker(config, load_workpiece("flange"), load_sensor_spec())
     s = prep.engine.samples
+    qs = [checker.check(env.poses[a]).q for a in views]
+    arm = ur10e_arm(tuple(config.robot_base_xyzrpy))
+    seen = raycast_seen(prep.engine.workpiece.mesh_in_world(), s.points, s.normals, env.poses[views],
+                        prep.engine.spec.to_dict(), arms=[arm.at(q) for q in qs])
+    gains = np.diff((np.logical_or.accumulate(seen, axis=0) & s.inspectable) @ s.areas, prepend=0.0) / s.inspectable_area
+    assert gains.sum() > 0.1   # the first of these views sees nothing of the part, the others do
+    np.testing.assert_allclose(rewards, gains, atol=0.003)
     covered = np.zeros(len(s), dtype=bool)
-    for a in views:
-        covered |= prep.engine.measure(env.poses[a], checker.check(env.poses[a]).q)
+    for a, q in zip(views, qs):
+        covered |= prep.engine.measure(env.poses[a], q)
     assert info["coverage"] == pytest.approx(s.areas[covered & s.inspectable].sum() / s.inspectable_area, rel=1e-9)
-    # Independent of the engine: rays against the mesh alone (the robot can only hide), as a fraction of the whole
-    # mesh area, within the suite's tolerance for that ray caster.
+    # From the ray caster's own samples: rays against the mesh alone (the robot can only hide), as a fraction of
+    # the whole mesh area, within the suite's tolerance for that ray caster.
     whole = info["coverage"] * s.inspectable_area / s.areas.sum()
     independent = raycast_coverage(prep.engine.workpiece.mesh_in_world(), env.poses[views], prep.engine.spec.to_dict())
     assert whole == pytest.approx(independent, abs=0.015)
@@ -150,8 +162,14 @@ def test_continuous_by_name_from_a_mm_file(part_mm):
     obs, reward, _, _, info = env.step(action)
     np.testing.assert_allclose(obs[layout["action"]], action, atol=1e-6)
     assert obs[layout["coverage"]][0] == pytest.approx(info["coverage"])
-    assert info["reachable"] and obs[layout["last_gain"]][0] == pytest.approx(reward) and reward > 0
+    assert info["reachable"] and obs[layout["last_gain"]][0] == pytest.approx(reward) and reward > 0.05
     assert obs[layout["budget_used"]][0] == pytest.approx(1 / 3)
+    # The reward is what the tests' own ray caster sees of the box from that view, the arm in the way.
+    e, X = env.unwrapped.engine, env.unwrapped.pose_of(action)
+    s = e.samples
+    arm = ur10e_arm(tuple(e.config.robot_base_xyzrpy)).at(env.unwrapped.checker.check(X).q)
+    seen = raycast_seen(e.workpiece.mesh_in_world(), s.points, s.normals, [X], e.spec.to_dict(), arms=[arm])[0]
+    assert reward == pytest.approx(s.areas[seen & s.inspectable].sum() / s.inspectable_area, abs=0.005)
 
 
 def test_unknown_names_are_one_line_errors(part_mm):
