@@ -95,7 +95,7 @@ def populate_plant(plant: MultibodyPlant, config: CellConfig, workpiece: Workpie
                   plant.RegisterCollisionGeometry(world, X_WTable, table_box, "table_collision", friction)]
 
     carrier, X_CW, tt_geom, joint = _add_turntable(plant, config, turntable_joint)
-    X_CP = X_CW @ RigidTransform(workpiece.X_WP())
+    X_CP = RigidTransform(workpiece.X_WP()) if joint is None else X_CW @ RigidTransform(workpiece.X_WP())
     # Proximity queries see a mesh as its convex hull (conservative for robot/sensor clearance): give them the hull.
     hull = Convex(str(workpiece.hull_path()))
     wp_geom = [plant.RegisterVisualGeometry(carrier, X_CP, Mesh(str(workpiece.obj_path())), "workpiece_visual",
