@@ -133,7 +133,9 @@ def _actor_pids() -> set[int]:
     return pids
 
 
-def test_a_worker_killed_mid_build_costs_only_its_chunk(ray_local, parts):
+def test_a_worker_killed_mid_build_leaves_the_matrix_as_one_machine_builds_it(ray_local, parts):
+    """A visibility actor killed mid-build: Ray restarts it, its chunks are measured again, and the matrix is the
+    one-process build's, each chunk's result taken once (progress: 0, then every chunk once, ending at n)."""
     from vpdrake.cell.config import CellConfig
     from vpdrake.cell.sensor import load_sensor_spec
     from vpdrake.coverage.engine import CoverageEngine
@@ -148,7 +150,10 @@ def test_a_worker_killed_mid_build_costs_only_its_chunk(ray_local, parts):
     killed: list[int] = []
     seen: set[int] = set()
 
+    reports: list[tuple[int, int]] = []
+
     def kill_one(done: int, n: int) -> None:
+        reports.append((done, n))
         mine = _actor_pids() - before
         seen.update(mine)
         if not killed and mine and 0 < done < n // 2:
@@ -163,6 +168,7 @@ def test_a_worker_killed_mid_build_costs_only_its_chunk(ray_local, parts):
     assert len(seen - set(killed)) >= 2, (killed, seen)
     assert np.array_equal(got.indptr, expected.indptr) and np.array_equal(got.indices, expected.indices)
     assert expected.nnz > 0
+    assert [d for d, _ in reports] == list(range(0, 97, 8)) and {n for _, n in reports} == {96}
 
 
 def test_a_cluster_address_that_answers_nothing_is_one_line(tmp_path):
