@@ -1,6 +1,6 @@
 """The turntable: its angle changes visibility exactly as rotating the part would (the plan's cells against the
 views turned back, and against the independent ray caster on a mesh rotated by trimesh); the seventh joint
-places the part as that rotation; the rotation time against a simulated trapezoid; a small --turntable plan
+places and renders the part as that rotation; the rotation time against a simulated trapezoid; a small --turntable plan
 verifies, and hand-edited turntable lines are refused (URScript, KRL, RAPID); bad input is one line, exit 2."""
 
 from __future__ import annotations
@@ -255,3 +255,58 @@ def test_hand_edited_turntable_lines_are_refused(turntable_plan, tmp_path, contr
         checks, _ = check_program(setup, doc, text)
         failed = {c.name.split(" (")[0] for c in checks if not c.ok}
         assert {"turntable program", "turntable turns"} <= failed, [c.detail for c in checks]
+
+
+def _depth(config, workpiece, spec, X_WC: np.ndarray, joint_deg: float | None) -> np.ndarray:
+    """Drake's depth image from a camera fixed at X_WC in the cell; joint_deg: the part turned by the seventh joint."""
+    from pydrake.geometry import ColorRenderCamera, MakeRenderEngineVtk, RenderEngineVtkParams
+    from pydrake.math import RigidTransform
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.sensors import RgbdSensor
+
+    from vpdrake.cell.diagram import make_depth_camera, populate_plant
+
+    builder = DiagramBuilder()
+    plant, sg = AddMultibodyPlantSceneGraph(builder, 0.0)
+    sg.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams()))
+    handles = populate_plant(plant, config, workpiece, spec, "sensor", turntable_joint=joint_deg is not None)
+    plant.Finalize()
+    depth = make_depth_camera(spec)
+    camera = builder.AddSystem(RgbdSensor(sg.world_frame_id(), RigidTransform(X_WC),
+                                          ColorRenderCamera(depth.core(), False), depth))
+    builder.Connect(sg.get_query_output_port(), camera.query_object_input_port())
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    if joint_deg is not None:
+        handles.turntable_joint.set_angle(plant.GetMyMutableContextFromRoot(context), math.radians(joint_deg))
+    return camera.depth_image_32F_output_port().Eval(camera.GetMyContextFromRoot(context)).data[:, :, 0].copy()
+
+
+# At 72 degrees the renderer's polygon of the disc's rim maps onto itself (as at 180: no pixel differs there,
+# but the flange is symmetric at 180); at 120 the rim turns with the joint in one plant and stands still in the
+# other, so its pixels differ (0.21 % of the image; at 72 and 180, none).
+@pytest.mark.parametrize("theta,rim_share", [(72.0, 0.0), (120.0, 0.003)])
+def test_the_seventh_joint_renders_the_part_as_the_cell_at_that_angle(flange_on_table, theta, rim_share):
+    """Drake's own depth image: the part turned by the plant's seventh joint against the cell built at the angle."""
+    config, part, fixture = flange_on_table
+    spec = load_sensor_spec().scaled(320)
+    home = setup_workpiece(part, fixture)
+    turned = setup_workpiece(part, replace(fixture, X_WP=X_WP_at(config.turntable, fixture.X_WP, theta)))
+    # A camera 0.45 m above and beside the axis, looking down at the part at 35 degrees off vertical.
+    from scipy.spatial.transform import Rotation
+
+    X_WC = np.eye(4)
+    X_WC[:3, :3] = Rotation.from_euler("xz", [180 + 35, 20], degrees=True).as_matrix()
+    X_WC[:3, 3] = [TURNTABLE["axis_xy"][0], TURNTABLE["axis_xy"][1] - 0.3, config.table.top_z + 0.45]
+    by_joint = _depth(replace(config, workpiece_pose=tuple(home.pose_xyzrpy)), home, spec, X_WC, theta)
+    at_angle = _depth(replace(config, workpiece_pose=tuple(turned.pose_xyzrpy)), turned, spec, X_WC, None)
+    on_part = np.isfinite(at_angle) & (at_angle > 0)
+    both = on_part & np.isfinite(by_joint)
+    diff = np.abs(by_joint[both] - at_angle[both])
+    assert on_part.mean() > 0.2
+    mismatched = (np.isfinite(by_joint) != np.isfinite(at_angle)).sum() + (diff > 1e-5).sum()
+    assert mismatched <= rim_share * on_part.size
+    # And the joint does turn it: the image at the fixture's own pose differs.
+    assert np.abs(_depth(replace(config, workpiece_pose=tuple(home.pose_xyzrpy)), home, spec, X_WC, 0.0)[on_part]
+                  - at_angle[on_part]).max() > 0.01
