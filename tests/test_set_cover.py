@@ -1,5 +1,6 @@
-"""View selection: greedy and HiGHS plans checked against brute force on small instances and scipy's milp (the tests' own
-model) on mid-size ones, bounds and limits on a large one; areas by the tests' own dense union, not cover_plan's."""
+"""View selection: greedy and HiGHS plans checked against brute force on small instances and scipy's milp (the
+tests' own model) on mid-size ones; on large ones the time limits, and the bounds against plans found without
+vpdrake; areas by the tests' own dense union, not cover_plan's."""
 
 from __future__ import annotations
 
@@ -85,6 +86,30 @@ def milp_reference(A: sp.csc_matrix, w: np.ndarray, *, k: int | None = None, tar
     chosen = np.flatnonzero(r.x[:n] > 0.5)
     # The reference's own answer, re-scored by the independent union (not by its objective value).
     return (union_area(A, w, chosen), chosen) if k is not None else (len(chosen), chosen)
+
+
+def dense_greedy(A: sp.csc_matrix, w: np.ndarray, *, k: int | None = None, target: float | None = None,
+                 rng_seed: int | None = None) -> tuple[float, int]:
+    """The tests' own greedy by scipy's sparse products (with rng_seed, from a random first view): (union area, views
+    taken). A feasible plan found without vpdrake: no valid bound of a budget plan lies below its area, no valid
+    lower bound on a cover's size above its count."""
+    F = sp.csc_matrix(A, dtype=float)
+    covered = np.zeros(F.shape[0], dtype=bool)
+    taken = 0
+
+    def take(j: int) -> None:
+        covered[F.indices[F.indptr[j]:F.indptr[j + 1]]] = True
+
+    if rng_seed is not None:
+        take(int(np.random.default_rng(rng_seed).integers(F.shape[1])))
+        taken = 1
+    while (k is None or taken < k) and (target is None or w[covered].sum() < target * (1 - 1e-12)):
+        gains = F.T @ np.where(covered, 0.0, w)
+        if gains.max() <= 0:
+            break
+        take(int(np.argmax(gains)))
+        taken += 1
+    return float(w[covered].sum()), taken
 
 
 def brute_max_coverage(A: sp.csc_matrix, w: np.ndarray, k: int) -> float:
@@ -306,9 +331,14 @@ def test_large_instance_respects_time_limit_and_reports_a_gap():
         assert plan.covered_area == pytest.approx(union_area(A, w, plan.views), rel=1e-9)
         if "k" in kwargs:
             assert len(plan.views) <= 25
-            assert plan.covered_area >= greedy.covered_area and plan.bound >= plan.covered_area
+            assert plan.covered_area >= greedy.covered_area
+            # A valid bound: no plan found without vpdrake (greedy from 3 random first views) beats it.
+            assert plan.bound >= max(dense_greedy(A, w, k=25, rng_seed=r)[0] for r in range(3)) * (1 - 1e-9)
         else:
-            assert len(plan.views) <= len(greedy.views) and plan.bound <= len(plan.views)
+            assert len(plan.views) <= len(greedy.views)
+            # A valid lower bound: no cover found without vpdrake is smaller than it.
+            target = 0.95 * coverable(A, w)
+            assert plan.bound <= min(dense_greedy(A, w, target=target, rng_seed=r)[1] for r in range(3))
             assert union_area(A, w, plan.views) >= 0.95 * coverable(A, w) * (1 - 1e-9)
 
 
@@ -321,7 +351,8 @@ def test_worker_is_killed_at_the_deadline(monkeypatch):
     wall = time.perf_counter() - t0
     assert wall <= 4.0
     assert len(plan.views) <= 20 and plan.covered_area >= greedy.covered_area
-    assert plan.covered_area <= plan.bound <= greedy.bound
+    assert plan.bound <= greedy.bound
+    assert plan.bound >= max(dense_greedy(A, w, k=20, rng_seed=r)[0] for r in range(3)) * (1 - 1e-9)
 
 
 def test_greedy_runs_once_per_plan_views_call(monkeypatch):
@@ -356,7 +387,8 @@ def test_large_model_route_respects_time_limit(monkeypatch):
     plan = plan_views(A, w, time_limit=limit, target_fraction=0.95)
     wall = time.perf_counter() - t0
     assert wall <= limit + 1.0, f"{wall:.2f} s for a {limit} s limit"
-    assert len(plan.views) <= len(greedy.views) and greedy.bound <= plan.bound <= len(plan.views)
+    assert len(plan.views) <= len(greedy.views) and greedy.bound <= plan.bound
+    assert plan.bound <= min(dense_greedy(A, w, target=0.95 * coverable(A, w), rng_seed=r)[1] for r in range(3))
     assert plan.bound_method in ("counting", "lagrangian", "core", "core mip")
     assert plan.covered_area == pytest.approx(union_area(A, w, plan.views), rel=1e-9)
     assert union_area(A, w, plan.views) >= 0.95 * coverable(A, w) * (1 - 1e-9)
