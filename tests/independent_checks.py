@@ -4,8 +4,8 @@ the arm in view or without.
 tests/raycast.py scores a whole plan as a fraction of the mesh area from its own samples (both N35
 cameras). This module answers per point (so a test can compare a covered-sample mask, its regions or a
 single view's gain sample by sample), for the single-camera model too, and can put the arm in the way: the
-UR10e URDF's own visual shapes (cylinders and boxes) posed by Drake's forward kinematics on a plant built
-here, each segment from a point to a camera tested against them in closed form. Nothing here imports
+UR10e URDF's own visual shapes (cylinders and boxes) posed by Drake's forward kinematics on the tests'
+own plant of the URDF, each segment from a point to a camera tested against them in closed form. Nothing here imports
 vpdrake: the pinhole test is written from the sensor file's numbers, the part's occlusion is rays against
 its trimesh mesh.
 """
@@ -16,8 +16,7 @@ import functools
 from pathlib import Path
 
 import numpy as np
-
-UR10E_URDF = Path(__file__).resolve().parents[1] / "models" / "ur10e" / "ur10e.urdf"
+from conftest import UR10E_URDF
 
 
 def camera_centres(X_WS: np.ndarray, sensor: dict, cameras: str = "stereo") -> list[np.ndarray]:
@@ -146,25 +145,20 @@ def _segment_hits_cylinder(a: np.ndarray, d: np.ndarray, r: float, h: float) -> 
 
 
 class ArmShapes:
-    """The arm's visual shapes, posed at joints q: the URDF parsed into a Drake plant built here (base_link
-    welded at X_W_base), every illustration geometry's pose from that plant's SceneGraph. The cell's sensor
+    """The arm's visual shapes, posed at joints q: the URDF in a Drake plant of the tests' (conftest.DrakeArm,
+    base_link welded at X_W_base), every illustration geometry's pose from that plant's SceneGraph. The cell's sensor
     and bracket are not in the URDF and are not here."""
 
     def __init__(self, X_W_base: np.ndarray, urdf: Path = UR10E_URDF) -> None:
         from pydrake.geometry import Box, Cylinder, Role
-        from pydrake.multibody.parsing import Parser
-        from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
-        from pydrake.systems.framework import DiagramBuilder
 
-        builder = DiagramBuilder()
-        self.plant, self.scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-        Parser(self.plant).AddModels(str(urdf))
-        self.plant.WeldFrames(self.plant.world_frame(), self.plant.GetFrameByName("base_link"))
-        self.plant.Finalize()
-        self.diagram = builder.Build()
-        self.context = self.diagram.CreateDefaultContext()
-        self._plant_ctx = self.plant.GetMyMutableContextFromRoot(self.context)
-        self._sg_ctx = self.scene_graph.GetMyContextFromRoot(self.context)
+        from conftest import DrakeArm   # the tests' URDF plant with its SceneGraph (a fresh one: its own context)
+
+        arm = DrakeArm(urdf)
+        self.plant, self.scene_graph = arm.plant, arm.scene_graph
+        self._plant_ctx = arm.plant_context
+        self._sg_ctx = self.scene_graph.GetMyContextFromRoot(arm.context)
+        self._arm = arm
         inspector = self.scene_graph.model_inspector()
         self._shapes = []
         self.bodies = []   # the body each shape is fixed to, by name, in the order of ArmPose.shapes

@@ -1,7 +1,7 @@
 """The tests' own references (tests/independent_checks.py) against closed forms and trimesh, so that a test that
 leans on them leans on something checked: the arm's closed-form segment tests against trimesh's rays on meshed
-shapes, the per-point caster against a plate's footprint and tests/raycast.py, the arm's poses against the
-conftest's Drake FK plant."""
+shapes, the per-point caster against a plate's footprint, a block's shadow and tests/raycast.py, the arm's
+shapes against the URDF's XML on a Drake FK plant."""
 
 from __future__ import annotations
 
@@ -92,7 +92,7 @@ def _urdf_visuals() -> dict[str, list[tuple[str, np.ndarray, np.ndarray]]]:
     """Per link of the UR10e URDF, read as XML: (kind, ArmPose's dims, X_link_visual) of each visual."""
     import xml.etree.ElementTree as ET
 
-    from independent_checks import UR10E_URDF
+    from conftest import UR10E_URDF
 
     out: dict[str, list] = {}
     for link in ET.parse(UR10E_URDF).getroot().iter("link"):
@@ -112,9 +112,9 @@ def _urdf_visuals() -> dict[str, list[tuple[str, np.ndarray, np.ndarray]]]:
 
 
 def test_the_arm_s_shapes_are_the_urdf_s_visuals_on_drake_s_forward_kinematics(ur10e_drake):
-    """At random joints, every shape is one of its link's visuals as the URDF's XML gives it (kind, size,
-    origin), carried by that link as the conftest's Drake FK plant (built apart from this one) poses it,
-    with the base moved as given; every visual of the URDF is there once."""
+    """At random joints, every shape is one of its link's visuals as the URDF's XML (read here) gives it (kind,
+    size, origin), carried by that link as the session's Drake FK plant (another instance) poses it, with the
+    base moved as given; every visual of the URDF is there once."""
     from pydrake.math import RigidTransform, RollPitchYaw
 
     base = (0.5, -0.6, 1.02, 0.0, 0.0, 0.4)
