@@ -125,15 +125,15 @@ def test_a_bad_robot_key_is_one_line_naming_it(change, words, cell_dir):
     assert str(e.value).startswith(f"cell file {cell}") or "robot URDF" in str(e.value), str(e.value)
 
 
-def test_a_seven_joint_urdf_in_the_mapping_is_refused_as_by_path(cell_dir):
-    from test_urdf_arm import _seven_joints   # the same 7-joint edit test_urdf_arm refuses by path
+def test_an_eight_joint_urdf_in_the_mapping_is_refused_as_by_path(cell_dir):
+    from test_urdf_arm import _eight_joints   # the same edit test_urdf_arm refuses by path
 
-    text = _seven_joints((cell_dir / "arms" / "arm.urdf").read_text())
-    assert text.count('type="revolute"') == 7
-    (cell_dir / "arms" / "arm7.urdf").write_text(text)
+    text = _eight_joints((cell_dir / "arms" / "arm.urdf").read_text())
+    assert text.count('type="revolute"') == 8
+    (cell_dir / "arms" / "arm8.urdf").write_text(text)
     with pytest.raises(VpdrakeError) as e:
-        load_cell_config(_cell(cell_dir, {"urdf": "arms/arm7.urdf"}))
-    assert "has 7 joints" in str(e.value) and "\n" not in str(e.value)
+        load_cell_config(_cell(cell_dir, {"urdf": "arms/arm8.urdf"}))
+    assert "has 8 joints" in str(e.value) and "\n" not in str(e.value)
 
 
 def test_plan_refuses_a_bad_robot_key_in_one_line_before_any_work(cell_dir):

@@ -296,6 +296,14 @@ def _seven_joints(t: str) -> str:
         '<parent link="link_6"/>\n    <child link="tool0"/>', '<parent link="link_7"/>\n    <child link="tool0"/>')
 
 
+def _eight_joints(t: str) -> str:
+    """Two joints more than the 6R: vpdrake plans for 6- and 7-axis arms."""
+    eighth = _EXTRA_JOINT.replace("link_7", "link_8").replace("joint_7", "joint_8").replace(
+        '<parent link="link_6"/>', '<parent link="link_7"/>')
+    return _seven_joints(t).replace(_TOOL_JOINT, eighth + _TOOL_JOINT).replace(
+        '<parent link="link_7"/>\n    <child link="tool0"/>', '<parent link="link_8"/>\n    <child link="tool0"/>')
+
+
 def _untooled_branch(t: str) -> str:
     """No tool0 (the leaf is the flange) and a second leaf after a movable joint."""
     t = t.replace('  <link name="tool0"/>\n', "").replace(_TOOL_JOINT + '''
@@ -317,9 +325,11 @@ def _stl(t: str, folder: Path) -> str:
 # (name, edit of the fixture's text (with the test's folder), words the one-line message must contain)
 BAD = [
     ("5 joints", lambda t, d: t.replace('name="joint_6" type="revolute"', 'name="joint_6" type="fixed"'),
-     ["vpdrake plans for 6-axis arms; this chain (base_link -> tool0) has 5 joints", "pass a 6-axis arm's URDF"]),
-    ("7 joints", lambda t, d: _seven_joints(t),
-     ["vpdrake plans for 6-axis arms; this chain (base_link -> tool0) has 7 joints", "make the extra joints fixed"]),
+     ["vpdrake plans for 6- and 7-axis arms; this chain (base_link -> tool0) has 5 joints",
+      "pass a 6- or 7-axis arm's URDF"]),
+    ("8 joints", lambda t, d: _eight_joints(t),
+     ["vpdrake plans for 6- and 7-axis arms; this chain (base_link -> tool0) has 8 joints",
+      "make the extra joints fixed"]),
     ("branch off the chain", lambda t, d: t.replace("</robot>", _FINGER + "</robot>"),
      ["joint 'finger_joint' (to link 'finger') branches off the chain base_link -> tool0",
       "make 'finger_joint' fixed"]),
@@ -395,11 +405,11 @@ def _vpdrake(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
 
 def test_plan_refuses_a_bad_robot_urdf_in_one_line_before_any_work(tmp_path):
     bad = tmp_path / "arm.urdf"
-    bad.write_text(_seven_joints(FIXTURE.read_text()))
+    bad.write_text(_eight_joints(FIXTURE.read_text()))
     out = tmp_path / "out"
     r = _vpdrake("plan", "flange", "--robot", str(bad), "--out", str(out))
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
-    assert "this chain (base_link -> tool0) has 7 joints" in r.stderr and "Traceback" not in r.stderr
+    assert "this chain (base_link -> tool0) has 8 joints" in r.stderr and "Traceback" not in r.stderr
     assert not out.exists()
 
 

@@ -35,7 +35,13 @@ def controller_of(config) -> Controller:
     if not name:
         raise VpdrakeError(f"the arm {config.robot_model().label} names no controller; set controller: "
                            f"{' | '.join(controller_names())} in the cell file")
-    return load_controller(name)
+    controller, robot = load_controller(name), config.robot_model()
+    if robot.dof not in controller.axes:
+        able = [n for n in controller_names() if robot.dof in load_controller(n).axes]
+        raise VpdrakeError(f"the {controller.language} controller writes programs for {controller.axes[-1]}-axis "
+                           f"arms and the arm {robot.label} has {robot.dof} joints; set controller: "
+                           f"{' | '.join(able) or 'none fits'} in the cell file")
+    return controller
 
 
 def cell_motion(config) -> MotionParams:

@@ -59,6 +59,7 @@ class Controller:
     program_texts: Callable[[Mapping[str, Any], str, float], dict[str, str]]
     # The program files' bytes beside plan.json -> checks (text, statements, limits, targets...) and the run.
     read_program: Callable[[Mapping[str, bytes], Mapping[str, Any], str, Any], tuple[list[Check], ProgramRun | None]]
+    axes: tuple[int, ...] = (6,)  # the arms' joint counts its programs carry (RAPID: a seventh in extax eax_a)
 
     def write_program(self, folder: Path, doc: Mapping[str, Any], plan_text: str) -> list[Path]:
         """Write the program files into `folder` (atomically each); their paths."""
@@ -200,8 +201,9 @@ def check_steps(steps, no_blend: str | None = None) -> list:
         if s.kind not in STEP_KINDS:
             raise ValueError(f"step {i}: kind must be one of {STEP_KINDS}, got {s.kind!r}")
         q = np.asarray(s.joints, dtype=float)
-        if q.shape != (6,) or not np.all(np.isfinite(q)):
-            raise ValueError(f"step {i} ({s.kind}): joints must be 6 finite values (rad), got {s.joints!r}")
+        if q.shape != np.shape(steps[0].joints) or len(q) not in (6, 7) or not np.all(np.isfinite(q)):
+            raise ValueError(f"step {i} ({s.kind}): joints must be 6 or 7 finite values (rad), as many as the first "
+                             f"step's, got {s.joints!r}")
         if s.kind == "view":
             idx = s.view_index
             if idx is None or isinstance(idx, bool) or int(idx) != idx or int(idx) < 0 or int(idx) in seen:

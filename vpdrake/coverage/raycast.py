@@ -164,12 +164,13 @@ class CellRayScene:
 
     def poses_many(self, qs: np.ndarray | None = None,
                    X_WSs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Sensor poses (n, 4, 4) and moving bodies' poses (n, B, 4, 4) for joints qs (n, 6) (mode robot) or
+        """Sensor poses (n, 4, 4) and moving bodies' poses (n, B, 4, 4) for joints qs (n, dof) (mode robot) or
         sensor poses X_WSs (n, 4, 4) (alone): the plant's kinematics in numpy, for a chunk of views at once."""
         if self._tree is None:  # the sensor alone: its body is its frame
             X = np.asarray(X_WSs, dtype=float).reshape(-1, 4, 4)
             return X, np.repeat(X[:, None], len(self.bodies), axis=1)
-        L = self._tree.link_poses(np.asarray(qs, dtype=float).reshape(-1, 6))
+        qs = np.asarray(qs, dtype=float)
+        L = self._tree.link_poses(qs.reshape(-1, qs.shape[-1]))
         X = np.stack([self._X_W_root @ L[link] @ X_LB for link, X_LB in self._links], axis=1)
         return X[:, -1], X[:, :-1]
 

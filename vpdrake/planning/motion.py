@@ -29,7 +29,7 @@ _REFINE_ROUNDS = 60       # local-search trials per via
 @dataclass(frozen=True)
 class Waypoint:
     kind: str                 # "home" | "via" | "view"
-    q: np.ndarray             # (6,) rad
+    q: np.ndarray             # (dof,) rad
     view_index: int | None = None
     blend_m: float = 0.0      # m, movej's r at a via-point (0: stop there); never at a view or home
 
@@ -87,7 +87,7 @@ def _refine(checker, qs: list[np.ndarray], params: MotionParams, rng: np.random.
             if i % 3 == 0:
                 trial = qs[k] + rng.uniform(0.1, 0.6) * (0.5 * (qs[k - 1] + qs[k + 1]) - qs[k])
             else:
-                trial = qs[k] + rng.normal(0.0, step, 6)
+                trial = qs[k] + rng.normal(0.0, step, len(qs[k]))
             trial = np.clip(trial, lo, hi)
             t = _chain_time([qs[k - 1], trial, qs[k + 1]], params)
             if t < best - 1e-9 and checker.is_free(trial) and checker.edge_free(qs[k - 1], trial) \
@@ -108,20 +108,21 @@ def _rrt_connect(checker, qa: np.ndarray, qb: np.ndarray, seed: int, time_limit:
     # OMPL seeds every planner's and sampler's generator from one global sequence: reseeding it
     # before each run makes a run depend on its own seed only, not on what ran before in the process.
     ou.RNG.setSeed(int(seed) + 1)
-    space = ob.RealVectorStateSpace(6)
-    bounds = ob.RealVectorBounds(6)
+    dof = checker.robot.dof
+    space = ob.RealVectorStateSpace(dof)
+    bounds = ob.RealVectorBounds(dof)
     for i, (lo, hi) in enumerate(zip(checker.robot.q_lower, checker.robot.q_upper)):
         bounds.setLow(i, lo)
         bounds.setHigh(i, hi)
     space.setBounds(bounds)
     setup = og.SimpleSetup(space)
-    as_q = lambda s: np.array([s[i] for i in range(6)])  # noqa: E731
+    as_q = lambda s: np.array([s[i] for i in range(dof)])  # noqa: E731
     setup.setStateValidityChecker(lambda s: checker.is_free(as_q(s)))
     si = setup.getSpaceInformation()
     validator = _edge_validator_class()(si, checker, as_q)  # kept referenced until the search ends
     si.setMotionValidator(validator)
     start, goal = space.allocState(), space.allocState()
-    for i in range(6):
+    for i in range(dof):
         start[i], goal[i] = float(qa[i]), float(qb[i])
     setup.setStartAndGoalStates(start, goal)
     setup.setPlanner(og.RRTConnect(si))

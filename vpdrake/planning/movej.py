@@ -37,6 +37,7 @@ import numpy as np
 
 MOVE, SETTLE, CAPTURE = "move", "settle", "capture"
 WAYPOINT_KINDS = ("home", "via", "view")
+ARM_AXES = (6, 7)   # joints per configuration: a 6-axis arm or a redundant 7-axis one (vpdrake.robot.urdf_arm)
 
 
 @dataclass(frozen=True)
@@ -68,8 +69,9 @@ class MotionParams:
             raise ValueError("MotionParams needs both joint_speed and joint_accel, or neither")
         for name in ("joint_speed", "joint_accel"):
             v = getattr(self, name)
-            if v is not None and not (len(v) == 6 and all(np.isfinite(x) and x > 0 for x in v)):
-                raise ValueError(f"MotionParams.{name} must be 6 positive finite numbers, got {v!r}")
+            if v is not None and not (len(v) in ARM_AXES and all(np.isfinite(x) and x > 0 for x in v)):
+                raise ValueError(f"MotionParams.{name} must be 6 or 7 positive finite numbers (one per joint), "
+                                 f"got {v!r}")
         if self.joint_speed is not None and self.blend_m > 0:
             raise ValueError("a synchronised PTP profile (joint_speed) does not blend: blend_m must be 0")
 
@@ -266,7 +268,7 @@ class Timeline:
         if not self.segments:
             raise ValueError("an empty timeline (fewer than two waypoints and no view) has no positions")
         t_arr = np.clip(np.atleast_1d(np.asarray(t, dtype=np.float64)), 0.0, self.total_s)
-        out = np.broadcast_to(self.segments[0].q0, (len(t_arr), 6)).copy()
+        out = np.broadcast_to(self.segments[0].q0, (len(t_arr), len(self.segments[0].q0))).copy()
         p = self.params
         for s in self.segments:
             if s.kind != MOVE:
@@ -303,8 +305,8 @@ def _as_waypoint(w) -> tuple[str, np.ndarray, int | None, float]:
     if kind not in WAYPOINT_KINDS:
         raise ValueError(f"waypoint kind must be one of {WAYPOINT_KINDS}, got {kind!r}")
     q = np.asarray(q, dtype=np.float64)
-    if q.shape != (6,) or not np.all(np.isfinite(q)):
-        raise ValueError(f"waypoint joints must be 6 finite values (rad), got {q!r}")
+    if q.ndim != 1 or len(q) not in ARM_AXES or not np.all(np.isfinite(q)):
+        raise ValueError(f"waypoint joints must be 6 or 7 finite values (rad), got {q!r}")
     r = float(r or 0.0)
     if not (np.isfinite(r) and r >= 0):
         raise ValueError(f"a waypoint's blend radius must be a non-negative number (m), got {r!r}")

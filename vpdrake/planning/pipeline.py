@@ -122,7 +122,8 @@ def _prepare(engine: CoverageEngine, checker: ReachabilityChecker, ref, surface:
     report("reachability", n_more, n_more)
     t1 = time.perf_counter()
     ok = lambda reaches: np.array([i for i, r in enumerate(reaches) if r.reachable], dtype=int)  # noqa: E731
-    joints = lambda reaches, idx: np.array([reaches[i].q for i in idx]).reshape(-1, 6)  # noqa: E731
+    dof = checker.robot.dof
+    joints = lambda reaches, idx: np.array([reaches[i].q for i in idx]).reshape(-1, dof)  # noqa: E731
     ref_ok, surf_ok, pool_index = ok(ref_reach), ok(surf_reach), ok(cand_reach)
     # The planner's columns: the reachable surface and (another set's) candidate views with the robot.
     blocks = [(surface.poses[surf_ok], joints(surf_reach, surf_ok))]

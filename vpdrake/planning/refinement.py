@@ -47,7 +47,7 @@ def refine_pool(prep: Prepared, views: np.ndarray) -> Prepared:
     # Without pending branches in the pool, its views carry all their free branches: so do the new ones.
     found = search_rolls(prep.checker, near, all_branches=not prep.pool_pending)
     ok = np.array([i for i, r in enumerate(found.reaches) if r.reachable], dtype=int)
-    joints = np.array([found.reaches[i].q for i in ok]).reshape(-1, 6)
+    joints = np.array([found.reaches[i].q for i in ok]).reshape(-1, prep.checker.robot.dof)
     V = build_visibility_matrix(prep.engine, found.candidates.poses[ok], joints, method=prep.occlusion).matrix \
         if len(ok) else sp.csc_matrix((len(prep.engine.samples), 0), dtype=bool)
     wider = _with_views(prep, found.candidates, count_reasons(found.reaches), ok, [found.reaches[i] for i in ok],

@@ -217,7 +217,7 @@ def replay(inp: VerifyInputs, run: ProgramRun, timeline: Timeline, progress: Pro
                         + ("" if first_hit is None else
                            f"; within the margin at {_where(t[first_hit], timeline, seg_lines)}")))
 
-    q_capture = timeline.position(np.array(timeline.capture_times)).reshape(-1, 6)
+    q_capture = timeline.position(np.array(timeline.capture_times)).reshape(-1, robot.dof)
     renders = (lambda d, n: progress("coverage", d, n)) if progress else None
     if progress:
         progress("coverage", 0, len(q_capture))

@@ -1,4 +1,5 @@
-"""Kinematics of any 6-revolute-joint serial arm from its URDF: FK by Drake, IK by damped least squares from seeds.
+"""Kinematics of any 6- or 7-revolute-joint serial arm from its URDF: FK by Drake, IK by damped least squares
+from seeds.
 
 For an arm whose URDF fits no closed form (robot/urdf_arm.py tries OPW first), `NumericKinematics`
 implements the robot.model.Kinematics protocol between the URDF's base link B and its flange link F:
@@ -25,6 +26,10 @@ pose none of the starts converges to is reported "out_of_reach". Measured (tests
 the KR 10 R1420 it finds 99.6 % of the closed form's solutions, the one nearest q_ref in 296 of 300 poses;
 on the UR10e 98 %. The result depends only on the pose and q_ref, never on the other poses of the batch,
 so it is deterministic.
+
+A 7-joint (redundant) arm has a one-parameter family of solutions per pose: the distinct converged starts are a
+sampling of it (15 per pose on average on tests/data/urdf_arms/offset_wrist_7r.urdf), and its damped step is
+taken in the dual form J^T (J J^T + lam I)^-1 e, J^T J being singular (docs/robots.md, 7-axis arms).
 """
 
 from __future__ import annotations
@@ -150,7 +155,7 @@ class SerialChain:
 
 
 class NumericKinematics:
-    """The robot.model.Kinematics protocol for a 6-revolute-joint URDF arm: Drake FK, seeded DLS IK (module doc).
+    """The robot.model.Kinematics protocol for a 6- or 7-revolute-joint URDF arm: Drake FK, seeded DLS IK (module doc).
 
     urdf: the file; base, flange: link names; joint_names: the chain's revolute joints in order (Drake's
     position order, checked); chain: its numpy SerialChain; q_lower / q_upper: the limits (rad).
@@ -171,13 +176,14 @@ class NumericKinematics:
         Parser(plant).AddModels(str(self.urdf))
         plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(base))
         plant.Finalize()
+        self.dof = n = len(self.joint_names)
         order = [plant.GetJointByName(name).position_start() for name in self.joint_names]
-        if plant.num_positions() != 6 or order != list(range(6)):
-            raise ValueError(f"Drake orders {self.urdf.name}'s joints {order}, not the chain's 0..5")
+        if plant.num_positions() != n or order != list(range(n)):
+            raise ValueError(f"Drake orders {self.urdf.name}'s joints {order}, not the chain's 0..{n - 1}")
         self._plant, self._ctx = plant, plant.CreateDefaultContext()
         self._B, self._F = plant.GetFrameByName(base), plant.GetFrameByName(flange)
         lo, hi = np.maximum(self.lower, -math.pi), np.minimum(self.upper, math.pi)
-        self.seeds = lo + _halton(n_seeds, 6) * (hi - lo)
+        self.seeds = lo + _halton(n_seeds, n) * (hi - lo)
         self._status: dict[bytes, str] = {}
         q1 = float(np.clip(0.0, self.q_lower[0], self.q_upper[0]))
         self._reach = (np.asarray(self.shoulder_point(q1)), self.flange_reach_bound(q1))
@@ -189,18 +195,18 @@ class NumericKinematics:
 
     @property
     def lower(self) -> np.ndarray:
-        """Lower joint limits (6,) rad."""
+        """Lower joint limits (dof,) rad."""
         return np.asarray(self.q_lower, dtype=float)
 
     @property
     def upper(self) -> np.ndarray:
-        """Upper joint limits (6,) rad."""
+        """Upper joint limits (dof,) rad."""
         return np.asarray(self.q_upper, dtype=float)
 
     # -- geometry used by the cell's sanity checks -------------------------------------------------
     def shoulder_point(self, q1: float) -> tuple[float, float, float]:
         """Joint 2's frame origin (a point on its axis) in the base frame with joint 1 at q1 rad."""
-        q = np.zeros((1, 6))
+        q = np.zeros((1, self.dof))
         q[0, 0] = q1
         return tuple(float(x) + 0.0 for x in self.chain.joint_origins(q)[0, 1])  # + 0.0: no -0.0
 
@@ -208,25 +214,25 @@ class NumericKinematics:
         """An upper bound (m) on |p_BF - shoulder_point(q1_from)| over every configuration within the limits.
 
         Each joint frame's origin lies on its axis, so the distance between consecutive joints' origins (and
-        from joint 6's to the flange) is the same in every configuration: their sum from joint 2 bounds the
+        from the last joint's to the flange) is the same in every configuration: their sum from joint 2 bounds the
         flange's distance from joint 2's origin. Joint 1 carries that origin round its axis (radius r), at
         most a chord 2 r sin(d / 2) from where it is at q1_from (d: the farthest joint 1 turns from it).
         1 nm is added for rounding.
         """
-        q = np.zeros((1, 6))
+        q = np.zeros((1, self.dof))
         q[0, 0] = q1_from
         X, W, O = self.chain.frames(q)
         r = float(np.linalg.norm(np.cross(W[0, 0], O[0, 1] - O[0, 0])))
         d = min(math.pi, max(self.q_upper[0] - q1_from, q1_from - self.q_lower[0]))
-        links = sum(float(np.linalg.norm(O[0, i + 1] - O[0, i])) for i in range(1, 5))
-        return links + float(np.linalg.norm(X[0, :3, 3] - O[0, 5])) + 2.0 * r * math.sin(d / 2.0) + 1e-9
+        links = sum(float(np.linalg.norm(O[0, i + 1] - O[0, i])) for i in range(1, self.dof - 1))
+        return links + float(np.linalg.norm(X[0, :3, 3] - O[0, -1])) + 2.0 * r * math.sin(d / 2.0) + 1e-9
 
     # -- forward kinematics (Drake) ---------------------------------------------------------------
     def fk_batch(self, q: np.ndarray) -> np.ndarray:
-        """Flange poses X_BF (n,4,4) for configurations q (n,6) rad: Drake's CalcRelativeTransform(B, F)."""
+        """Flange poses X_BF (n,4,4) for configurations q (n,dof) rad: Drake's CalcRelativeTransform(B, F)."""
         q = np.asarray(q, dtype=float)
-        if q.ndim != 2 or q.shape[1] != 6:
-            raise ValueError(f"q must have shape (n, 6), got {q.shape}")
+        if q.ndim != 2 or q.shape[1] != self.dof:
+            raise ValueError(f"q must have shape (n, {self.dof}), got {q.shape}")
         out = np.empty((len(q), 4, 4))
         for i, qi in enumerate(q):
             self._plant.SetPositions(self._ctx, qi)
@@ -243,7 +249,7 @@ class NumericKinematics:
         return e
 
     def _descend(self, q: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Levenberg-Marquardt from every start q (m,6) to its target (m,4,4): (q (m,6), converged (m,)).
+        """Levenberg-Marquardt from every start q (m,dof) to its target (m,4,4): (q (m,dof), converged (m,)).
 
         Rows are independent (each its own damping); a row leaves the working set when it converges, when
         no damping finds a smaller error, or when its squared error has not fallen to a quarter in
@@ -257,7 +263,10 @@ class NumericKinematics:
         cost = (e * e).sum(axis=1)
         lam = np.full(len(q), 1e-3)
         snapshot = cost.copy()
-        eye = np.eye(6)
+        n = self.dof
+        # A redundant arm's J^T J (n x n) is singular: its damped step in the dual form J^T (J J^T + lam)^-1 e
+        # (the same step, with a 6 x 6 system that only a singular pose makes ill-conditioned).
+        eye = np.eye(6 if n > 6 else n)
         for it in range(MAX_ITERS + 1):
             err = np.abs(e).max(axis=1)
             conv = err < CONVERGED
@@ -276,11 +285,14 @@ class NumericKinematics:
             if not keep.all():
                 rows, q, T, X, w, p, e, cost, lam, snapshot = (a[keep] for a in (rows, q, T, X, w, p, e, cost, lam,
                                                                                   snapshot))
-            J = np.empty((len(q), 6, 6))
+            J = np.empty((len(q), 6, n))
             J[:, :3, :] = np.swapaxes(np.cross(w, X[:, None, :3, 3] - p), 1, 2)
             J[:, 3:, :] = np.swapaxes(w, 1, 2)
             JT = np.swapaxes(J, 1, 2)
-            dq = np.linalg.solve(JT @ J + lam[:, None, None] * eye, JT @ e[:, :, None])[:, :, 0]
+            if n > 6:
+                dq = (JT @ np.linalg.solve(J @ JT + lam[:, None, None] * eye, e[:, :, None]))[:, :, 0]
+            else:
+                dq = np.linalg.solve(JT @ J + lam[:, None, None] * eye, JT @ e[:, :, None])[:, :, 0]
             dq *= np.minimum(1.0, _MAX_STEP / np.maximum(np.abs(dq).max(axis=1), 1e-300))[:, None]
             q_new = q + dq
             X_new, w_new, p_new = self.chain.frames(q_new)
@@ -294,11 +306,11 @@ class NumericKinematics:
         return q_out, done
 
     def _wrap(self, q: np.ndarray, ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Each angle's 2pi-equivalent nearest ref within the limits (..., 6); (q', every joint in its limits)."""
+        """Each angle's 2pi-equivalent nearest ref within the limits (..., dof); (q', every joint in its limits)."""
         return wrap_to_limits(q, ref, self.lower, self.upper, turns=2)
 
     def _verified(self, q: np.ndarray, X: np.ndarray) -> bool:
-        """Drake's FK of q (6,) puts the flange at X (4,4) to VERIFY_TOL in every element."""
+        """Drake's FK of q (dof,) puts the flange at X (4,4) to VERIFY_TOL in every element."""
         self._plant.SetPositions(self._ctx, q)
         got = self._plant.CalcRelativeTransform(self._ctx, self._B, self._F).GetAsMatrix4()
         return bool(np.abs(got - X).max() <= VERIFY_TOL)
@@ -321,7 +333,7 @@ class NumericKinematics:
 
     def _solve_chunk(self, X: np.ndarray, q_ref: np.ndarray | None) -> tuple[list[np.ndarray], list[str]]:
         n = len(X)
-        sols = [np.zeros((0, 6)) for _ in range(n)]
+        sols = [np.zeros((0, self.dof)) for _ in range(n)]
         statuses = ["out_of_reach"] * n
         # Beyond the reach bound no configuration puts the flange there: no descent.
         shoulder, bound = self._reach
@@ -338,8 +350,8 @@ class NumericKinematics:
         T = X[todo].copy()
         T[:, :3, :3] = (U * D[:, None, :]) @ Vt
         q, ok = self._descend(np.tile(starts, (len(todo), 1)), np.repeat(T, s, axis=0))
-        ref = np.zeros(6) if q_ref is None else q_ref
-        q = q.reshape(len(todo), s, 6)
+        ref = np.zeros(self.dof) if q_ref is None else q_ref
+        q = q.reshape(len(todo), s, self.dof)
         qw, inside = self._wrap(q, np.broadcast_to(ref, q.shape))
         ok = ok.reshape(len(todo), s)
         good = ok & inside
@@ -349,7 +361,7 @@ class NumericKinematics:
         repeat = ((d < DUPLICATE_RAD) & earlier & good[:, None, :]).any(axis=-1)
         for t, i in enumerate(todo):
             found = [qw[t, j] for j in np.flatnonzero(good[t] & ~repeat[t]) if self._verified(qw[t, j], X[i])]
-            sols[i] = np.array(found).reshape(-1, 6)
+            sols[i] = np.array(found).reshape(-1, self.dof)
             if found:
                 statuses[i] = "ok"
             elif any(self._verified(q[t, j], X[i]) for j in np.flatnonzero(ok[t] & ~inside[t])):
@@ -357,12 +369,12 @@ class NumericKinematics:
         return sols, statuses
 
     def ik_solutions(self, X_BF: np.ndarray, q_ref: np.ndarray | None = None) -> list[np.ndarray]:
-        """Per pose (n,4,4): the distinct solutions found inside the limits (k_i,6) rad, each verified by Drake's FK.
+        """Per pose (n,4,4): the distinct solutions found inside the limits (k_i,dof) rad, each verified by Drake's FK.
 
-        With q_ref (6,) each joint is its 2pi-equivalent nearest q_ref within the limits and rows are sorted by
+        With q_ref (dof,) each joint is its 2pi-equivalent nearest q_ref within the limits and rows are sorted by
         Euclidean distance to q_ref; without, angles nearest 0, rows sorted lexicographically.
         """
-        ref = None if q_ref is None else np.asarray(q_ref, dtype=float).reshape(6)
+        ref = None if q_ref is None else np.asarray(q_ref, dtype=float).reshape(self.dof)
         sols, _ = self._solve(X_BF, ref)
         out = []
         for k in sols:

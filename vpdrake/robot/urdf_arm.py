@@ -1,11 +1,12 @@
-"""Any URDF of a 6-axis serial arm as a RobotModel: `load_robot("path/to/arm.urdf")` (catalog.py) calls `arm_from_urdf`.
+"""Any URDF of a 6- or 7-axis serial arm as a RobotModel: `load_robot("path/to/arm.urdf")` (catalog.py) calls
+`arm_from_urdf`.
 
 What is read from the URDF, and the rules where it says nothing:
 
 - The chain: the root link (the one link that is no joint's child) is the base frame B; the flange
   link F is `tool0` if the URDF has one, else `flange`, else the one leaf link that follows a movable
   joint (leaves fixed to the base only, such as ROS-Industrial's `base`, do not count). Between them
-  there must be exactly 6 `revolute` joints (fixed ones may sit anywhere between); no other movable
+  there must be exactly 6 or 7 `revolute` joints (fixed ones may sit anywhere between); no other movable
   joint may hang off the chain (a gripper finger, a second arm); `prismatic`, `floating`, `planar`,
   `continuous` (no position limits) and `<mimic>` joints are refused. F's z axis should point out of
   the flange, as REP 199's `tool0`: the sensor is mounted on it. The wrist link is joint 6's child.
@@ -50,7 +51,8 @@ from vpdrake.robot.numeric_ik import NumericKinematics, SerialChain
 from vpdrake.robot.opw import OPWKinematics, _ry, _rz
 from vpdrake.util.errors import VpdrakeError
 
-DOF = 6
+DOF = 6                    # the arms of the closed forms (OPW); a URDF arm has DOF or DOF + 1 (redundant) joints
+DOFS = (DOF, DOF + 1)
 DEFAULT_ACCEL_RAD_S2 = 5.0
 FLANGE_NAMES = ("tool0", "flange")
 REACH_SAMPLES = 4096
@@ -236,10 +238,10 @@ def read_urdf_chain(path: str | Path) -> UrdfChain:
                 raise _fail(path, f"joint {name!r} mimics another (coupled joints); vpdrake plans for 6 independent "
                                   "revolute joints: remove the <mimic>")
             revolute.append(name)
-    if len(revolute) != DOF:
-        raise _fail(path, f"vpdrake plans for 6-axis arms; this chain ({base} -> {flange}) has {len(revolute)} "
-                          f"joint{'s' if len(revolute) != 1 else ''} ({', '.join(revolute) or 'none'}): pass a 6-axis "
-                          "arm's URDF (or make the extra joints fixed)")
+    if len(revolute) not in DOFS:
+        raise _fail(path, f"vpdrake plans for 6- and 7-axis arms; this chain ({base} -> {flange}) has {len(revolute)} "
+                          f"joint{'s' if len(revolute) != 1 else ''} ({', '.join(revolute) or 'none'}): pass a 6- or "
+                          "7-axis arm's URDF (or make the extra joints fixed)")
     lower, upper, velocity = [], [], []
     for name in revolute:
         lim = joints[name].find("limit")
@@ -382,10 +384,10 @@ def fit_opw(serial: SerialChain, lower: tuple[float, ...], upper: tuple[float, .
     return min(fits, key=lambda k: (k.c3 <= 0, sum(abs(o) > 1e-12 for o in k.offsets)), default=None)
 
 
-def _halton_q(n: int) -> np.ndarray:
+def _halton_q(n: int, dof: int = DOF) -> np.ndarray:
     from vpdrake.robot.numeric_ik import _halton
 
-    return -2.0 * math.pi + 4.0 * math.pi * _halton(n, DOF)
+    return -2.0 * math.pi + 4.0 * math.pi * _halton(n, dof)
 
 
 def arm_from_urdf(path: str | Path, kinematics: str = "auto") -> RobotModel:
@@ -402,14 +404,16 @@ def arm_from_urdf(path: str | Path, kinematics: str = "auto") -> RobotModel:
     except (RuntimeError, ValueError) as e:
         raise _fail(chain.path, f"Drake cannot use its chain ({' '.join(str(e).split())}); fix the URDF") from None
     # vpdrake's reading of the chain (numpy, for the IK's descent) must be Drake's.
-    probe = _halton_q(64)
+    dof = len(chain.joint_names)
+    probe = _halton_q(64, dof)
     if np.abs(serial.fk(probe) - numeric.fk_batch(probe)).max() > 1e-10:
         raise _fail(chain.path, "vpdrake's reading of its joint origins disagrees with Drake's; check the <origin> "
                                 "and <axis> elements (numbers, units)")
     lo, hi = np.asarray(chain.lower), np.asarray(chain.upper)
-    home = np.clip(np.zeros(DOF), lo, hi)
+    home = np.clip(np.zeros(dof), lo, hi)
     kin: OPWKinematics | NumericKinematics = numeric
-    opw = None if kinematics == "numeric" else fit_opw(serial, chain.lower, chain.upper, numeric.fk_batch)
+    opw = None if kinematics == "numeric" or dof != DOF else fit_opw(serial, chain.lower, chain.upper,
+                                                                     numeric.fk_batch)
     if kinematics == "opw" and opw is None:
         raise _fail(chain.path, "its chain is not of the OPW form (spherical wrist, ortho-parallel base); load it "
                                 "with numeric kinematics")
@@ -419,13 +423,13 @@ def arm_from_urdf(path: str | Path, kinematics: str = "auto") -> RobotModel:
     shoulder = np.asarray(kin.shoulder_point(float(home[0])))
     bound = kin.flange_reach_bound(float(home[0]))
     rng = np.random.default_rng(0)
-    samples = rng.uniform(lo, hi, size=(REACH_SAMPLES, DOF))
+    samples = rng.uniform(lo, hi, size=(REACH_SAMPLES, dof))
     reach = float(np.linalg.norm(serial.fk(samples)[:, :3, 3] - shoulder, axis=1).max())
     kind = "closed-form OPW" if opw is not None else "numeric IK (robot/numeric_ik.py)"
     return RobotModel(
         name=str(chain.path), label=chain.label, maker="", controller="", urdf_path=chain.path, kinematics=kin,
         joint_names=chain.joint_names, q_lower=chain.lower, q_upper=chain.upper, v_max=chain.velocity,
-        a_max=(DEFAULT_ACCEL_RAD_S2,) * DOF, q_home=tuple(float(x) for x in home), reach_m=reach, payload_kg=0.0,
+        a_max=(DEFAULT_ACCEL_RAD_S2,) * dof, q_home=tuple(float(x) for x in home), reach_m=reach, payload_kg=0.0,
         shoulder_B=tuple(float(x) + 0.0 for x in shoulder), flange_reach_m=float(bound),
         base_link=chain.base, flange_link=chain.flange, wrist_link=chain.wrist,
         source=(f"URDF {chain.path.name} read by vpdrake.robot.urdf_arm: {kind}; limits and speeds the URDF's, "

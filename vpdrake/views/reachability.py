@@ -20,8 +20,8 @@ class Reach:
     """Outcome for one sensor pose: the chosen configuration (or None) and why it failed."""
 
     reason: str                 # one of REASONS
-    q: np.ndarray | None        # (6,) collision-free branch closest to q_ref, or None
-    branches: np.ndarray        # (k, 6) all collision-free branches within the joint limits
+    q: np.ndarray | None        # (dof,) collision-free branch closest to q_ref, or None
+    branches: np.ndarray        # (k, dof) all collision-free branches within the joint limits
 
     @property
     def reachable(self) -> bool:
@@ -89,7 +89,7 @@ class ReachabilityChecker:
         return any(p.distance < self.margin for p in query.ComputeSignedDistancePairwiseClosestPoints(self.margin))
 
     def is_free(self, q: np.ndarray) -> bool:
-        """Configuration q (6,) is collision free with the cell's margin."""
+        """Configuration q (dof,) is collision free with the cell's margin."""
         return bool(self.checker.CheckConfigCollisionFree(np.asarray(q, dtype=float)))
 
     def are_free(self, qs: list[np.ndarray]) -> list[bool]:
@@ -165,10 +165,10 @@ class ReachabilityChecker:
         for i, branches in enumerate(solutions):
             if len(branches) == 0:
                 reason = "out_of_reach" if status[i] == "out_of_reach" else "joint_limits"
-                out.append(Reach(reason, None, np.zeros((0, 6))))
+                out.append(Reach(reason, None, np.zeros((0, self.robot.dof))))
                 continue
             ok = branches[free[i]]
-            out.append(Reach("ok", ok[0], ok) if len(ok) else Reach("collision", None, np.zeros((0, 6))))
+            out.append(Reach("ok", ok[0], ok) if len(ok) else Reach("collision", None, np.zeros((0, self.robot.dof))))
         return out
 
 

@@ -91,13 +91,13 @@ def search_rolls(checker: ReachabilityChecker, cand: CandidateSet,
             if order[0] != 0.0:
                 reaches.append(checker.check(X))
             else:
-                reaches.append(Reach("collision", None, np.zeros((0, 6))) if len(nominal) else None)
+                reaches.append(Reach("collision", None, np.zeros((0, checker.robot.dof))) if len(nominal) else None)
             poses.append(X), rolls.append(order[0]), clear.append(np.nan)
-            pending.append(np.zeros((0, 6)))
+            pending.append(np.zeros((0, checker.robot.dof)))
         else:
             c, off, Xr, branches, first = best[i]
             reach = Reach("ok", branches[first], branches[first:first + 1])
-            rest = np.asarray(branches[first + 1:]).reshape(-1, 6)
+            rest = np.asarray(branches[first + 1:]).reshape(-1, checker.robot.dof)
             if all_branches:
                 reach, rest = complete_branches(checker, reach, rest), rest[:0]
             poses.append(Xr), reaches.append(reach), rolls.append(off), clear.append(c), pending.append(rest)
@@ -106,7 +106,7 @@ def search_rolls(checker: ReachabilityChecker, cand: CandidateSet,
         X_BF = flange_target(cand.poses[unsolved], checker.X_WB, checker.X_FS)
         for i, status in zip(unsolved, checker.robot.ik_status_batch(X_BF)):
             reason = "out_of_reach" if status == "out_of_reach" else "joint_limits"
-            reaches[i] = Reach(reason, None, np.zeros((0, 6)))
+            reaches[i] = Reach(reason, None, np.zeros((0, checker.robot.dof)))
     return RollSearch(CandidateSet(cand.name, np.array(poses).reshape(-1, 4, 4), cand.labels), reaches,
                       np.array(rolls), np.array(clear), tried, () if all_branches else tuple(pending))
 

@@ -37,4 +37,5 @@ def _read(files, doc, plan_text, config):
 
 
 CONTROLLER = Controller(name="rapid", language="RAPID", program_files=("program.mod",),
-                        motion_params=motion_params, program_texts=program_texts, read_program=_read)
+                        motion_params=motion_params, program_texts=program_texts, read_program=_read,
+                        axes=(6, 7))

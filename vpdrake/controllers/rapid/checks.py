@@ -26,14 +26,19 @@ from vpdrake.cell.sensor_mount import Payload
 from vpdrake.controllers.base import (LIMIT_SLACK, TARGET_TOLERANCE_RAD, Check, ProgramRun, number, speed_fraction,
                                       text_check)
 from vpdrake.controllers.rapid.reader import Module, Statement, evaluate, read_module
-from vpdrake.controllers.rapid.writer import (APPROACH_NAME, CAPTURE_NAME, MAIN_FILE, MODULE, RAMP, TOOL_NAME,
-                                              VELSET, accel_percent, rapid_from_plan)
+from vpdrake.controllers.rapid.writer import (APPROACH_NAME, CAPTURE_NAME, MAIN_FILE, MODULE, NO_AXIS, RAMP,
+                                              SEVENTH_AXIS, TOOL_NAME, VELSET, accel_percent, rapid_from_plan)
 from vpdrake.controllers.urscript.reader import ProgramError, program_lines, program_text_error
 from vpdrake.planning.movej import MotionParams, move_time
 
 SPEED_FRACTION_LINE = re.compile(r"^  CONST num speed_fraction := (?P<value>[0-9.]+);(?:  !.*)?$")
 SF = "SPEED_FRACTION"
 AXES = ("rax_1", "rax_2", "rax_3", "rax_4", "rax_5", "rax_6")
+
+
+def axis_names(dof: int) -> tuple[str, ...]:
+    """RAPID's name of each chain joint: a 7-axis arm's seventh (the chain's third) is eax_a."""
+    return AXES if dof == 6 else AXES[:SEVENTH_AXIS] + ("eax_a",) + AXES[SEVENTH_AXIS:]
 TIME_TOLERANCE_S = 1e-9         # \T is printed with 12 decimals
 TEXT, STATEMENTS, MOTION = "program text", "statements", "speed and acceleration"
 TOOL, TARGETS = "tool and load", "targets, settle and capture"
@@ -82,17 +87,26 @@ def _statements_check(mod: Module, expected: Module) -> Check:
                                    "of kinds vpdrake writes")
 
 
-def _target(mod: Module, move: Statement) -> tuple[np.ndarray | None, str]:
-    """A MoveAbsJ's joints (6,) rad from its CONST jointtarget, or None and why not."""
+def _target(mod: Module, move: Statement, dof: int = 6) -> tuple[np.ndarray | None, str]:
+    """A MoveAbsJ's joints (dof,) rad from its CONST jointtarget (a 7-axis arm's seventh in eax_a), or None and
+    why not."""
     d = mod.declarations.get(move.name)
     v = d.value if d is not None else None
+    seventh = dof == 7
     ok = (d is not None and d.type == "JOINTTARGET" and isinstance(v, list) and len(v) == 2 and
           all(isinstance(p, list) and len(p) == 6 for p in v) and all(number(x) is not None for x in v[0]) and
-          all(x == 9e9 for x in v[1]))
+          all(x == NO_AXIS for x in v[1][seventh:]) and
+          (not seventh or (number(v[1][0]) is not None and v[1][0] != NO_AXIS)))
     if not ok:
         where = f"line {d.line}: {d.label}" if d is not None else f"line {move.line}: MoveAbsJ {move.label}"
+        if seventh:
+            return None, (f"{where} needs a jointtarget [[6 angles in degrees],[the seventh joint's angle, 9E9 x 5]] "
+                          "(eax_a: the arm's third joint)")
         return None, f"{where} needs a jointtarget [[6 angles in degrees],[9E9 x 6]] (no external axes)"
-    return np.radians(v[0]), ""
+    deg = np.asarray(v[0], dtype=float)
+    if seventh:
+        deg = np.insert(deg, SEVENTH_AXIS, float(v[1][0]))
+    return np.radians(deg), ""
 
 
 def _setup(mod: Module, kind: str) -> tuple[Statement | None, str]:
@@ -138,7 +152,7 @@ def _motion_check(mod: Module, config: CellConfig) -> tuple[Check, MotionParams 
         if v["zone"] != "FINE" or v["tool"] != TOOL_NAME.upper() or v["speed"] != APPROACH_NAME.upper():
             return Check(MOTION, False, f"line {s.line}: MoveAbsJ needs {APPROACH_NAME}, zone fine (the synchronised "
                                         f"profile does not blend) and {TOOL_NAME}"), None
-        q, _ = _target(mod, s)
+        q, _ = _target(mod, s, config.robot_model().dof)
         if q is None:
             return Check(MOTION, False, f"line {s.line}: MoveAbsJ {s.label} has no readable jointtarget"), None
         t_want = move_time(prev, q, cell) if prev is not None else 0.0
@@ -238,7 +252,7 @@ def _targets_check(mod: Module, doc: Mapping[str, Any], config: CellConfig) -> C
                                      "waypoints")
     for k, ((move, wait, cap), w) in enumerate(zip(seq, waypoints)):
         what = f"view {w['view']}" if w["kind"] == "view" else w["kind"]
-        q, why = _target(mod, move)
+        q, why = _target(mod, move, config.robot_model().dof)
         if q is None:
             return Check(TARGETS, False, why)
         dq = q - np.asarray(w["joints"], dtype=float)
@@ -247,7 +261,7 @@ def _targets_check(mod: Module, doc: Mapping[str, Any], config: CellConfig) -> C
             d = mod.declarations[move.name]
             return Check(TARGETS, False, f"line {d.line}: {d.label} (MoveAbsJ on line "
                                          f"{move.line}) is {dq[j]:+.4f} rad off plan.json's waypoint {k} ({what}) on "
-                                         f"{AXES[j]}")
+                                         f"{axis_names(len(q))[j]}")
         if w["kind"] == "view":
             if wait is None or not wait.value[0] or wait.value[1] < config.motion.settle_s * (1 - LIMIT_SLACK):
                 return Check(TARGETS, False, f"line {move.line}: {what} is not followed by WaitTime \\InPos of at "
@@ -267,13 +281,13 @@ def _targets_check(mod: Module, doc: Mapping[str, Any], config: CellConfig) -> C
     return Check(TARGETS, True, f"{len(seq)} targets as in plan.json; each of the {views} views settles and captures")
 
 
-def _run(mod: Module, params: MotionParams, fraction: float) -> ProgramRun:
+def _run(mod: Module, params: MotionParams, fraction: float, dof: int) -> ProgramRun:
     """The program's own run: its targets from the jointtargets, the timing its \\T states, its settle wait."""
     seq = _sequence(mod)
     wps, lines = [], []
     for k, (move, wait, cap) in enumerate(seq):
         kind = "home" if k in (0, len(seq) - 1) else ("view" if cap is not None else "via")
-        wps.append((kind, _target(mod, move)[0], int(cap.value[0]) if cap is not None else None, 0.0))
+        wps.append((kind, _target(mod, move, dof)[0], int(cap.value[0]) if cap is not None else None, 0.0))
         lines.append((move.line, wait.line if wait is not None else None, cap.line if cap is not None else None))
     return ProgramRun(wps, params, lines, fraction, MAIN_FILE)
 
@@ -298,7 +312,7 @@ def read_rapid(files: Mapping[str, bytes], doc: Mapping[str, Any], plan_text: st
     checks += [motion, _tool_check(mod, doc), _targets_check(mod, doc, config)]
     if not all(c.ok for c in checks[1:]) or params is None:
         return checks, None
-    return checks, _run(mod, params, fraction)
+    return checks, _run(mod, params, fraction, config.robot_model().dof)
 
 
 TURN_LINE = re.compile(r"^    VpTurnTable (?P<angle>-?[0-9]+\.[0-9]+);(?:  !.*)?$")

@@ -10,7 +10,7 @@ plan.json alone. The module declares:
   tensor I_F = R(aom) diag(ix, iy, iz) R(aom)^T, `load_axes`; a tensor diagonal in the flange axes
   keeps them, aom [1, 0, 0, 0]);
 - one CONST jointtarget per waypoint (robax in degrees, rax_1..rax_6 the arm's joints in plan.json's
-  order; extax 9E9, no external axes) and `vVpApproach` (speeddata);
+  order; extax 9E9, no external axes, but a 7-axis arm's third joint in eax_a) and `vVpApproach` (speeddata);
 - PROC main(): VelSet 100, 5000 and AccSet, then MoveAbsJ to every target with zone `fine`, and
   at each view `WaitTime \\InPos, settle` and the capture handshake (VpCapture).
 
@@ -110,6 +110,26 @@ def _list(values: Sequence[float]) -> str:
     return "[" + ",".join(fixed(v) for v in values) + "]"
 
 
+# ABB's 7-axis arm, the IRB 14000 YuMi, programs its seventh joint in the jointtarget's first external axis
+# eax_a: ABB numbers the arm's joints 1, 2, 7, 3, 4, 5, 6 from the body out, so ABB's joint 7 is the chain's third.
+SEVENTH_AXIS = 2          # the chain index of the joint a 7-axis arm's jointtarget holds in eax_a
+NO_AXIS = 9e9             # RAPID's value of an external axis that is not connected
+
+
+def jointtarget_axes(q: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+    """(robax rax_1..rax_6, extax eax_a..eax_f) in degrees of the joints q (6 or 7, rad, chain order)."""
+    deg = np.degrees(np.asarray(q, dtype=float))
+    ext = np.full(6, NO_AXIS)
+    if len(deg) == 7:
+        ext[0], deg = deg[SEVENTH_AXIS], np.delete(deg, SEVENTH_AXIS)
+    return deg, ext
+
+
+def _jointtarget(q: Sequence[float]) -> str:
+    rob, ext = jointtarget_axes(q)
+    return f"[{_list(rob)},[{','.join('9E9' if v == NO_AXIS else fixed(v) for v in ext)}]]"
+
+
 def _check_steps(steps: Sequence[ProgramStep]) -> None:
     check_steps(steps, "vpdrake's MoveAbsJ timing stops at every target (zone fine)")
 
@@ -184,9 +204,11 @@ def render_rapid(steps: Sequence[ProgramStep], *, config: CellConfig, params: Mo
         f"  PERS tooldata {TOOL_NAME} := [TRUE,[{_list(trans)},{_list(rot)}],{load}];",
         "  ! The approach to home from wherever the arm stands (untimed); the moves after it are timed (\\T).",
         f"  CONST speeddata {APPROACH_NAME} := [{','.join(scalar(v) for v in APPROACH_SPEED)}];",
-        "  ! Axis targets in degrees (rax_1..rax_6: the arm's joints in order; no external axes), home to home.",
-        *[f"  CONST jointtarget {name} := [{_list(np.degrees(s.joints))},[9E9,9E9,9E9,9E9,9E9,9E9]];"
-          for name, s in zip(names, steps)],
+        "  ! Axis targets in degrees (rax_1..rax_6: the arm's joints in order; no external axes), home to home."
+        if len(steps[0].joints) == 6 else
+        "  ! Axis targets in degrees (rax_1, rax_2, eax_a, rax_3..rax_6: the arm's joints in order, its seventh, the "
+        "third, in eax_a as ABB's YuMi), home to home.",
+        *[f"  CONST jointtarget {name} := {_jointtarget(s.joints)};" for name, s in zip(names, steps)],
         "",
         "  PROC main()",
         "    ! Each timed MoveAbsJ lasts its synchronised time at the cell's per-axis limits over speed_fraction;",
