@@ -109,7 +109,7 @@ def test_the_seventh_joint_turns_the_part_as_the_rotation_and_clears_the_arm(fla
 
 
 def test_a_turn_that_sweeps_the_part_into_the_arm_is_refused(tmp_path):
-    from vpdrake.setups.turntable import sweep_problem
+    from vpdrake.setups.turntable import clear_angles, sweep_problem
 
     # A 0.9 m bar along y on a table 0.5 m from the robot's base: turned 90 degrees it points into the base.
     path = tmp_path / "bar.obj"
@@ -119,6 +119,9 @@ def test_a_turn_that_sweeps_the_part_into_the_arm_is_refused(tmp_path):
     bar = load_workpiece(path, pose=(1.0, -0.6, top + 0.03, 0, 0, 0), table_z=top)
     setup = candidate_setups(bar, top, 1)[0]
     assert "turning the table from 0 to 90 deg" in sweep_problem(config, bar, load_sensor_spec(), setup, [0.0, 90.0])
+    # The fixture keeps the angles it can be turned to and names why the rest are dropped.
+    angles, why = clear_angles(config, bar, load_sensor_spec(), setup)
+    assert angles == [0] and "from 0 to 90 deg" in why
 
 
 def test_rotation_time_is_the_trapezoid_of_speed_and_acceleration():

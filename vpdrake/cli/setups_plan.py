@@ -80,6 +80,8 @@ def plan_over_setups(args: argparse.Namespace, config, workpiece, spec, out: Pat
                   f"coverage {sp.plan.coverage['total_area']:.4f} of the whole part alone")
     for s, why in mplan.refused:
         print(f"refused: {s.source}: {printable(why)}")
+    for _, why in mplan.dropped_angles:
+        print(f"turntable: {printable(why)}")
     turns = f" + {mplan.turntable_s:.1f} s of table turns" if turntable else ""
     print(f"total {mplan.total_s:.1f} s (robot cycles{turns} + {mplan.setup_change_s:g} s per re-fixture); how to "
           f"place the part: {printable(str(out / SHEET))}")

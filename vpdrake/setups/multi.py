@@ -60,6 +60,7 @@ class MultiSetupPlan:
     setup_change_s: float
     seconds: float
     turntable: object = None                # the cell's TurntableConfig where the plan turns the table
+    dropped_angles: tuple = ()              # (fixture, why): table angles a fixture cannot be turned to
 
     @property
     def fixtures(self) -> list[list[SetupPlan]]:
@@ -180,6 +181,8 @@ def plan_setups(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, cand
     say = progress or (lambda stage, done, total: None)
     refused: list[tuple[Setup, str]] = []
     placed: list[Setup] = []
+    fixture_angles: list[list[float]] = []   # with a turntable: each placed fixture's angles
+    notes: list[tuple[int, str]] = []        # with a turntable: (fixture, why some of its angles were dropped)
     if turntable:
         from vpdrake.setups import turntable as tt_setups
 
@@ -189,9 +192,15 @@ def plan_setups(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, cand
     for s in candidates:
         say("setups", len(placed) + len(refused), len(candidates))
         if turntable:
-            why = _placement_problem(config, workpiece, spec, s) or tt_setups.footprint_problem(s, workpiece, config) \
-                or tt_setups.sweep_problem(config, workpiece, spec, s, list(tt.angles()))
+            why = _placement_problem(config, workpiece, spec, s) or tt_setups.footprint_problem(s, workpiece, config)
+            angles, dropped = tt_setups.clear_angles(config, workpiece, spec, s) if not why else ([], "")
+            why = why or ("" if angles else dropped)
             turned = None if why else s
+            if turned is not None:
+                fixture_angles.append(angles)
+                if dropped:
+                    notes.append((len(placed) + 1, f"{s.source}: table angles "
+                                                   f"{[a for a in tt.angles() if a not in angles]} dropped: {dropped}"))
         elif search_yaw and s.source != "as given":
             turned, why = best_yaw(config, workpiece, spec, s)
         else:  # taken as it lies: only its placement is checked, no reach probed
@@ -213,7 +222,7 @@ def plan_setups(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, cand
     preps, cells = [], []
     # One cell per setup, or per (fixture, table angle): `fixture_of` maps a cell to its setup.
     views_of = [(i, None, s) for i, s in enumerate(placed)] if not turntable else \
-        [(c.fixture, c.angle_deg, c.setup) for i, s in enumerate(placed) for c in tt_setups.angle_cells(i, s, tt)]
+        [(c.fixture, c.angle_deg, c.setup) for i, s in enumerate(placed) for c in tt_setups.angle_cells(i, s, tt, fixture_angles[i])]
     for _, angle, s in views_of:
         cfg, wp = _placed(config, workpiece, s)
         rest_z = config.table.top_z if not turntable else tt_setups.support_z(config)
@@ -276,4 +285,4 @@ def plan_setups(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, cand
                "of_reachable_union": float(weights[covered & reach_all].sum() / weights[reach_all].sum())}
     return MultiSetupPlan(plans, refused, len(placed), int(sum(len(p.plan.views) for p in plans)), cover.bound,
                           cover.gap, figures, setup_change_s, time.perf_counter() - t0,
-                          tt if turntable else None)
+                          tt if turntable else None, tuple(notes))

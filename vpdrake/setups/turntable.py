@@ -51,9 +51,23 @@ def on_turntable(setup: Setup, workpiece: Workpiece, config: CellConfig) -> Setu
     return replace(setup, X_WP=X)
 
 
-def angle_cells(fixture: int, setup: Setup, turntable: TurntableConfig) -> list[AngleCell]:
-    """The fixture at each of the table's angles."""
-    return [AngleCell(fixture, a, replace(setup, X_WP=X_WP_at(turntable, setup.X_WP, a))) for a in turntable.angles()]
+def angle_cells(fixture: int, setup: Setup, turntable: TurntableConfig, angles: list[float]) -> list[AngleCell]:
+    """The fixture at each of the given table angles."""
+    return [AngleCell(fixture, a, replace(setup, X_WP=X_WP_at(turntable, setup.X_WP, a))) for a in angles]
+
+
+def clear_angles(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, setup: Setup) -> tuple[list[float], str]:
+    """The table's angles the fixture can be turned to with the arm at home, and why the others cannot ("" if all).
+
+    The table turns up from its home angle through the groups and back, so it sweeps the range up to its largest
+    angle: the angles before the first turn that brings the part into the arm are kept, the rest dropped."""
+    tt = require_turntable(config)
+    angles = list(tt.angles())
+    for k in range(1, len(angles) + 1):
+        why = sweep_problem(config, workpiece, spec, setup, angles[:k])
+        if why:
+            return angles[:k - 1], why
+    return angles, ""
 
 
 def footprint_problem(setup: Setup, workpiece: Workpiece, config: CellConfig) -> str:
