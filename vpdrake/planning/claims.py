@@ -140,7 +140,7 @@ def _sensor_checks(inp: VerifyInputs) -> list[Check]:
     if diff is not None:
         whose = f"{path.name}'s" + (" on plan.json's cell.sensor_mount" if config.sensor_mount is not None else "")
         return [Check("sensor", False, f"plan.json's sensor.{diff} is not {whose} (the TCP and the views are "
-                                       "planned with the file's sensor on the cell's mount)")]
+                                       "planned with them)")]
     diff = _first_difference(doc["program"].get("payload"), load_payload(spec).to_dict())
     if diff is not None:
         return [Check("sensor", False, f"plan.json's program.payload.{diff} is not the payload of {path.name} (its "
