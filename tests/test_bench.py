@@ -27,7 +27,9 @@ def test_bench_quick(tmp_path):
     assert r.returncode == 0, r.stderr
     res = json.loads(out.read_text())
     for key in ("machine", "env_discrete_steps_per_s", "env_continuous_steps_per_s_full_res",
-                "env_continuous_steps_per_s_seed_res", "coverage_update_speedup_vs_seed_method",
+                "env_continuous_steps_per_s_seed_res", "env_discrete_vs_bare_drake_gym", "env_bare_drake_gym_steps_per_s",
+                "env_continuous_vs_bare_render_full_res", "env_continuous_vs_bare_render_seed_res",
+                "coverage_update_speedup_vs_seed_method",
                 "visibility_views_per_s", "plan_seconds_default", "quality", "scaling"):
         assert key in res, key
     assert res["quality"] and res["scaling"]

@@ -132,3 +132,40 @@ def test_a_coverage_target_terminates_and_the_budget_truncates(prepared):
     check_env(env, skip_render_check=True)
     with pytest.raises(ValueError, match="coverage_target"):
         discrete_env_factory(prepared, budget=3, coverage_target=1.5)()
+
+
+def test_every_observation_entry_against_sets_of_samples():
+    """A random matrix (not a 32-sample multiple: the bitset's last word is partial), some samples not counted,
+    some in no region: after each step the observation is what Python sets of sample indices say."""
+    from vpdrake.rl.envs.discrete import DiscreteViewEnv, view_features
+    import scipy.sparse as sp
+
+    rng = np.random.default_rng(3)
+    n, m, regions, area = 203, 9, 4, 0.25
+    dense = rng.random((n, m)) < 0.3
+    count = rng.random(n) < 0.8
+    region = rng.integers(-1, regions, n)
+    poses = np.tile(np.eye(4), (m, 1, 1))
+    poses[:, :3, 3] = rng.uniform(-1, 1, (m, 3))
+    bounds = np.array([[-1.0, -1.0, -1.0], [1.0, 1.0, 1.0]])
+    env = DiscreteViewEnv(sp.csc_matrix(dense), area, count, region, regions, poses, bounds, budget=5)
+    layout = env.observation_layout
+    features = view_features(poses, bounds)
+    env.reset(seed=0)
+    counted = set(np.flatnonzero(count))
+    seen: set[int] = set()
+    for t, a in enumerate([4, 0, 1, 7, 2], start=1):
+        before = len(seen)
+        seen |= set(np.flatnonzero(dense[:, a])) & counted
+        obs, reward, term, trunc, info = env.step(a)
+        gain = (len(seen) - before) / len(counted)
+        assert reward == pytest.approx(gain, abs=1e-12) and info["coverage"] == pytest.approx(len(seen) / len(counted))
+        np.testing.assert_allclose(obs[layout["coverage"]], len(seen) / len(counted), atol=1e-6)
+        np.testing.assert_allclose(obs[layout["last_gain"]], gain, atol=1e-6)
+        np.testing.assert_allclose(obs[layout["budget_used"]], t / 5, atol=1e-6)
+        for key in ("view_position", "view_axis_z", "view_axis_x"):
+            np.testing.assert_allclose(obs[layout[key]], features[a][layout[key]], atol=1e-6)
+        for r in range(regions):
+            members = set(np.flatnonzero(region == r)) & counted
+            np.testing.assert_allclose(obs[layout["region_coverage"]][r], len(seen & members) / len(members), atol=1e-6)
+        assert term == (t == 5) and not trunc

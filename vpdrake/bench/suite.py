@@ -19,48 +19,6 @@ import numpy as np
 
 from vpdrake.bench.tables import bench_parts
 
-SEED_STEPS_PER_S = 3.0
-
-
-def _steps_per_s(env, act: Callable, seconds: float) -> float:
-    env.reset(seed=0)
-    env.step(act(env))
-    n, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        _, _, term, trunc, _ = env.step(act(env))
-        n += 1
-        if term or trunc:
-            env.reset()
-    return n / (time.perf_counter() - t0)
-
-
-def env_figures(seconds: float) -> dict:
-    """Discrete (cached matrix, run 16's grid on the flange) and continuous (rendered) steps per second."""
-    from vpdrake.cell.config import CellConfig
-    from vpdrake.rl.envs.continuous import ContinuousViewEnv
-    from vpdrake.rl.envs.factory import discrete_env_from_prepared
-    from vpdrake.mesh.workpieces import load_workpiece
-    from vpdrake.rl.candidate_pool import prepare_candidates
-    from vpdrake.cell.sensor import load_sensor_spec
-    from vpdrake.rl.experiments import candidate_set
-
-    wp, spec, config = load_workpiece("flange"), load_sensor_spec(), CellConfig()
-    rng = np.random.default_rng(0)
-    cands = candidate_set({"set": "seed-triangle", "step_x": 0.06, "step_y": 0.06, "eps": 0.05},
-                          wp.mesh_in_world().bounds)
-    env = discrete_env_from_prepared(prepare_candidates(config, wp, spec, cands), budget=10)
-    out = {"env_discrete_actions": int(env.action_space.n),
-           "env_discrete_steps_per_s": _steps_per_s(env, lambda e: int(rng.choice(np.flatnonzero(e.action_masks()))),
-                                                    seconds)}
-    for key, width in (("full_res", spec.width), ("seed_res", 256)):
-        cenv = ContinuousViewEnv(config, wp, spec, budget=5, occlusion_width=width)
-        out[f"env_continuous_steps_per_s_{key}"] = _steps_per_s(
-            cenv, lambda e: rng.uniform(-1, 1, 2).astype(np.float32), seconds)
-    for k in ("env_discrete_steps_per_s", "env_continuous_steps_per_s_full_res", "env_continuous_steps_per_s_seed_res"):
-        out[k.replace("steps_per_s", "ratio_to_seed")] = out[k] / SEED_STEPS_PER_S
-    return out
-
-
 def visibility_figures(n_views: int) -> dict:
     """Candidate views evaluated per second (robot rendered, all cores, no cache) on the default part."""
     from vpdrake.cell.config import CellConfig
@@ -388,7 +346,9 @@ def run(quick: bool = False, progress: Callable[[str], None] | None = None, mode
     say = progress or (lambda _: None)
     res: dict = {"machine": coverage_bench.machine(), "quick": quick, "stages": list(only)}
     if "env" in only:
-        say("environments")
+        from vpdrake.bench.env_rates import env_figures
+
+        say("environments beside bare DrakeGymEnv and bare renders")
         res.update(env_figures(2.0 if quick else 10.0))
     if "coverage" in only:
         say("coverage update vs the seed's voxel method")

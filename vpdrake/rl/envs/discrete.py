@@ -7,7 +7,7 @@ import numpy as np
 import scipy.sparse as sp
 from pydrake.gym import DrakeGymEnv
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder, EventStatus
+from pydrake.systems.framework import DiagramBuilder
 
 from vpdrake.rl.envs.cached_coverage import CachedCoverageSystem
 from vpdrake.rl.envs.common import BudgetSpec, Pictures, check_render_mode, env_metadata
@@ -85,16 +85,10 @@ class DiscreteViewEnv(BudgetSpec, Pictures, gymnasium.Env):
         builder.ExportOutput(self.coverage_system.GetOutputPort("reward"), "reward")
         builder.ExportOutput(self.coverage_system.GetOutputPort("coverage"), "coverage")
         diagram = builder.Build()
+        # No monitor: the budget is counted here (a monitor is a Python call at every Drake step; the episode's
+        # end is the env's decision either way).
         simulator = Simulator(diagram)
         system = self.coverage_system
-
-        def monitor(context):
-            sub = system.GetMyContextFromRoot(context)
-            if system.steps(sub) >= self.budget:
-                return EventStatus.ReachedTermination(system, "view budget used")
-            return EventStatus.Succeeded()
-
-        simulator.set_monitor(monitor)
         n_obs = system.obs_size
         self.observation_layout = observation_layout([
             ("view_position", 3), ("view_axis_z", 3), ("view_axis_x", 3), ("last_gain", 1), ("coverage", 1),
@@ -102,6 +96,7 @@ class DiscreteViewEnv(BudgetSpec, Pictures, gymnasium.Env):
         if self.observation_layout["budget_used"].stop != n_obs:
             raise AssertionError(f"observation layout covers {self.observation_layout['budget_used'].stop} "
                                  f"of the {n_obs} entries CachedCoverageSystem outputs")
+        self._coverage_index = self.observation_layout["coverage"].start
         self.observation_space = gymnasium.spaces.Box(-1.0, 1.0, shape=(n_obs,), dtype=np.float32)
         self.action_space = gymnasium.spaces.Discrete(m)
         self._drake = DrakeGymEnv(simulator, time_step=1.0,
@@ -139,16 +134,18 @@ class DiscreteViewEnv(BudgetSpec, Pictures, gymnasium.Env):
         return np.asarray(obs, dtype=np.float32), {"coverage": 0.0}
 
     def step(self, action):
-        a = np.asarray(action)
-        if a.size != 1 or not np.isfinite(a.astype(float)).all() or float(a) != int(a) or not 0 <= int(a) < self.action_space.n:
-            raise ValueError(f"action {action!r} is not a view index in [0, {self.action_space.n})")
-        a = int(a)
+        if isinstance(action, (int, np.integer)) and 0 <= action < self.action_space.n:
+            a = int(action)
+        else:
+            a = np.asarray(action)
+            if a.size != 1 or not np.isfinite(a.astype(float)).all() or float(a) != int(a) or not 0 <= int(a) < self.action_space.n:
+                raise ValueError(f"action {action!r} is not a view index in [0, {self.action_space.n})")
+            a = int(a)
         self._used[a] = True
-        obs, reward, terminated, truncated, _ = self._drake.step(np.array([float(a)]))
-        context = self._drake.simulator.get_context()
-        coverage = float(self._drake.simulator.get_system().GetOutputPort("coverage").Eval(context)[0])
+        obs, reward, _, _, _ = self._drake.step(np.array([float(a)]))
+        coverage = float(obs[self._coverage_index])
         info = {"coverage": coverage, "gain": float(reward), "view": a, "reachable": bool(self.reachable[a])}
-        terminated, truncated = episode_end(coverage, self.coverage_target, bool(terminated or truncated))
+        terminated, truncated = episode_end(coverage, self.coverage_target, len(self._taken) + 1 >= self.budget)
         self._taken.append(a)
         self._coverage = coverage
         if self._first_view is not None:
