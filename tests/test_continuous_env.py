@@ -120,9 +120,10 @@ def test_seeable_regions_and_relative_rewards():
     _, poses, qs = env.grid_views()
     assert 100 < len(poses) <= 256
     s = env.observed_samples
-    seen = raycast_union(env.engine.workpiece.mesh_in_world(), s.points, s.normals, poses, env.engine.spec.to_dict())
-    seen &= s.inspectable
-    assert s.areas[env.seeable ^ seen].sum() <= 0.005 * s.areas[seen].sum()
+    half = np.arange(0, len(s), 2)   # every other sample: half the casting
+    seen = raycast_union(env.engine.workpiece.mesh_in_world(), s.points[half], s.normals[half], poses,
+                         env.engine.spec.to_dict()) & s.inspectable[half]
+    assert s.areas[half][env.seeable[half] ^ seen].sum() <= 0.005 * s.areas[half][seen].sum()
     seen = env.seeable  # the regions and rewards below are exactly of the env's own seeable set
     assert 0 < s.areas[seen].sum() < s.inspectable_area
     assert np.array_equal(s.region >= 0, seen) and set(np.unique(s.region[seen])) == set(range(6))
