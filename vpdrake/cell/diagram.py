@@ -74,7 +74,7 @@ class CellHandles:
     workpiece_geometry: list = field(default_factory=list)
     table_geometry: list = field(default_factory=list)
     turntable_geometry: list = field(default_factory=list)   # the disc's visual and collision geometry
-    turntable_joint: object = None   # the seventh joint (RevoluteJoint) where populate_plant made one
+    turntable_joint: object = None   # the table's joint after the arm's (RevoluteJoint) where populate_plant made one
 
 
 def populate_plant(plant: MultibodyPlant, config: CellConfig, workpiece: Workpiece,
@@ -84,7 +84,7 @@ def populate_plant(plant: MultibodyPlant, config: CellConfig, workpiece: Workpie
 
     workpiece_visual=False leaves out the part's visual mesh (a plant that never renders or draws it);
     `bracket`: the sensor's mounting bracket too (default: on the robot only). A cell with a turntable gets
-    its disc; `turntable_joint`: the disc and the part on a revolute joint about the table's axis (a seventh
+    its disc; `turntable_joint`: the disc and the part on a revolute joint about the table's axis (one more
     position after the arm's, 0 = the part at its pose), else both welded where they are."""
     world = plant.world_body()
     friction = CoulombFriction(0.8, 0.6)

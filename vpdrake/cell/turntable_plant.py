@@ -1,4 +1,5 @@
-"""The cell with the turntable's angle as a seventh joint: the arm's six positions, then the table's.
+"""The cell with the turntable's angle as one more joint (the seventh of a 6-axis arm): the arm's positions, then
+the table's.
 
 The planning cells hold the table still (one cell per angle, the part placed at that angle); this plant
 moves it, for what happens while the table turns: the part sweeping past the parked arm and sensor.
@@ -29,7 +30,7 @@ class TurntablePlant:
     handles: object
 
     def set_positions(self, q: np.ndarray, angle_deg: float) -> None:
-        """The arm at q (6, rad) and the table turned angle_deg from the part's pose."""
+        """The arm at q (its joints, rad) and the table turned angle_deg from the part's pose."""
         p = self.plant.GetMyMutableContextFromRoot(self.context)
         self.plant.SetPositions(p, self.handles.robot, np.asarray(q, dtype=float))
         self.handles.turntable_joint.set_angle(p, math.radians(angle_deg))
