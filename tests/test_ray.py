@@ -169,6 +169,28 @@ def test_a_worker_killed_mid_build_leaves_the_matrix_as_one_machine_builds_it(ra
     assert np.array_equal(got.indptr, expected.indptr) and np.array_equal(got.indices, expected.indices)
     assert expected.nnz > 0
     assert [d for d, _ in reports] == list(range(0, 97, 8)) and {n for _, n in reports} == {96}
+    # Column by column against the tests' own ray caster (tests/independent_checks.py: the cube and the cell's
+    # table as trimesh boxes, the sensor file's pinhole and incidence), for the views whose cameras are both
+    # above the table top: a camera inside the table is a pose no arm takes (the engine, which ignores what
+    # lies within the clipping distance of a camera, sees the part through the table from 0.5 mm below it).
+    from independent_checks import camera_centres, raycast_seen
+
+    t = engine.config.table
+    table = trimesh.creation.box((*t.size_xy, t.thickness))
+    table.apply_translation([*t.center_xy, t.top_z - t.thickness / 2])
+    s, sensor = engine.samples, engine.spec.to_dict()
+    above = np.array([min(c[2] for c in camera_centres(X, sensor, engine.camera_model)) > t.top_z for X in poses])
+    assert above.sum() >= 60
+    ref = raycast_seen(trimesh.util.concatenate([engine.workpiece.mesh_in_world(), table]), s.points, s.normals,
+                       poses[above], sensor, engine.camera_model)
+    differ = 0
+    for j, expected in zip(np.flatnonzero(above), ref):
+        col = np.zeros(len(s), dtype=bool)
+        col[got.indices[got.indptr[j]:got.indptr[j + 1]]] = True
+        n = int((col ^ expected).sum())
+        assert n <= 3 + 0.02 * expected.sum(), (j, n, int(expected.sum()))
+        differ += n
+    assert ref.sum() > 60 * 200 and differ <= 0.005 * ref.sum()
 
 
 def test_a_cluster_address_that_answers_nothing_is_one_line(tmp_path):
