@@ -92,7 +92,7 @@ def test_cell_view_writes_images_and_point_cloud(tmp_path):
 
 
 def test_score_reports_every_pose_and_normalisation(tmp_path):
-    from vpdrake.exports.poses_csv import write_poses_csv
+    from vpdrake.views.poses_csv import write_poses_csv
     from vpdrake.mesh.workpieces import load_workpiece
     from vpdrake.views.reachability import default_view_of_part
     from vpdrake.cell.sensor import load_sensor_spec

@@ -20,7 +20,7 @@ from scipy.spatial.transform import Rotation
 from vpdrake.util.errors import VpdrakeError
 from vpdrake.exports import mcap_log
 from vpdrake.exports.mcap_log import write_mcap_log
-from vpdrake.exports.poses_csv import R_ES, read_poses_csv, write_poses_csv
+from vpdrake.views.poses_csv import R_ES, read_poses_csv, write_poses_csv
 from vpdrake.cell.config import CaptureConfig, CellConfig, cell_config_from_dict
 from vpdrake.cell.sensor_mount import Payload
 from vpdrake.controllers.urscript.writer import (ProgramHeader, ProgramStep, parse_urscript, pose_vector, render_urscript,

@@ -24,7 +24,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from vpdrake.cli.progress import stage_progress
     from vpdrake.coverage.scoring import score_poses
-    from vpdrake.exports.poses_csv import read_poses_csv
+    from vpdrake.views.poses_csv import read_poses_csv
     from vpdrake.planning.pipeline import prepare
 
     poses = read_poses_csv(args.poses, convention=args.convention)

@@ -4,6 +4,6 @@ The robot programs themselves are written by the controller plug-ins (vpdrake.co
 """
 
 from vpdrake.exports.mcap_log import write_mcap_log
-from vpdrake.exports.poses_csv import read_poses_csv, write_poses_csv
+from vpdrake.views.poses_csv import read_poses_csv, write_poses_csv
 
 __all__ = ["read_poses_csv", "write_mcap_log", "write_poses_csv"]

@@ -21,7 +21,7 @@ from scipy.spatial.transform import Rotation
 
 from vpdrake import __version__
 from vpdrake.exports.mcap_log import write_plan_log
-from vpdrake.exports.poses_csv import write_poses_csv
+from vpdrake.views.poses_csv import write_poses_csv
 from vpdrake.exports.report_png import ReportJob, write_report_png
 from vpdrake.schemas import PLAN_SCHEMA_VERSION
 from vpdrake.util.atomic import replace_folder

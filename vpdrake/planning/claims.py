@@ -192,7 +192,7 @@ def _view_poses(run: ProgramRun, inp: VerifyInputs) -> Check:
     from scipy.spatial.transform import Rotation
 
     from vpdrake.cell.sensor import DEFAULT_SENSOR_FILE, load_sensor_spec
-    from vpdrake.exports.poses_csv import read_poses_csv
+    from vpdrake.views.poses_csv import read_poses_csv
     from vpdrake.mesh.workpieces import pose_to_matrix
 
     doc, config = inp.doc, inp.config

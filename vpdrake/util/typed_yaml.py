@@ -145,7 +145,10 @@ def yaml_problem(e: yaml.YAMLError) -> str:
 
 
 def _refuse_repeats(node: yaml.Node, where: str, path: str = "") -> None:
-    """VpdrakeError for the first mapping of the document that gives one key twice."""
+    """VpdrakeError for the first mapping of the document that gives one key twice.
+
+    A file that is a list (a batch catalogue, setups.yaml) names its items "entry 1", "entry 2", ... as the
+    rest of their messages do; a list inside a mapping names its items key[0], key[1], ... as the schema does."""
     if isinstance(node, yaml.MappingNode):
         seen: set[tuple[str, str]] = set()
         for key_node, value_node in node.value:
@@ -158,7 +161,10 @@ def _refuse_repeats(node: yaml.Node, where: str, path: str = "") -> None:
                 _refuse_repeats(value_node, where, name + ".")
     elif isinstance(node, yaml.SequenceNode):
         for i, item in enumerate(node.value):
-            _refuse_repeats(item, where, f"{path[:-1]}[{i}]." if path else f"[{i}].")
+            if path:
+                _refuse_repeats(item, where, f"{path[:-1]}[{i}].")
+            else:
+                _refuse_repeats(item, f"{where}: entry {i + 1}")
 
 
 def read_yaml(path: str | Path, where: str | None = None) -> Any:
