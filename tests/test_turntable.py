@@ -313,3 +313,20 @@ def test_the_seventh_joint_renders_the_part_as_the_cell_at_that_angle(flange_on_
     # And the joint does turn it: the image at the fixture's own pose differs.
     assert np.abs(_depth(replace(config, workpiece_pose=tuple(home.pose_xyzrpy)), home, spec, X_WC, 0.0)[on_part]
                   - at_angle[on_part]).max() > 0.01
+
+
+def test_a_turntable_json_whose_angle_was_edited_is_refused_even_with_its_program_rewritten(turntable_plan, tmp_path):
+    from vpdrake.setups.turntable_program import DOC, write_program
+
+    out, _ = turntable_plan
+    folder = tmp_path / "flange"
+    shutil.copytree(out, folder)
+    doc = json.loads((folder / "setup_1" / DOC).read_text())
+    doc["groups"][1]["angle_deg"] = 90.0
+    doc["turntable_s"] = sum(s for _, _, s in turn_sequence(_cell().turntable, [0.0, 90.0]))
+    text = json.dumps(doc, indent=2) + "\n"
+    (folder / "setup_1" / DOC).write_text(text)
+    write_program(folder / "setup_1", doc, text)      # the program and its turns agree with the edit
+    v = subprocess.run(CLI + ["verify", str(folder)], capture_output=True, text=True, timeout=1200)
+    assert v.returncode == 1
+    assert "FAILED: turntable angles: table_180: its part pose" in v.stdout, v.stdout[-2000:]

@@ -119,7 +119,8 @@ def check_program(folder: Path, doc: Mapping[str, Any], text: str, cell=None) ->
     for name, data in files.items():
         c = text_check(program_lines(data), expected[name].split("\n")[:-1], fraction)
         checks.append(Check(f"turntable program ({folder.name}/{name})", c.ok,
-                            c.detail.replace("plan.json", f"{DOC} and its groups' plan.json")))
+                            c.detail.replace("for this plan.json", f"for this {DOC} and its groups' plan.json")
+                            .replace("for plan.json", f"for {DOC} and its groups' plan.json")))
     # The turns as the controller runs them: the angles the program commands, the cell's speed and acceleration.
     config = cell if cell is not None else cell_config_from_dict(group_docs(folder, doc)[0][0]["cell"])
     tt = config.turntable

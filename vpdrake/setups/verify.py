@@ -97,6 +97,7 @@ def _turntable_setup(folder: Path, entry: dict, progress, cell) -> list[tuple[in
         result, _ = verify_program(program, progress, cell=cell)
         out.append((k, result))
     checks, turn_s = check_program(setup_dir, tdoc, text, cell)
+    checks.append(_angles_check(setup_dir, entry, tdoc))
     replayed = [r.cycle_s for _, r in out]
     if turn_s is None or any(c is None for c in replayed):
         checks.append(Check("turntable cycle", False, "a group did not replay or the turns are unreadable"))
@@ -111,3 +112,27 @@ def _turntable_setup(folder: Path, entry: dict, progress, cell) -> list[tuple[in
     last = out[-1][1]
     out[-1] = (k, replace(last, checks=[*last.checks, *checks]))
     return out
+
+
+def _angles_check(setup_dir: Path, entry: dict, tdoc: dict) -> Check:
+    """Each group's part pose (its plan.json, replayed) is the fixture's pose at the table's home angle turned by
+    the group's angle about the axis, and turntable.json's table is the groups' cell's."""
+    import json
+
+    from vpdrake.cell.config import cell_config_from_dict
+    from vpdrake.cell.turntable import TurntableConfig, X_WP_at
+    from vpdrake.util.typed_yaml import from_data
+
+    X_home = np.asarray(entry["X_WP"], dtype=float)
+    for g in tdoc["groups"]:
+        doc = json.loads((setup_dir / str(g["folder"]) / "plan.json").read_text(encoding="utf-8"))
+        tt = cell_config_from_dict(doc["cell"]).turntable
+        if tt is None or tt != from_data(tdoc["turntable"], TurntableConfig, "turntable.json turntable"):
+            return Check("turntable angles", False, f"{g['folder']}: its cell's turntable is not turntable.json's")
+        want = X_WP_at(tt, X_home, float(g["angle_deg"]))
+        err = float(np.abs(np.asarray(doc["setup"]["X_WP"], dtype=float) - want).max())
+        if err > 1e-9:
+            return Check("turntable angles", False, f"{g['folder']}: its part pose is {err:.3g} off the fixture's "
+                                                    f"turned by {g['angle_deg']:g} deg (plan.json X_WP)")
+    return Check("turntable angles", True, f"{len(tdoc['groups'])} groups: each part pose is the fixture's turned by "
+                                           "its angle about the table's axis")
