@@ -38,14 +38,15 @@ def plan_over_setups(args: argparse.Namespace, config, workpiece, spec, out: Pat
     turntable = getattr(args, "turntable", False)
     # --turntable alone: the part as given, one fixture on the table.
     kind, count, path = parse_setups(args.setups) if args.setups is not None else ("given", 1, None)
+    flag = "--setups" if args.setups is not None else "--turntable"
     if turntable:
         from vpdrake.setups.turntable import require_turntable
 
         require_turntable(config)
     if policy is not None or args.planner not in ("greedy", "ilp"):
-        raise VpdrakeError("--setups plans with greedy or ilp; a policy or the generalist plans one setup")
+        raise VpdrakeError(f"{flag} plans with greedy or ilp; a policy or the generalist plans one setup")
     if args.views is not None:
-        raise VpdrakeError("--setups plans the fewest views reaching --coverage; --views does not apply")
+        raise VpdrakeError(f"{flag} plans the fewest views reaching --coverage; --views does not apply")
     if kind == "file":
         candidates = load_setups_file(path, workpiece, config.table.top_z)
     elif kind == "given":
