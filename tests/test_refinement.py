@@ -169,3 +169,20 @@ def test_the_rounds_go_on_below_each_cover_they_find(monkeypatch):
     wider, best = refinement.refine_around(_toy_pool(base, 12), w, SimpleNamespace(views=np.arange(4)), 12.0,
                                            rounds=2, budget=TimeBudget(1.0))
     assert sorted(best) == [0, 1, 2, 3] and 1 <= len(revealed) <= 2
+
+
+def test_the_area_basis_is_the_same_whatever_candidate_set_plans(flange):
+    """Planning from the surface, its columns hold the reachable union; planning from another set (here three of the
+    surface's own reachable views, as a learned planner's would be), the surface views are tested only on what the
+    union lacks and get no columns. The basis is the same sample by sample, and the pool is the other set's."""
+    from vpdrake.views.candidates import CandidateSet
+
+    full = prepare(*flange)
+    picked = full.pool_index[[0, len(full.pool_index) // 2, -1]]
+    few = CandidateSet("three", full.candidates.poses[picked], tuple(f"view {i}" for i in picked))
+    other = prepare(*flange, candidates=few)
+    assert np.array_equal(other.basis.reachable, full.basis.reachable)
+    assert np.array_equal(other.basis.measurable, full.basis.measurable)
+    assert full.basis.reachable.sum() > 0.5 * full.engine.samples.inspectable.sum()
+    assert other.pool_matrix.shape == (len(full.engine.samples), len(other.pool_index))
+    assert list(other.pool_index) == [0, 1, 2]

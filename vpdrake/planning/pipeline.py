@@ -10,6 +10,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
+import scipy.sparse as sp
 
 from vpdrake.views.candidates import CandidateSet, seed_grid, seed_random, surface_views
 from vpdrake.cell.config import CellConfig
@@ -125,30 +126,36 @@ def _prepare(engine: CoverageEngine, checker: ReachabilityChecker, ref, surface:
     dof = checker.robot.dof
     joints = lambda reaches, idx: np.array([reaches[i].q for i in idx]).reshape(-1, dof)  # noqa: E731
     ref_ok, surf_ok, pool_index = ok(ref_reach), ok(surf_reach), ok(cand_reach)
-    # The planner's columns: the reachable surface and (another set's) candidate views with the robot.
-    blocks = [(surface.poses[surf_ok], joints(surf_reach, surf_ok))]
-    if cand is not surface:
-        blocks.append((cand.poses[pool_index], joints(cand_reach, pool_index)))
+    # The planner's columns: the reachable candidate views with the robot (the surface's, or another set's).
+    pool_poses, pool_joints = ((surface.poses[surf_ok], joints(surf_reach, surf_ok)) if cand is surface
+                               else (cand.poses[pool_index], joints(cand_reach, pool_index)))
     cb = (lambda d, n: progress("visibility", d, n)) if progress else None
-    V = build_visibility_matrix(engine, np.concatenate([b[0] for b in blocks]),
-                                np.concatenate([b[1] for b in blocks]), progress=cb, **build).matrix
+    V = (build_visibility_matrix(engine, pool_poses, pool_joints, progress=cb, **build).matrix if len(pool_poses)
+         else sp.csc_matrix((len(engine.samples), 0)))
     # The area basis needs only unions of what the reference views measure, so each of them is tested on
     # what the union does not hold yet: reachable = the reference views with the robot and the surface
     # views; measurable = that and the reference views with the sensor alone. Inspectable samples only.
+    # Where another set plans (a policy's ten views), the surface views count in the union alone, so they
+    # cost what they add, not a column each.
     insp = engine.samples.inspectable
-    n_surf, n_basis = len(surf_ok), len(ref_ok) + len(ref)
+    n_surf_union = 0 if cand is surface else len(surf_ok)
+    n_basis = n_surf_union + len(ref_ok) + len(ref)
 
-    def basis_progress(start: int):  # both unions as one stage
+    def basis_progress(start: int):  # the unions as one stage
         return (lambda d, n: progress("area basis", start + d, n_basis)) if progress else None
 
-    reachable = measured_union(engine, ref.poses[ref_ok], joints(ref_reach, ref_ok),
-                               (np.asarray(V[:, :n_surf].sum(axis=1)).ravel() > 0) | ~insp,
-                               progress=basis_progress(0), **build) & insp
-    measurable = measured_union(engine, ref.poses, None, reachable | ~insp, progress=basis_progress(len(ref_ok)),
-                                **build) & insp
+    if cand is surface:
+        seen = (np.asarray(V.sum(axis=1)).ravel() > 0) | ~insp
+    else:
+        seen = measured_union(engine, surface.poses[surf_ok], joints(surf_reach, surf_ok), ~insp,
+                              progress=basis_progress(0), **build)
+    reachable = measured_union(engine, ref.poses[ref_ok], joints(ref_reach, ref_ok), seen,
+                               progress=basis_progress(n_surf_union), **build) & insp
+    measurable = measured_union(engine, ref.poses, None, reachable | ~insp,
+                                progress=basis_progress(n_surf_union + len(ref_ok)), **build) & insp
     t2 = time.perf_counter()
     basis = AreaBasis(engine.samples, measurable, reachable)
-    pool = V[:, :n_surf] if cand is surface else V[:, n_surf:]
+    pool = V
     pending = tuple(surf_pending[i] for i in pool_index) if cand is surface and surf_pending else ()
     return Prepared(engine, checker, basis, cand, count_reasons(cand_reach), pool_index,
                     [cand_reach[i] for i in pool_index], pool.tocsc(),

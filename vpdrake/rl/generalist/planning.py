@@ -67,17 +67,40 @@ def load_model(model: str | Path, trust: bool = False):
     return load_model_sha256(model, trust)[0]
 
 
+class InferenceOnlyOptimizer:
+    """What a loaded policy holds as its optimizer: no state, no steps (SB3 restores the saved state into it)."""
+
+    def __init__(self, params, **kwargs) -> None:
+        self.param_groups: list = []
+
+    def load_state_dict(self, state: dict, **kwargs) -> None:
+        pass
+
+    def state_dict(self) -> dict:
+        return {}
+
+    def zero_grad(self, set_to_none: bool = True) -> None:
+        pass
+
+    def step(self, closure=None) -> None:
+        raise RuntimeError("this policy was loaded for rollouts: load it with MaskablePPO.load to train it")
+
+
 def load_model_sha256(model: str | Path, trust: bool = False):
     """load_model's policy and the sha256 of the very bytes it was loaded from."""
     import torch
     from sb3_contrib import MaskablePPO
+    from stable_baselines3.common.save_util import load_from_zip_file
 
     from vpdrake.rl.model_safety import read_model
 
     checked = read_model(model_file(model), trust)
     torch.set_num_threads(1)
     try:
-        policy = MaskablePPO.load(checked.stream(), device="cpu")
+        data, _, _ = load_from_zip_file(checked.stream(), device="cpu", load_data=True)
+        # A rollout never steps the optimizer; torch's Optimizer imports torch._dynamo on first use (seconds).
+        kwargs = {**(data.get("policy_kwargs") or {}), "optimizer_class": InferenceOnlyOptimizer}
+        policy = MaskablePPO.load(checked.stream(), device="cpu", custom_objects={"policy_kwargs": kwargs})
     except Exception as e:  # SB3 raises many types for a corrupt or foreign archive
         raise VpdrakeError(f"{checked.path} could not be loaded as a generalist (MaskablePPO) model "
                            f"({type(e).__name__}); pass a model.zip `vpdrake train generalist-...` wrote") from None
