@@ -19,8 +19,10 @@ upper_deg: [360.0, 360.0, 180.0, 360.0, 360.0, 360.0]
 speed_deg_s: [180.0, 180.0, 180.0, 360.0, 360.0, 360.0]
 # UR publishes no joint acceleration limits; MoveIt's UR configurations plan with 5 rad/s^2.
 accel_rad_s2: [5.0, 5.0, 5.0, 5.0, 5.0, 5.0]
-# Upper arm straight up, forearm horizontal, flange pointing down: far from singularities.
-home_deg: [0.0, -90.0, 90.0, -90.0, -90.0, 0.0]
+# Upper arm straight up, forearm raised 45 deg, flange pointing down: far from singularities. Not the family's
+# forearm-horizontal home: there the UR3e's flange is 0.30 m above its base plate and the N35, 0.34 m off the
+# flange, would be 47 mm into the table (tests/test_arm_home.py); raised, the housing clears it by 0.1 m.
+home_deg: [0.0, -90.0, 45.0, -45.0, -90.0, 0.0]
 reach_m: 0.5
 payload_kg: 3.0
 links: {base: base_link, flange: tool0, wrist: wrist_3_link}

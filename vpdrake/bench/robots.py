@@ -47,12 +47,12 @@ def robot_row(robot: str, part: str, folder: Path, timeout: float = 1800.0) -> d
     return row
 
 
-def robot_figures(part: str = "bracket") -> dict:
-    """robot_row for every bundled arm; {"part", "rows", "table"} (the table in markdown)."""
+def robot_figures(part: str = "bracket", names: list[str] | None = None) -> dict:
+    """robot_row for every bundled arm (or those `names`); {"part", "rows", "table"} (the table in markdown)."""
     from vpdrake.robot import robot_names
 
     with tempfile.TemporaryDirectory() as tmp:
-        rows = [robot_row(name, part, Path(tmp)) for name in robot_names()]
+        rows = [robot_row(name, part, Path(tmp)) for name in (names or robot_names())]
     cells = []
     for r in rows:
         if not r["ok"]:
@@ -63,3 +63,25 @@ def robot_figures(part: str = "bracket") -> dict:
                       f"{r['coverage_reachable']:.4f}", f"{r['cycle_s']:.2f}", "ok" if r["verified"] else "FAILED",
                       f"{r['plan_s']:.0f}"))
     return {"part": part, "rows": rows, "table": markdown_table(COLUMNS, cells)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`python -m vpdrake.bench.robots [NAME ...]`: the table for those bundled arms (default: all)."""
+    import argparse
+
+    from vpdrake.robot import robot_names
+
+    parser = argparse.ArgumentParser(prog="python -m vpdrake.bench.robots", description=__doc__.splitlines()[0])
+    parser.add_argument("names", nargs="*", metavar="NAME", help="bundled arms (default: every one)")
+    parser.add_argument("--part", default="bracket", help="the part to plan (default bracket)")
+    args = parser.parse_args(argv)
+    unknown = sorted(set(args.names) - set(robot_names()))
+    if unknown:
+        print(f"unknown robot {unknown[0]!r}: bundled robots are {', '.join(robot_names())}", file=sys.stderr)
+        return 2
+    print(robot_figures(args.part, args.names or None)["table"])
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -18,6 +18,7 @@ import numpy as np
 from vpdrake.planning.movej import MotionParams, Timeline, move_time, program_timeline
 from vpdrake.planning.sequencing import Sequence, order_views, turn_variants
 from vpdrake.planning.time_budget import TimeBudget
+from vpdrake.util.errors import VpdrakeError
 
 CLEARANCE_STEP_RAD = 0.05
 BLEND_STEP_S = 0.004      # s between samples of a blend's rounded corner (<= 0.01 rad at the cell's speed)
@@ -156,6 +157,8 @@ def connect(checker, qa: np.ndarray, qb: np.ndarray, params: MotionParams, *, se
     qa, qb = np.asarray(qa, dtype=float), np.asarray(qb, dtype=float)
     if checker.edge_free(qa, qb):
         return []
+    if not (checker.is_free(qa) and checker.is_free(qb)):
+        return None  # no path starts or ends in collision: searching would only spend the connect budget
     if tuple(qb) < tuple(qa):  # plan every move in one direction, so b -> a is a -> b reversed
         back = connect(checker, qb, qa, params, seed=seed, restarts=restarts, time_limit=time_limit)
         return None if back is None else back[::-1]
@@ -181,6 +184,44 @@ def connect(checker, qa: np.ndarray, qb: np.ndarray, params: MotionParams, *, se
         if not best_key[0]:
             break
     return best
+
+
+def contacts(checker, q: np.ndarray) -> list[tuple[str, str, float]]:
+    """(geometry, geometry, signed distance m) of each pair the checker counts as a collision at q (nearer than
+    its margin and not filtered by it), nearest first: Drake's SceneGraph query on the checker's own cell."""
+    diagram = checker.robot_diagram
+    plant, scene_graph = diagram.plant(), diagram.scene_graph()
+    context = diagram.CreateDefaultContext()
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(context), np.asarray(q, dtype=float))
+    query = scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(context))
+    inspector = query.inspector()
+    out = []
+    for p in query.ComputeSignedDistancePairwiseClosestPoints(checker.margin):
+        a, b = (plant.GetBodyFromFrameId(inspector.GetFrameId(g)) for g in (p.id_A, p.id_B))
+        if p.distance < checker.margin and not checker.checker.IsCollisionFilteredBetween(a, b):
+            name_a, name_b = (inspector.GetName(g).split("::")[-1].removesuffix("_collision") for g in (p.id_A, p.id_B))
+            out.append((name_a, name_b, float(p.distance)))
+    return sorted(out, key=lambda c: c[2])
+
+
+def check_home_free(checker, q_home: np.ndarray) -> None:
+    """VpdrakeError naming the nearest contact where the arm's home collides in the cell (with the sensor mounted).
+
+    Every program starts and ends at home, so no plan exists then; without this check the ordering would spend
+    its whole connect budget on moves that cannot start (a small arm's flange-down home can put the sensor into
+    the table).
+    """
+    if checker.is_free(q_home):
+        return
+    found = contacts(checker, q_home)
+    what = (f"{found[0][0]} and {found[0][1]} " + (f"overlap by {-1000 * found[0][2]:.1f} mm" if found[0][2] < 0
+            else f"are {1000 * found[0][2]:.1f} mm apart (cell margin {1000 * checker.margin:.0f} mm)")
+            if found else "it collides")
+    robot = checker.robot
+    raise VpdrakeError(f"the arm's home {np.round(np.degrees(q_home), 1).tolist()} deg collides in this cell ({what}); "
+                       f"every program starts and ends there: give {robot.label} a home clear of the table, the part "
+                       "and itself with the sensor mounted (home_deg in its robot.yaml, or in the cell file's "
+                       "robot: {urdf: ..., home_deg: [...]})")
 
 
 def path_clearance(checker, qs: list[np.ndarray], step: float = CLEARANCE_STEP_RAD) -> float:
@@ -307,6 +348,7 @@ def order_and_connect(checker, q_home: np.ndarray, branches: list[np.ndarray], p
     unplanned count as without path, so such a plan fails in bounded time.
     """
     q_home = np.asarray(q_home, dtype=float)
+    check_home_free(checker, q_home)
     lo, hi = checker.robot.lower, checker.robot.upper
     branches = [turn_variants(b, lo, hi) for b in branches]
     cache: dict = {} if vias is None else vias
