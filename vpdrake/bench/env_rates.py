@@ -4,8 +4,9 @@ The absolute rate moves with the machine and whatever runs beside it (20 % betwe
 env is reported as a ratio to a baseline that shares its fixed costs: the discrete env to a bare
 `DrakeGymEnv` over a trivial Drake system with the same ports and spaces (what Drake's adapter costs by
 itself), the continuous env to bare renders of the same cell's cameras (what rendering costs by itself).
-The two sides run in alternating rounds and the ratio is the median of the rounds' ratios, so a burst of
-load beside the bench touches both sides alike. Only the env's own calls are timed, not the agent's choice.
+The two sides run in alternating rounds; each side's rate is its best round and the ratio is theirs (the
+median of the rounds' ratios is printed beside it: under load, a Python-heavy step suffers more than a bare
+one). Only the env's own calls are timed, not the agent's choice.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from collections.abc import Callable
 import numpy as np
 
 SEED_STEPS_PER_S = 3.0  # the seed paper's published training rate
-ROUNDS = 5
+ROUNDS = 7
 
 
 def bare_drake_gym_env(num_obs: int, num_actions: int):
@@ -68,13 +69,14 @@ def step_rate(env, act: Callable, seconds: float, budget: int) -> float:
 
 
 def paired(rate_a: Callable[[float], float], rate_b: Callable[[float], float], seconds: float) -> dict:
-    """Alternating rounds of two rate measurements: each side's median rate and the median of a / b."""
+    """Alternating rounds of two rate measurements: each side's best round (timeit's practice: the fastest round
+    is the one load disturbed least), their ratio b / a, and the median of the rounds' ratios beside it."""
     a, b = [], []
     for _ in range(ROUNDS):
         a.append(rate_a(seconds / ROUNDS))
         b.append(rate_b(seconds / ROUNDS))
-    return {"a": float(np.median(a)), "b": float(np.median(b)),
-            "ratio_b_to_a": float(np.median(np.array(b) / np.array(a)))}
+    return {"a": max(a), "b": max(b), "ratio_b_to_a": max(b) / max(a),
+            "median_ratio_b_to_a": float(np.median(np.array(b) / np.array(a)))}
 
 
 def bare_render_rate(env, seconds: float) -> float:
@@ -125,7 +127,8 @@ def env_figures(seconds: float) -> dict:
     any_view = lambda e: np.array([float(rng.integers(m))])  # noqa: E731
     d = paired(lambda s: step_rate(env, pick, s, budget), lambda s: step_rate(bare, any_view, s, budget), seconds)
     out = {"env_discrete_actions": m, "env_discrete_steps_per_s": d["a"], "env_bare_drake_gym_steps_per_s": d["b"],
-           "env_discrete_vs_bare_drake_gym": d["ratio_b_to_a"]}
+           "env_discrete_vs_bare_drake_gym": d["ratio_b_to_a"],
+           "env_discrete_vs_bare_drake_gym_median": d["median_ratio_b_to_a"]}
     for key, width in (("full_res", spec.width), ("seed_res", 256)):
         cenv = ContinuousViewEnv(config, wp, spec, budget=5, occlusion_width=width)
         move = lambda e: rng.uniform(-1, 1, 2).astype(np.float32)  # noqa: E731
@@ -133,6 +136,7 @@ def env_figures(seconds: float) -> dict:
         out[f"env_continuous_steps_per_s_{key}"] = c["a"]
         out[f"env_bare_render_per_s_{key}"] = c["b"]
         out[f"env_continuous_vs_bare_render_{key}"] = c["ratio_b_to_a"]
+        out[f"env_continuous_vs_bare_render_{key}_median"] = c["median_ratio_b_to_a"]
     for k in ("env_discrete_steps_per_s", "env_continuous_steps_per_s_full_res", "env_continuous_steps_per_s_seed_res"):
         out[k.replace("steps_per_s", "ratio_to_seed")] = out[k] / SEED_STEPS_PER_S
     return out
