@@ -252,11 +252,12 @@ class SampleBuckets:
         run_start = np.repeat(self.starts[idx] - np.cumsum(counts) + counts, counts)
         return np.sort(self.order[run_start + np.arange(int(counts.sum()))])
 
-    def unoccluded(self, X_WCs: list[np.ndarray],
-                   skip: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+    def unoccluded(self, X_WCs: list[np.ndarray], skip: np.ndarray | None = None,
+                   groups: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
         """The samples every camera would measure with nothing in the way (frustum, depth range, incidence),
         sorted; also their positions in the first camera's frame (3, m) and each camera's shift from it in
-        that frame. `skip` (n,): samples left untested.
+        that frame. `skip` (n,): samples left untested; `groups`: the groups that may hold a sample outside `skip`
+        (a superset will do; default: found from `skip`, which costs a pass over every sample).
 
         The cameras differ by a translation only (`camera_poses`), so the samples are brought into the
         first camera's frame once and into the others' by a shift.
@@ -264,7 +265,7 @@ class SampleBuckets:
         if skip is None:
             cand = self.candidates(X_WCs)
         else:
-            cand = self.candidates(X_WCs, self.groups_with(~skip))
+            cand = self.candidates(X_WCs, self.groups_with(~skip) if groups is None else groups)
             cand = cand[~skip[cand]]
         R, t0 = X_WCs[0][:3, :3], X_WCs[0][:3, 3]
         # Rows x, y, z (contiguous, the tests' layout); normals alike.
@@ -316,12 +317,14 @@ class RayMeasurer:
             out.append(~outside)
         return np.array(out).reshape(len(X_WCs), -1)
 
-    def measure(self, mode: str, X_WCs: list[np.ndarray], X_WB: np.ndarray, skip: np.ndarray | None = None) -> np.ndarray:
+    def measure(self, mode: str, X_WCs: list[np.ndarray], X_WB: np.ndarray, skip: np.ndarray | None = None,
+                groups: np.ndarray | None = None) -> np.ndarray:
         """Sorted indices of the samples measured by cameras X_WCs with the moving bodies at X_WB (B, 4, 4).
 
-        `skip` (n,): samples left untested (never in the result), e.g. those a union already holds.
+        `skip` (n,): samples left untested (never in the result), e.g. those a union already holds; `groups`: as
+        `SampleBuckets.unoccluded`'s.
         """
-        idx, p_C, shifts = self.buckets.unoccluded(X_WCs, skip)
+        idx, p_C, shifts = self.buckets.unoccluded(X_WCs, skip, groups)
         p = np.take(self.samples.points, idx, axis=0)
         sc = self._scenes[mode]
         in_view = self._bodies_in_view(mode, X_WCs, X_WB) if len(sc.bodies) and len(idx) else None
@@ -372,5 +375,8 @@ class RayMeasurer:
         Where only the union counts (the area bases), a view costs what is still unknown: once the views
         so far cover most of the part, little.
         """
+        # The groups still holding an unknown sample, found once for the batch: as the union grows they are a
+        # superset, and each view still skips what is known by then.
+        groups = self.buckets.groups_with(~known)
         for posed in self._posed_many(poses, qs):
-            known[self.measure(*posed, skip=known)] = True
+            known[self.measure(*posed, skip=known, groups=groups)] = True
