@@ -105,3 +105,17 @@ def test_the_ur3e_plans_and_verifies_the_bracket(tmp_path):
     assert all(cell.limit_margin(q) > 0 for q in targets)
     assert cell.path_clearances(targets, step=0.02)[0] >= doc["cell"]["collision_margin_m"]
     assert math.isfinite(doc["cycle"]["total_s"]) and doc["cycle"]["total_s"] > 0
+
+
+def test_a_cell_whose_arm_home_collides_is_refused_before_any_search(tmp_path):
+    """`vpdrake plan` with a cell file giving the UR3e's URDF the UR family's flange-down home: exit 2, one line
+    naming the contact, before the roll search starts, no folder written."""
+    urdf = Path(__file__).resolve().parents[1] / "models" / "ur3e" / "ur3e.urdf"
+    cell = tmp_path / "cell.yaml"
+    cell.write_text(yaml.safe_dump({"robot": {"urdf": str(urdf), "controller": "urscript",
+                                              "home_deg": [float(v) for v in np.degrees(UR_FLANGE_DOWN_HOME)]}}))
+    r = vpdrake("plan", "bracket", "--cell", str(cell), "--out", str(tmp_path / "out"), timeout=300)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert "collides in this cell" in lines[-1] and "table" in lines[-1] and "roll search" not in r.stderr
+    assert not (tmp_path / "out").exists()

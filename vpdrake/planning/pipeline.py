@@ -23,7 +23,7 @@ from vpdrake.views.reference import reference_views
 from vpdrake.util.errors import VpdrakeError
 from vpdrake.util.sparse import column_rows
 from vpdrake.mesh.workpieces import Workpiece
-from vpdrake.planning.motion import JointPath, order_and_connect
+from vpdrake.planning.motion import JointPath, check_home_free, order_and_connect
 from vpdrake.controllers import cell_motion
 from vpdrake.planning.sequencing import Sequence
 from vpdrake.planning.cover_plan import CoverPlan, InfeasibleTargetError, coverable_area, union_mask
@@ -82,6 +82,7 @@ def prepare(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, candidat
     check_cell(config, workpiece, spec)  # an impossible cell is refused before any work
     engine = CoverageEngine(replace(config, noise=False), workpiece, spec, samples=samples)
     checker = ReachabilityChecker(config, workpiece, spec)
+    check_home_free(checker, checker.robot.home)  # every program starts there: refused before any search
     surface = make_candidates("surface", engine)
     local_rays = occlusion == "rays" and visibility_backend == "local"
     # Started now, the helpers build their cells while the reference views and the roll search are made here.
