@@ -496,8 +496,9 @@ def test_turn_variants_are_the_same_pose():
 
 
 def test_past_the_connect_budget_a_colliding_move_is_not_searched(monkeypatch):
-    """A part the arm barely reaches made ordering search move after move (388 s on a UR3e): past the budget a
-    colliding move counts as without path at once, and is remembered; a free one is still taken straight."""
+    """Where moves keep failing (e.g. a tour's views that no collision-free path joins), ordering would search move
+    after move: past the budget a colliding move counts as without path at once, and is remembered; a free one is
+    still taken straight."""
     import time as _time
 
     from vpdrake.planning import motion
