@@ -219,3 +219,16 @@ def fixed(v: float, decimals: int) -> str:
     """Fixed-point literal with `decimals` decimals (no exponent; -0 written as 0), as KRL and RAPID read numbers."""
     s = f"{float(v):.{decimals}f}"
     return s[1:] if s.startswith("-") and float(s) == 0 else s
+
+
+def with_turn_lines(lines: list[str], move_prefix: str, turns, turn_line: Callable[[float], str]) -> list[str]:
+    """A program's lines with `turn_line(angle)` after its k-th move for each (k, angle deg) of `turns`; the moves
+    are the lines starting with `move_prefix` (every controller's turntable program is its plain one plus these)."""
+    moves = [n for n, line in enumerate(lines) if line.startswith(move_prefix)]
+    after = {moves[k]: a for k, a in turns}
+    out = []
+    for n, line in enumerate(lines):
+        out.append(line)
+        if n in after:
+            out.append(turn_line(after[n]))
+    return out

@@ -44,7 +44,7 @@ from scipy.spatial.transform import Rotation
 
 from vpdrake.cell.config import CaptureConfig, CellConfig, cell_config_from_dict
 from vpdrake.cell.sensor_mount import Payload, principal_axes
-from vpdrake.controllers.base import check_steps
+from vpdrake.controllers.base import check_steps, with_turn_lines
 from vpdrake.controllers.base import fixed as base_fixed
 from vpdrake.controllers.urscript.writer import ProgramHeader, ProgramStep, program_steps
 from vpdrake.util.errors import VpdrakeError
@@ -320,12 +320,5 @@ def turn_line(angle_deg: float) -> str:
 
 def with_turntable(texts: Mapping[str, str], turns: Sequence[tuple[int, float]], command) -> dict[str, str]:
     """program.src with the table turned to each angle after PTP k (turns: (k, angle deg)), the arm at home."""
-    lines = texts[MAIN_FILE].rstrip("\n").split("\n")
-    moves = [n for n, line in enumerate(lines) if line.startswith("  PTP XP")]
-    after = {moves[k]: a for k, a in turns}
-    out = []
-    for n, line in enumerate(lines):
-        out.append(line)
-        if n in after:
-            out.append(turn_line(after[n]))
+    out = with_turn_lines(texts[MAIN_FILE].rstrip("\n").split("\n"), "  PTP XP", turns, turn_line)
     return {MAIN_FILE: "\n".join([*out, "", *_turn_subprogram(command)]) + "\n", DATA_FILE: texts[DATA_FILE]}

@@ -49,7 +49,7 @@ from scipy.spatial.transform import Rotation
 
 from vpdrake.cell.config import CaptureConfig, CellConfig, cell_config_from_dict
 from vpdrake.cell.sensor_mount import Payload, principal_axes
-from vpdrake.controllers.base import check_steps
+from vpdrake.controllers.base import check_steps, with_turn_lines
 from vpdrake.controllers.base import fixed as base_fixed
 from vpdrake.controllers.urscript.writer import ProgramHeader, ProgramStep, program_steps
 from vpdrake.planning.movej import MotionParams, move_time
@@ -290,14 +290,6 @@ def turn_line(angle_deg: float) -> str:
 
 def with_turntable(texts: Mapping[str, str], turns: Sequence[tuple[int, float]], command) -> dict[str, str]:
     """program.mod with the table turned to each angle after MoveAbsJ k (turns: (k, angle deg)), the arm at home."""
-    lines = texts[MAIN_FILE].rstrip("\n").split("\n")
-    moves = [n for n, line in enumerate(lines) if line.startswith("    MoveAbsJ ")]
-    after = {moves[k]: a for k, a in turns}
-    out = []
-    for n, line in enumerate(lines):
-        if line == "ENDMODULE":
-            out += ["", *_turn_proc(command)]
-        out.append(line)
-        if n in after:
-            out.append(turn_line(after[n]))
-    return {MAIN_FILE: "\n".join(out) + "\n"}
+    out = with_turn_lines(texts[MAIN_FILE].rstrip("\n").split("\n"), "    MoveAbsJ ", turns, turn_line)
+    end = out.index("ENDMODULE")
+    return {MAIN_FILE: "\n".join([*out[:end], "", *_turn_proc(command), *out[end:]]) + "\n"}

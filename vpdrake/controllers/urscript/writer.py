@@ -23,7 +23,7 @@ from scipy.spatial.transform import Rotation
 
 from vpdrake.cell.config import CaptureConfig, cell_config_from_dict
 from vpdrake.cell.sensor_mount import Payload
-from vpdrake.controllers.base import check_steps
+from vpdrake.controllers.base import check_steps, with_turn_lines
 from vpdrake.planning.movej import MotionParams
 from vpdrake.util.atomic import write_text_atomic
 from vpdrake.util.errors import VpdrakeError
@@ -277,14 +277,7 @@ def turn_line(angle_deg: float) -> str:
 
 def with_turntable(texts: Mapping[str, str], turns: Sequence[tuple[int, float]], command) -> dict[str, str]:
     """program.script with the table turned to each angle after move k (turns: (k, angle deg)), the arm at home."""
-    lines = texts["program.script"].split("\n")
-    moves = [n for n, line in enumerate(lines) if line.startswith("  movej(")]
-    after = {moves[k]: a for k, a in turns}
-    out = []
-    for n, line in enumerate(lines):
-        if n == moves[0]:
-            out += _turn_function(command)   # nested functions come before the first move, as capture()'s
-        out.append(line)
-        if n in after:
-            out.append(turn_line(after[n]))
-    return {"program.script": "\n".join(out)}
+    out = with_turn_lines(texts["program.script"].split("\n"), "  movej(", turns, turn_line)
+    first = next(n for n, line in enumerate(out) if line.startswith("  movej("))
+    # nested functions come before the first move, as capture()'s
+    return {"program.script": "\n".join([*out[:first], *_turn_function(command), *out[first:]])}
