@@ -72,6 +72,26 @@ def _scalar(v: float) -> str:
     return s + "0" if s.endswith(".") else s
 
 
+def _await_input(name: str, inp: int, what: str, timeout: float, message: str, title: str) -> list[str]:
+    """A URScript function `name(level)` waiting until standard digital input `inp` reads level, stopping the
+    program with an error popup after `timeout` s (the capture's acknowledgement, the turntable's in-position)."""
+    return [
+        f"  def {name}(level):",
+        f"    # Wait until standard digital input {inp} ({what}) reads level;",
+        f"    # after {_scalar(timeout)} s stop the program with an error popup.",
+        "    waited = 0.0",
+        f"    while get_standard_digital_in({inp}) != level:",
+        f"      if waited >= {_scalar(timeout)}:",
+        f'        popup("{message}", "{title}", error=True, blocking=True)',
+        "        halt",
+        "      end",
+        "      sleep(0.01)",
+        "      waited = waited + 0.01",
+        "    end",
+        "  end",
+    ]
+
+
 def _list(values: Sequence[float]) -> str:
     return ", ".join(_num(float(v)) for v in values)
 
@@ -101,19 +121,7 @@ def _capture_function(capture: CaptureConfig, capture_s: float) -> list[str]:
     message = (f"vpdrake: no capture acknowledgement on standard digital input {inp} within "
                f"{_scalar(timeout)} s; check the N35 PC, then restart the program")
     return [
-        "  def await_ack(level):",
-        f"    # Wait until standard digital input {inp} (the N35 PC's acknowledgement) reads level;",
-        f"    # after {_scalar(timeout)} s stop the program with an error popup.",
-        "    waited = 0.0",
-        f"    while get_standard_digital_in({inp}) != level:",
-        f"      if waited >= {_scalar(timeout)}:",
-        f'        popup("{message}", "vpdrake capture", error=True, blocking=True)',
-        "        halt",
-        "      end",
-        "      sleep(0.01)",
-        "      waited = waited + 0.01",
-        "    end",
-        "  end",
+        *_await_input("await_ack", inp, "the N35 PC's acknowledgement", timeout, message, "vpdrake capture"),
         "  def capture(index):",
         f"    # Trigger the N35 with a pulse on standard digital output {out}, then wait for its acknowledgement.",
         '    textmsg("vpdrake capture view ", index)',
@@ -244,19 +252,7 @@ def _turn_function(command) -> list[str]:
     message = (f"vpdrake: the turntable is not in position (standard digital input {inp}) within "
                f"{_scalar(timeout)} s; check the table, then restart the program")
     return [
-        "  def await_table(level):",
-        f"    # Wait until standard digital input {inp} (the turntable's in-position line) reads level;",
-        f"    # after {_scalar(timeout)} s stop the program with an error popup.",
-        "    waited = 0.0",
-        f"    while get_standard_digital_in({inp}) != level:",
-        f"      if waited >= {_scalar(timeout)}:",
-        f'        popup("{message}", "vpdrake turntable", error=True, blocking=True)',
-        "        halt",
-        "      end",
-        "      sleep(0.01)",
-        "      waited = waited + 0.01",
-        "    end",
-        "  end",
+        *_await_input("await_table", inp, "the turntable's in-position line", timeout, message, "vpdrake turntable"),
         f"  def {TURN_FUNCTION}(angle):",
         f"    # Step the table to its next programmed angle (angle, deg): a pulse on standard digital output {out},",
         f"    # then wait for its in-position line (low first, so a stuck line is caught).",
