@@ -147,3 +147,24 @@ def test_plan_cli_refuses_a_bad_setups_value(tmp_path):
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "--setups 'many'" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "o").exists()
+
+
+def test_auto_aims_at_the_geometric_limit_and_prepares_only_what_it_needs(plate):
+    """--setups auto's target: 0.95 of the geometric limit, met by the replayed views of the fewest setups; against
+    brute force over the prepared setups' pools (every subset's union)."""
+    import itertools
+
+    mplan = plan_setups(CellConfig(), plate, load_sensor_spec(), candidate_setups(plate, TOP, 3),
+                        budget=TimeBudget(5.0), target_of="geometric_limit")
+    c = mplan.coverage
+    assert mplan.target_of == "geometric_limit" and mplan.target_met and mplan.target_reachable
+    assert c["target"] >= 0.95 * c["geometric_limit"] - 1e-12
+    assert c["whole_surface"] >= c["target"] - 1e-12
+    assert len(mplan.setups) == 2 and 2 <= mplan.prepared <= mplan.considered
+    # No single prepared setup's pool reaches the target (brute force over the union of each subset's columns).
+    w = part_samples(plate).areas
+    pools = {sp.setup.source: sp.plan.prepared for sp in mplan.setups}
+    for n in (1,):
+        for S in itertools.combinations(pools.values(), n):
+            rows = np.unique(np.concatenate([p.pool_matrix.indices for p in S]))
+            assert w[rows].sum() / w.sum() < c["target"]

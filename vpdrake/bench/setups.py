@@ -3,6 +3,7 @@
 `vpdrake bench --only setups` runs it and prints the docs/setups.md table: per part the setups, views, their
 bound and gap, the whole surface measured against the geometric limit, the total time (robot cycles and
 re-fixtures) and the plan time as a ratio to the one-setup plan's, both timed in this run.
+`python -m vpdrake.bench.setups [--parts NAME|FILE ...] [--json OUT]` prints it for those parts (default: all six).
 """
 
 from __future__ import annotations
@@ -16,8 +17,8 @@ from pathlib import Path
 
 from vpdrake.util.markdown import markdown_table
 
-COLUMNS = ("part", "setups", "views", "bound", "whole surface (one setup)", "geometric limit", "of the limit",
-           "total s", "plan s", "x one setup")
+COLUMNS = ("part", "setups (prepared)", "views", "bound", "whole surface (one setup)", "geometric limit",
+           "of the limit", "target", "total s", "plan s", "x one setup")
 
 
 def _plan(part: str, pose: tuple | None, out: Path, *more: str) -> tuple[float, dict | None, str]:
@@ -48,7 +49,9 @@ def setup_row(part: str, pose: tuple | None, folder: Path) -> dict:
         c = multi["coverage"]
         row.update(setups=len(multi["setups"]), views=multi["planner"]["views"], bound=multi["planner"]["bound"],
                    gap=multi["planner"]["gap"], whole_surface=c["whole_surface"], geometric_limit=c["geometric_limit"],
-                   total_s=multi["total_s"], ratio=multi_s / one_s)
+                   total_s=multi["total_s"], ratio=multi_s / one_s, prepared=multi["planner"]["setups_prepared"],
+                   target=c["target"], target_met=multi["planner"]["target_met"],
+                   target_reachable=multi["planner"]["target_reachable"])
     return row
 
 
@@ -58,14 +61,34 @@ def setup_figures(parts: list[tuple[str, tuple | None]]) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         for k, (part, pose) in enumerate(parts):
             rows.append(setup_row(part, pose, Path(tmp) / str(k)))
+            print(json.dumps(rows[-1]), file=sys.stderr, flush=True)  # each row as it ends (a long run)
     cells = []
     for r in rows:
         if "setups" not in r:
-            cells.append((r["part"], "-", "-", "-", "-", "-", "-", "-", f"{r['setups_s']:.0f}", f"failed: {r['error']}"))
+            cells.append((r["part"], "-", "-", "-", "-", "-", "-", "-", "-", f"{r['setups_s']:.0f}",
+                          f"failed: {r['error']}"))
             continue
         one = r.get("one_setup_whole_surface")
-        cells.append((r["part"], r["setups"], r["views"], f">= {r['bound']:.0f} ({r['gap']:.1%})",
+        met = "met" if r["target_met"] else "not met" if r["target_reachable"] else "not reachable"
+        cells.append((r["part"], f"{r['setups']} ({r['prepared']})", r["views"], f">= {r['bound']:.0f} ({r['gap']:.1%})",
                       f"{r['whole_surface']:.3f} ({one:.3f})" if one is not None else f"{r['whole_surface']:.3f}",
                       f"{r['geometric_limit']:.3f}", f"{r['whole_surface'] / r['geometric_limit']:.3f}",
+                      f"{r['target']:.3f} {met}",
                       f"{r['total_s']:.1f}", f"{r['setups_s']:.0f}", f"{r['ratio']:.2f}"))
     return {"rows": rows, "table": markdown_table(COLUMNS, cells)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`python -m vpdrake.bench.setups [--parts ...] [--json OUT]`: the table for those parts, each row as it ends."""
+    from vpdrake.bench.tables import part_arguments
+
+    args, parts = part_arguments("python -m vpdrake.bench.setups", __doc__, argv)
+    res = setup_figures(parts)
+    print(res["table"])
+    if args.json:
+        Path(args.json).write_text(json.dumps(res["rows"], indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

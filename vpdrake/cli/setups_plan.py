@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 from pathlib import Path
 
 from vpdrake.cli.escape import printable
@@ -57,10 +58,15 @@ def plan_over_setups(args: argparse.Namespace, config, workpiece, spec, out: Pat
     try:
         mplan = plan_setups(config, workpiece, spec, candidates, count=count, coverage=coverage or 0.95,
                             planner=args.planner, budget=TimeBudget(args.time_limit), setup_change_s=config.setup_change_s,
-                            search_yaw=kind != "file", strict=kind == "file", progress=progress, turntable=turntable)
+                            search_yaw=kind != "file", strict=kind == "file", progress=progress, turntable=turntable,
+                            target_of="geometric_limit" if kind == "auto" else "reachable_union")
         failed = [(k, name) for k, sp in enumerate(mplan.setups, 1) for name, ok in sp.plan.verified.items() if not ok]
         if failed:
             raise VpdrakeError(f"setup {failed[0][0]} failed verification ({failed[0][1]}); no program written")
+        # Drake's Meshcat (each setup's review page builds one) must be destroyed on the thread that made it;
+        # one left in a reference cycle would be freed by whichever thread's allocation runs the collector (the
+        # progress printer's): collected in this thread once the outputs are written.
+        gc.disable()
         if turntable:
             from vpdrake.setups.turntable_files import write_turntable_outputs
 
@@ -70,10 +76,17 @@ def plan_over_setups(args: argparse.Namespace, config, workpiece, spec, out: Pat
             files = write_setup_outputs(out, mplan, workpiece, spec, config, planner=args.planner, progress=progress)
     finally:
         close()
+        gc.enable()
+        gc.collect()
     c = mplan.coverage
     print(f"setups: {len(mplan.fixtures)} of {mplan.considered} placed ({len(mplan.refused)} refused); views: "
           f"{mplan.views} (>= {mplan.bound:.0f} for these setups); whole surface {c['whole_surface']:.4f} measured, "
           f"geometric limit {c['geometric_limit']:.4f}, reachable over the setups {c['reachable_union']:.4f}")
+    of = "the geometric limit" if mplan.target_of == "geometric_limit" else "what the setups reach"
+    print(f"target {coverage or 0.95:g} of {of} ({c['target']:.4f} of the whole part): " +
+          ("met" if mplan.target_met else f"NOT met, {c['whole_surface']:.4f} measured" +
+           ("" if mplan.target_reachable else f": no {'<= ' if kind == 'auto' else ''}{len(mplan.fixtures)} "
+            f"of the {mplan.considered} setups reach it; the plan takes what they reach")))
     for k, groups in enumerate(mplan.fixtures, start=1):
         for sp in groups:
             at = "" if sp.angle_deg is None else f", turntable at {sp.angle_deg:g} deg"

@@ -8,7 +8,6 @@ each chosen setup's views are ordered, connected and verified in that setup's ce
 
 from __future__ import annotations
 
-import itertools
 import math
 import time
 from dataclasses import dataclass, replace
@@ -25,6 +24,7 @@ from vpdrake.planning.pipeline import InspectionPlan, execute_cover, prepare
 from vpdrake.planning.prepared import Prepared, Progress
 from vpdrake.planning.selection import plan_views
 from vpdrake.planning.time_budget import TimeBudget
+from vpdrake.setups.choose import Pool, choose_setups
 from vpdrake.setups.placement import Setup, setup_workpiece, with_yaw
 from vpdrake.util.errors import VpdrakeError
 
@@ -32,6 +32,7 @@ YAWS_DEG = (0.0, 90.0, 180.0, 270.0)   # turns of a found setup tried on the tab
 YAW_PROBE_VIEWS = 300                  # surface candidates whose reachability scores a yaw
 YAW_GOOD_ENOUGH = 0.98                 # a yaw reaching this share of the probes is taken without trying the rest
 TARGET_RTOL = 1e-9
+REPLAY_RETRIES = 1                     # covers aimed higher where the replay fell short of the target
 
 
 @dataclass(frozen=True)
@@ -61,6 +62,10 @@ class MultiSetupPlan:
     seconds: float
     turntable: object = None                # the cell's TurntableConfig where the plan turns the table
     dropped_angles: tuple = ()              # (fixture, why): table angles a fixture cannot be turned to
+    target_of: str = "reachable_union"      # what coverage.target is a share of (vpdrake.setups.choose)
+    target_met: bool = True                 # the measured whole surface reaches coverage.target
+    target_reachable: bool = True           # some allowed subset's pools reach it (else: the most they reach)
+    prepared: int = 0                       # setups prepared (the others were shown not to be needed)
 
     @property
     def fixtures(self) -> list[list[SetupPlan]]:
@@ -168,9 +173,11 @@ def _coverable(M: sp.csc_matrix, cols: np.ndarray, weights: np.ndarray) -> float
 def plan_setups(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, candidates: list[Setup], *,
                 count: int | None = None, coverage: float = 0.95, planner: str = "ilp", budget: TimeBudget | None = None,
                 setup_change_s: float = 30.0, search_yaw: bool = True, strict: bool = False,
-                progress: Progress | None = None, turntable: bool = False) -> MultiSetupPlan:
+                progress: Progress | None = None, turntable: bool = False,
+                target_of: str = "reachable_union") -> MultiSetupPlan:
     """Plan over `candidates` (setup 1 first): the fewest setups (or exactly `count`) whose views reach
-    `coverage` of what all setups together reach, then the fewest views, each setup ordered and verified.
+    `coverage` of `target_of` (what all setups together reach, or the geometric limit: what the sensor alone could
+    measure in some setup; vpdrake.setups.choose), then the fewest views, each setup ordered and verified.
 
     `strict`: a candidate that cannot be placed is an error (setups the user listed) rather than skipped.
     `budget`: each stage's seconds (each subset's cover search gets a planning pass). `turntable`: each setup is
@@ -219,70 +226,94 @@ def plan_setups(config: CellConfig, workpiece: Workpiece, spec: SensorSpec, cand
         raise VpdrakeError(f"--setups {count}: only {len(placed)} setups of the part can be placed "
                            f"({len(refused)} refused); ask for fewer")
     samples_P = part_samples(workpiece)
-    preps, cells = [], []
-    # One cell per setup, or per (fixture, table angle): `fixture_of` maps a cell to its setup.
-    views_of = [(i, None, s) for i, s in enumerate(placed)] if not turntable else \
-        [(c.fixture, c.angle_deg, c.setup) for i, s in enumerate(placed) for c in tt_setups.angle_cells(i, s, tt, fixture_angles[i])]
-    for _, angle, s in views_of:
-        cfg, wp = _placed(config, workpiece, s)
-        rest_z = config.table.top_z if not turntable else tt_setups.support_z(config)
-        samples = placed_samples(samples_P, wp.X_WP(), rest_z)
-        preps.append(prepare(cfg, wp, spec, "surface", progress, samples=samples))
-        cells.append((cfg, wp))
-    fixture_of = np.array([f for f, _, _ in views_of])
     weights = samples_P.areas
-    M, cell_owner = _union(preps)
-    owner = fixture_of[cell_owner]
-    reach_all = np.zeros(len(weights), dtype=bool)
-    measurable_all = np.zeros(len(weights), dtype=bool)
-    for p in preps:
-        reach_all |= p.basis.reachable
-        measurable_all |= p.basis.measurable
-    total = float(weights.sum())
-    target = coverage * float(weights[reach_all].sum())
+    rest_z = config.table.top_z if not turntable else tt_setups.support_z(config)
+    # One cell per setup, or per (fixture, table angle); each fixture's cells are prepared when the choice asks.
+    cells_of = [[(None, s)] for s in placed] if not turntable else \
+        [[(c.angle_deg, c.setup) for c in tt_setups.angle_cells(i, s, tt, fixture_angles[i])]
+         for i, s in enumerate(placed)]
+    made: dict[int, list] = {}   # fixture -> [(angle, setup, cfg, wp, prep)]
 
-    # Fewest setups first: the smallest subsets (setup 1 always among the candidates) whose pools can reach
-    # the target; among them the one a set cover serves with the fewest views.
-    sizes = [count] if count is not None else range(1, len(placed) + 1)
-    best = None
-    for n in sizes:
-        for subset in itertools.combinations(range(len(placed)), n):
-            cols = np.flatnonzero(np.isin(owner, subset))
-            coverable = _coverable(M, cols, weights)
-            if count is None and coverable < target * (1 - TARGET_RTOL):
-                continue
-            goal = min(target, coverable)
-            cover = plan_views(M[:, cols], weights, target_fraction=min(1.0, goal / coverable) if coverable else 0.0,
-                               planner=planner, time_limit=budget.cover_s, polish_share=budget.polish_share)
-            key = (len(cover.views), -cover.covered_area)
-            if best is None or key < best[0]:
-                best = (key, subset, cols, cover)
-        if best is not None:
-            break
-    if best is None:
-        raise VpdrakeError("no set of setups reaches the coverage target; lower --coverage")
-    _, subset, cols, cover = best
+    def pool(i: int) -> Pool:
+        made[i] = []
+        for angle, s in cells_of[i]:
+            cfg, wp = _placed(config, workpiece, s)
+            prep = prepare(cfg, wp, spec, "surface", progress, samples=placed_samples(samples_P, wp.X_WP(), rest_z))
+            made[i].append((angle, s, cfg, wp, prep))
+        preps = [m[4] for m in made[i]]
+        rows = np.zeros(len(weights), dtype=bool)
+        rows[np.unique(_union(preps)[0].indices)] = True
+        return Pool(rows, np.any([p.basis.reachable for p in preps], axis=0),
+                    np.any([p.basis.measurable for p in preps], axis=0))
+
+    inspectable = [np.any([placed_samples(samples_P, s.X_WP, rest_z).inspectable for _, s in cells], axis=0)
+                   for cells in cells_of]
+    choice = choose_setups(len(placed), pool, inspectable, weights, coverage, target_of=target_of, count=count)
+    # The prepared cells side by side: `cell_fixture` maps a cell to its fixture.
+    views_of = [(f, m) for f in sorted(made) for m in made[f]]
+    cell_fixture = np.array([f for f, _ in views_of])
+    M, cell_owner = _union([m[4] for _, m in views_of])
+    owner = cell_fixture[cell_owner]
+    cover, subset, cols = _best_cover(M, owner, weights, choice.subsets, planner, budget)
     chosen_cols = cols[cover.views]
-    plans = []
-    for i in [c for c in range(len(views_of)) if fixture_of[c] in subset]:
-        if not np.any(cell_owner[chosen_cols] == i):
-            continue
-        offset = int(np.flatnonzero(cell_owner == i)[0])
-        mine = [int(c) - offset for c in chosen_cols if cell_owner[c] == i]
-        local = CoverPlan(np.asarray(mine, dtype=int), 0.0, np.zeros(len(mine)), "set_cover", cover.optimal,
-                          cover.gap, cover.bound, cover.solver, cover.seconds, cover.bound_method)
-        cfg, wp = cells[i]
-        fixture, angle, s = views_of[i]
-        plan = execute_cover(preps[i], local, cfg, budget, progress)
-        plans.append(SetupPlan(s, wp, cfg, plan) if not turntable else
-                     SetupPlan(replace(s, index=fixture + 1), wp, cfg, plan, fixture + 1, angle))
-    covered = np.zeros(len(weights), dtype=bool)
-    for sp_ in plans:
-        covered |= sp_.plan.covered
-    figures = {"whole_surface": float(weights[covered].sum() / total),
-               "geometric_limit": float(weights[measurable_all].sum() / total),
-               "reachable_union": float(weights[reach_all].sum() / total),
-               "of_reachable_union": float(weights[covered & reach_all].sum() / weights[reach_all].sum())}
+    # The replay (rendered, each view at its ordered branch) may measure a little less than the matrix said: where
+    # it falls short of a target the pools reach, views are added (a greedy cover of twice the shortfall over what
+    # the replays missed) and only the setups given views are ordered and verified again.
+    executed: dict[int, tuple[tuple[int, ...], SetupPlan]] = {}
+    for attempt in range(REPLAY_RETRIES + 1):
+        for i, (fixture, (angle, s, cfg, wp, prep)) in enumerate(views_of):
+            mine = tuple(int(c) - int(np.flatnonzero(cell_owner == i)[0]) for c in chosen_cols if cell_owner[c] == i)
+            if fixture not in subset or not mine or (i in executed and executed[i][0] == mine):
+                continue
+            local = CoverPlan(np.asarray(mine, dtype=int), 0.0, np.zeros(len(mine)), "set_cover", cover.optimal,
+                              cover.gap, cover.bound, cover.solver, cover.seconds, cover.bound_method)
+            plan = execute_cover(prep, local, cfg, budget, progress)
+            executed[i] = (mine, SetupPlan(s, wp, cfg, plan) if not turntable else
+                           SetupPlan(replace(s, index=fixture + 1), wp, cfg, plan, fixture + 1, angle))
+        plans = [executed[i][1] for i in sorted(executed)]
+        covered = np.zeros(len(weights), dtype=bool)
+        for sp_ in plans:
+            covered |= sp_.plan.covered
+        short = choice.target - float(weights[covered].sum())
+        if not choice.met or short <= choice.target * TARGET_RTOL or attempt == REPLAY_RETRIES:
+            break
+        missed = np.where(covered, 0.0, weights)
+        rest = np.setdiff1d(cols, chosen_cols)
+        gain = _coverable(M, rest, missed)
+        if gain <= 0:
+            break
+        more = plan_views(M[:, rest], missed, target_fraction=min(1.0, 2 * short / gain), planner="greedy")
+        chosen_cols = np.concatenate([chosen_cols, rest[more.views]])
+    total = float(weights.sum())
+    reach = np.any([m[4].basis.reachable for _, m in views_of], axis=0)
+    figures = {"whole_surface": float(weights[covered].sum() / total), "geometric_limit": choice.limit / total,
+               "reachable_union": choice.reach / total,
+               "of_reachable_union": float(weights[covered & reach].sum() / choice.reach) if choice.reach else 0.0,
+               "target": choice.target / total}
     return MultiSetupPlan(plans, refused, len(placed), int(sum(len(p.plan.views) for p in plans)), cover.bound,
                           cover.gap, figures, setup_change_s, time.perf_counter() - t0,
-                          tt if turntable else None, tuple(notes))
+                          tt if turntable else None, tuple(notes), target_of=target_of,
+                          target_met=choice.met and figures["whole_surface"] >= figures["target"] * (1 - TARGET_RTOL),
+                          target_reachable=choice.met, prepared=len(choice.prepared))
+
+
+def _best_cover(M: sp.csc_matrix, owner: np.ndarray, weights: np.ndarray, subsets: list, planner: str,
+                budget: TimeBudget) -> tuple[CoverPlan, tuple[int, ...], np.ndarray]:
+    """The cover of the subset (of `subsets`, each with the area its cover aims at) served with the fewest views:
+    each ranked by a greedy cover, then the planner's cover (the MIP to its proven bound) of the best only."""
+    def cover_of(S, goal, how):
+        cols = np.flatnonzero(np.isin(owner, S))
+        coverable = _coverable(M, cols, weights)
+        frac = min(1.0, goal / coverable) if coverable else 0.0
+        return plan_views(M[:, cols], weights, target_fraction=frac, planner=how, time_limit=budget.cover_s,
+                          polish_share=budget.polish_share), cols
+
+    S, goal = subsets[0]
+    if len(subsets) > 1:
+        ranked = []
+        for S_, goal_ in subsets:
+            c, _ = cover_of(S_, goal_, "greedy")
+            ranked.append(((len(c.views), -c.covered_area), S_, goal_))
+        _, S, goal = min(ranked, key=lambda r: r[0])
+    cover, cols = cover_of(S, goal, planner)
+    return cover, S, cols
