@@ -21,6 +21,9 @@ _MS = 1000.0  # OR-Tools needs integer arc costs: milliseconds
 _EPS = 1e-12  # seconds: improvements below this are float noise
 _SOLUTIONS_PER_S = 200  # OR-Tools stops after this many local-search solutions per second of time limit
 _DP_MAX_CELLS = 1 << 24  # Held-Karp table (2^views x nodes) size above which the heuristics run instead
+# Held-Karp's work (2^views x nodes^2) above which the heuristics run: about a second here; 12 views of 8 branches
+# take 0.3 s exactly where OR-Tools' search spent its whole limit (5 s by default) for a tour no shorter.
+_DP_MAX_WORK = 1 << 27
 
 
 TURN_JOINTS = (0, 5)  # base and wrist 3: a full turn of either puts the same flange pose elsewhere in joint space
@@ -266,12 +269,12 @@ def _sequence(g: _Graph, nodes: np.ndarray, optimal: bool, method: str) -> Seque
                     joints=g.Q[nodes].copy(), duration=_tour_cost(g.T, nodes), optimal=optimal, method=method)
 
 
-def order_views(q_home: np.ndarray, branches: list[np.ndarray], params: MotionParams, *, exact_max: int = 8,
+def order_views(q_home: np.ndarray, branches: list[np.ndarray], params: MotionParams, *, exact_max: int = 12,
                 time_limit: float = 5.0, seed: int = 0, detours: Detours | None = None) -> Sequence:
     """Order views and pick an IK branch for each, home -> views -> home, minimising cycle time (s).
 
     branches[i] is a (k_i, dof) array of alternative configurations (rad) for view i. Up to
-    `exact_max` views (and a DP table of at most 2^24 cells): exact Held-Karp DP. More: OR-Tools guided local search for up to `time_limit` s
+    `exact_max` views (and a DP table of at most 2^24 cells, 2^27 steps): exact Held-Karp DP. More: OR-Tools guided local search for up to `time_limit` s
     from nearest-neighbour + 2-opt, never returning worse than that start. seed 0 starts the
     nearest-neighbour tour at the view nearest home; other seeds at a view drawn with the seed (for
     multi-start); OR-Tools's own search is deterministic.
@@ -280,7 +283,8 @@ def order_views(q_home: np.ndarray, branches: list[np.ndarray], params: MotionPa
     n = len(g.nodes_of)
     if n == 0:
         return _sequence(g, np.zeros(0, dtype=np.int64), optimal=True, method="exact")
-    if n <= exact_max and (1 << n) * (len(g.view_of) - 1) <= _DP_MAX_CELLS:
+    nodes = len(g.view_of) - 1
+    if n <= exact_max and (1 << n) * nodes <= _DP_MAX_CELLS and (1 << n) * nodes * nodes <= _DP_MAX_WORK:
         return _sequence(g, _held_karp(g), optimal=True, method="exact")
     first = None if seed == 0 else int(np.random.default_rng(seed).integers(n))
     base = _nearest_two_opt(g, first)
