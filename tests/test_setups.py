@@ -168,3 +168,25 @@ def test_auto_aims_at_the_geometric_limit_and_prepares_only_what_it_needs(plate)
         for S in itertools.combinations(pools.values(), n):
             rows = np.unique(np.concatenate([p.pool_matrix.indices for p in S]))
             assert w[rows].sum() / w.sum() < c["target"]
+
+
+def test_auto_plan_json_and_verify_hold_the_geometric_limit_target(plate, tmp_path):
+    """`vpdrake plan --setups auto` says its target in plan.json and the summary; `vpdrake verify --coverage`
+    holds the union to that target's base (the geometric limit), failing a target above what was measured."""
+    import json
+
+    run = lambda *a: subprocess.run([sys.executable, "-m", "vpdrake.cli.main", *a],  # noqa: E731
+                                    capture_output=True, text=True, timeout=900)
+    out = tmp_path / "auto"
+    r = run("plan", str(plate.source), "--pose", "1.25", "-0.6", "1.0", "0", "0", "0", "--on-table",
+            "--time-limit", "3", "--setups", "auto", "--out", str(out))
+    assert r.returncode == 0, r.stderr[-2000:]
+    doc = json.loads((out / "plan.json").read_text())
+    c, p = doc["coverage"], doc["planner"]
+    assert p["target_of"] == "geometric_limit" and p["target_met"] and p["target_reachable"]
+    assert c["target"] == pytest.approx(0.95 * c["geometric_limit"], rel=1e-6) and c["whole_surface"] >= c["target"]
+    assert "target 0.95 of the geometric limit" in r.stdout and ": met" in r.stdout
+    assert run("verify", str(out), "--coverage", "0.95").returncode == 0
+    above = min(1.0, (c["whole_surface"] + 0.02) / c["geometric_limit"])
+    r = run("verify", str(out), "--coverage", f"{above:.4f}")
+    assert r.returncode != 0 and "of the geometric limit" in r.stdout + r.stderr

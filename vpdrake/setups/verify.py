@@ -32,7 +32,7 @@ def multi_plan_of(path: Path) -> tuple[Path, dict] | None:
 def verify_setups(folder: Path, doc: dict, progress=None, *, coverage_target: float | None = None,
                   cell=None) -> tuple[list[tuple[int, object]], Check]:
     """Each setup's Verification (by its own program folder) and the union coverage check; `coverage_target`
-    (of the reachable area over all setups) binds the union, not a setup."""
+    (of what plan.json's planner.target_of names) binds the union, not a setup."""
     from vpdrake.mesh.workpieces import load_workpiece
     from vpdrake.planning.verification import verify_program
     from vpdrake.setups.multi import part_samples
@@ -61,11 +61,18 @@ def verify_setups(folder: Path, doc: dict, progress=None, *, coverage_target: fl
     got = float(areas[covered].sum() / areas.sum())
     claimed = float(doc["coverage"]["whole_surface"])
     ok = abs(got - claimed) <= COVERAGE_TOLERANCE
-    reach = float(doc["coverage"].get("reachable_union", 0.0))
-    if coverage_target is not None and reach > 0 and got < coverage_target * reach - COVERAGE_TOLERANCE:
+    # The target is of what the plan aimed at: the geometric limit (--setups auto) or what the setups reach; a plan
+    # whose setups cannot reach it (planner.target_reachable false) is held to what they reach.
+    planner = doc.get("planner", {})
+    of = planner.get("target_of", "reachable_union")
+    base = float(doc["coverage"].get(of, 0.0))
+    if planner.get("target_reachable", True) is False:
+        of, base = "reachable_union", float(doc["coverage"].get("reachable_union", 0.0))
+    said = "the geometric limit" if of == "geometric_limit" else "what all setups reach"
+    if coverage_target is not None and base > 0 and got < coverage_target * base - COVERAGE_TOLERANCE:
         return results, Check("whole surface", False, f"{got:.4f} of the part's whole area over {len(results)} "
-                                                      f"setups, below the target {coverage_target:g} of the "
-                                                      f"{reach:.4f} all setups reach")
+                                                      f"setups, below the target {coverage_target:g} of "
+                                                      f"{said} ({base:.4f})")
     over = len({k for k, _ in results})
     groups = f" ({len(results)} turntable angle groups)" if len(results) != over else ""
     return results, Check("whole surface", ok, f"{got:.4f} of the part's whole area over {over} setups{groups} "
