@@ -96,3 +96,16 @@ def test_the_target_of_what_the_setups_reach_and_a_fixed_count():
     assert [S for S, _ in fixed.subsets] == list(itertools.combinations(range(3), 2))
     for S, goal in fixed.subsets:
         assert goal == pytest.approx(min(0.95 * reach, w[np.any([pools[i].rows for i in S], axis=0)].sum()))
+
+
+def test_the_bench_table_says_the_target_and_the_prepared_setups():
+    from vpdrake.bench.setups import COLUMNS, setup_table
+
+    row = {"part": "p", "one_setup_s": 10.0, "setups_s": 25.0, "error": "", "one_setup_whole_surface": 0.7,
+           "setups": 2, "views": 9, "bound": 7.0, "gap": 0.125, "whole_surface": 0.61, "geometric_limit": 0.64,
+           "total_s": 50.0, "ratio": 2.5, "prepared": 3, "target": 0.608, "target_met": True, "target_reachable": True}
+    failed = {"part": "q", "one_setup_s": 1.0, "setups_s": 2.0, "error": "boom"}
+    lines = setup_table([row, {**row, "target_met": False, "target_reachable": False}, failed]).splitlines()
+    assert lines[0].count("|") == len(COLUMNS) + 1
+    assert "| p | 2 (3) | 9 | >= 7 (12.5%) | 0.610 (0.700) | 0.640 | 0.953 | 0.608 met | 50.0 | 25 | 2.50 |" == lines[2]
+    assert "0.608 not reachable" in lines[3] and lines[4].endswith("| failed: boom |")

@@ -62,6 +62,11 @@ def setup_figures(parts: list[tuple[str, tuple | None]]) -> dict:
         for k, (part, pose) in enumerate(parts):
             rows.append(setup_row(part, pose, Path(tmp) / str(k)))
             print(json.dumps(rows[-1]), file=sys.stderr, flush=True)  # each row as it ends (a long run)
+    return {"rows": rows, "table": setup_table(rows)}
+
+
+def setup_table(rows: list[dict]) -> str:
+    """The markdown table of setup_row's rows."""
     cells = []
     for r in rows:
         if "setups" not in r:
@@ -75,7 +80,7 @@ def setup_figures(parts: list[tuple[str, tuple | None]]) -> dict:
                       f"{r['geometric_limit']:.3f}", f"{r['whole_surface'] / r['geometric_limit']:.3f}",
                       f"{r['target']:.3f} {met}",
                       f"{r['total_s']:.1f}", f"{r['setups_s']:.0f}", f"{r['ratio']:.2f}"))
-    return {"rows": rows, "table": markdown_table(COLUMNS, cells)}
+    return markdown_table(COLUMNS, cells)
 
 
 def main(argv: list[str] | None = None) -> int:
