@@ -8,6 +8,7 @@ centre, the views and the coverage drawn on it.
 
 from __future__ import annotations
 
+import gc
 import logging
 import pickle
 
@@ -209,6 +210,9 @@ def test_making_an_env_logs_no_drake_info_and_leaves_the_level_alone(env_id, mon
     records = _Records()
     drake.addHandler(records)
     before = drake.level  # an earlier test in this process (a CLI run) may have raised it: start from the default
+    # An earlier test's Meshcat left to Python's collector would stop during the debug-level part below, and Drake's
+    # ~Meshcat deadlocks when its thread logs at debug level while the collecting thread holds the GIL.
+    gc.collect()
     drake.setLevel(logging.INFO)  # pydrake's default
     try:
         # A part not made yet in this process: the discrete env prepares it (its collision checker logs).

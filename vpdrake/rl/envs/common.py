@@ -99,5 +99,13 @@ class Pictures:
         return self._picture.rgb(self.episode_state())
 
     def close(self) -> None:
+        had_meshcat = self.meshcat is not None
         self._picture = self.meshcat = None  # a Meshcat server stops once nothing holds it
+        if had_meshcat:
+            # The picture's diagram sits in a reference cycle, so Python's collector would stop its Meshcat at some
+            # later allocation; Drake's ~Meshcat joins a thread that logs, and with Drake's log at debug level that
+            # thread waits for the GIL the joining thread holds (a deadlock). Stop it here, at close.
+            import gc
+
+            gc.collect()
         super().close()
