@@ -26,14 +26,14 @@ class CachedCoverageSystem(LeafSystem):
     def __init__(self, matrix: sp.csc_matrix, sample_area: float, count_mask: np.ndarray, region: np.ndarray,
                  num_regions: int, view_features: np.ndarray, budget: int, period: float = 1.0) -> None:
         super().__init__()
-        self._cols = pack_columns(matrix, count_mask).view(np.uint32)   # (views, words)
-        words = self._cols.shape[1]
+        cols = pack_columns(matrix, count_mask).view(np.uint32)   # (views, words)
+        words = cols.shape[1]
         self._area = float(sample_area)
         self._norm = float(sample_area * np.count_nonzero(count_mask)) or 1.0
         regions = np.zeros((num_regions, matrix.shape[0]), dtype=bool)
         valid = (region >= 0) & np.asarray(count_mask, bool)
         regions[region[valid], np.flatnonzero(valid)] = True
-        self._region_bits = pack_columns(sp.csc_matrix(regions.T)).view(np.uint32)
+        region_bits = pack_columns(sp.csc_matrix(regions.T)).view(np.uint32)
         self._region_count = np.maximum(regions.sum(axis=1), 1)
         self._features = np.asarray(view_features, dtype=float)
         self._n_features = self._features.shape[1]
@@ -43,15 +43,14 @@ class CachedCoverageSystem(LeafSystem):
         # Each view touches few words of the bitset: keep its non-zero words, their indices and the regions' bits
         # there, so a step works on those alone.
         # Row 0 of each view's mask counts every new bit (the columns are already restricted to count_mask).
-        counting = np.vstack([np.full(words, 0xFFFFFFFF, dtype=np.uint32), self._region_bits])
-        self._nz = [np.flatnonzero(c) for c in self._cols]
-        self._col_nz = [c[nz] for c, nz in zip(self._cols, self._nz)]
+        counting = np.vstack([np.full(words, 0xFFFFFFFF, dtype=np.uint32), region_bits])
+        self._nz = [np.flatnonzero(c) for c in cols]
+        self._col_nz = [c[nz] for c, nz in zip(cols, self._nz)]
         self._counting_nz = [counting[:, nz] for nz in self._nz]
         self._per_sample = np.concatenate([[self._area / self._norm], 1.0 / self._region_count])
         # Two groups: the covered words, and the observation itself (its coverage, region shares and budget
         # used are the episode's running totals); the reward has a group of its own. All outputs are state
         # output ports, read by C++.
-        self._words = words
         self._bits = self.DeclareDiscreteState(np.zeros(words))
         self._obs = self.DeclareDiscreteState(np.zeros(self.obs_size))
         self._gain = self.DeclareDiscreteState(1)
@@ -62,9 +61,6 @@ class CachedCoverageSystem(LeafSystem):
         total = self._n_features + 1
         self.DeclareVectorOutputPort("coverage", 1, lambda c, o: o.SetAtIndex(
             0, c.get_discrete_state(self._obs).GetAtIndex(total)), {self.xd_ticket()})
-
-    def steps(self, context: Context) -> int:
-        return round(context.get_discrete_state(self._obs).GetAtIndex(self.obs_size - 1) * self._budget)
 
     def reset(self, context: Context) -> None:
         """Nothing covered, no step taken."""

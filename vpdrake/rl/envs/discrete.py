@@ -88,8 +88,7 @@ class DiscreteViewEnv(BudgetSpec, Pictures, gymnasium.Env):
         # No monitor: the budget is counted here (a monitor is a Python call at every Drake step; the episode's
         # end is the env's decision either way).
         simulator = Simulator(diagram)
-        system = self.coverage_system
-        n_obs = system.obs_size
+        n_obs = self.coverage_system.obs_size
         self.observation_layout = observation_layout([
             ("view_position", 3), ("view_axis_z", 3), ("view_axis_x", 3), ("last_gain", 1), ("coverage", 1),
             ("region_coverage", int(num_regions)), ("budget_used", 1)])

@@ -75,17 +75,12 @@ def load_config(name_or_path: str) -> GeneralistConfig:
     if not path.is_file():
         path = CONFIG_DIR / f"{name_or_path}.yaml"
     if not path.is_file():
-        raise VpdrakeError(f"no generalist config {name_or_path!r}; use a file or one of: {', '.join(bundled())}")
+        raise VpdrakeError(f"no generalist config {name_or_path!r}; use a file or one of: {', '.join(bundled_generalist_configs())}")
     where = f"generalist config {path}"
     raw = read_yaml(path, where)
     if raw is None:
         raise VpdrakeError(f"{where} is empty; give at least its name and planner: generalist")
     return from_data(raw, GeneralistConfig, where)
-
-
-def bundled() -> list[str]:
-    """Names of the bundled generalist configs."""
-    return bundled_generalist_configs()
 
 
 def make_env(cfg: GeneralistConfig, parts: list, n_envs: int):
